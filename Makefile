@@ -1,0 +1,36 @@
+# Two commands on a fresh machine: `make demo` (the main job) and `make test` (the suite).
+# Both create .venv and install the pinned dependencies first; both are idempotent.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+# DDS on loopback only; AMENT_PREFIX_PATH lets ament_index find the wheels' share/ folder.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
+export MPLBACKEND := Agg
+
+.PHONY: setup demo test lint bench clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt constraints.txt setup.py
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@# setup.cfg puts the executables where `ros2 run` looks (lib/pendulum3d_ros); link them
+	@# into .venv/bin too so that they are on PATH once the environment is active.
+	for exe in $(VENV)/lib/pendulum3d_ros/*; do ln -sf "../lib/pendulum3d_ros/$${exe##*/}" $(VENV)/bin/; done
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/pendulum3d demo --out runs/demo
+
+test: $(STAMP)
+	$(PY) -m pytest -q test
+
+bench: $(STAMP)
+	$(PY) benchmarks/lockstep.py
+
+clean:
+	rm -rf $(VENV) build install log runs *.egg-info

@@ -1,0 +1,1 @@
+"""Thin rclpy nodes: plant, controller, reference, recorder."""

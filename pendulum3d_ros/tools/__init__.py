@@ -1,0 +1,1 @@
+"""Command line, launcher, recording and plotting tools."""

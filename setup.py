@@ -1,0 +1,35 @@
+"""Setup for the pendulum3d_ros ament_python package."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'pendulum3d_ros'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='pendulum3d_ros developers',
+    maintainer_email='dev@pendulum3d-ros.invalid',
+    description='3D pendulum under predefined-time global sliding mode control, over ROS 2.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'pendulum3d = pendulum3d_ros.tools.cli:main',
+            'plant = pendulum3d_ros.nodes.plant:main',
+            'controller = pendulum3d_ros.nodes.controller:main',
+            'reference = pendulum3d_ros.nodes.reference:main',
+            'recorder = pendulum3d_ros.nodes.recorder:main',
+        ],
+    },
+)
