@@ -1,0 +1,61 @@
+# Scenario 2 of the paper (section 4): tracking the sinusoidal command of eq. (44).
+# Start at Euler 1-2-3 (-25, -35, 25) deg at rest, command eq. (44).
+# A ROS params file: `--ros-args --params-file config/tracking.yaml` on each node.
+/**:
+  ros__parameters:
+    use_sim_time: true
+    # Physical constants (plant and controller's model), after [13] of the paper.
+    model:
+      mass: 30.5                         # m [kg]
+      inertia: [5.3, 0.0, 0.0,           # J_b [kg m^2], row-major
+                0.0, 9.5, 0.0,
+                0.0, 0.0, 14.5]
+      r_cm: [0.0, 0.0, 0.22]             # centre of mass, body frame [m]
+      gravity: 9.81                      # [m/s^2]
+
+plant:
+  ros__parameters:
+    dt: 0.001                            # integration / control step [s]
+    integrator: euler                    # euler (as in the paper) | rk4
+    duration: 20.0                       # [s] of sim time
+    mode: lockstep                       # lockstep | realtime
+    initial:
+      euler123_deg: [-25.0, -35.0, 25.0]
+      rate: [0.0, 0.0, 0.0]              # [rad/s]
+    disturbance:                         # d_b,i = amplitude_i sin(2 pi f t + phase_i)
+      amplitude: [0.1, 0.1, 0.1]         # [N m]
+      frequency: 0.5                     # [Hz]
+      phase: [0.0, 0.0, 0.0]             # [rad]
+
+controller:
+  ros__parameters:
+    controller: gptsmc                   # gptsmc | gsmc | gfntsmc
+    gptsmc:
+      T_c: 4.0                           # predefined time [s]
+      p1: 0.45
+      T: 0.8                             # [s]
+      kappa: 0.2232                      # |d| + 0.05 = |(0.1, 0.1, 0.1)| + 0.05
+      epsilon: 0.001                     # sign(s) ~ s / (|s| + epsilon)
+      variant: consistent                # consistent (chain rule) | printed (eq. 32 as printed)
+    gsmc:
+      c: 1.5                             # [1/s]
+      lam: 2.5                           # [1/s]
+      kappa: 0.2232
+      epsilon: 0.001
+    gfntsmc:
+      k1: 1.0
+      k2: 1.0
+      gamma1: 2.0
+      gamma2: 1.5
+      lam: 2.5                           # [1/s]
+      kappa: 0.2232
+      epsilon: 0.001
+
+reference:
+  ros__parameters:
+    shape: sinusoid                      # constant | sinusoid
+    sinusoid:                            # p_c,i = offset_i + amplitude_i cos(frequency_i t + phase_i)
+      amplitude: [0.1, 0.1, 0.1]
+      frequency: [0.5, 0.6, 0.4]         # [rad/s], eq. (44)
+      phase: [0.0, 0.0, 0.0]             # [rad]
+      offset: [0.0, 0.0, 0.0]

@@ -1,0 +1,54 @@
+"""Run metrics of a closed-loop time series (the keys of `pendulum3d simulate --json`)."""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+
+# Initial x1 components smaller than this are left out of the overshoot (no sign to keep).
+_OVERSHOOT_MIN_INITIAL = 1e-6
+
+METRIC_KEYS = ('settling_time_s', 'attitude_error_at_tc', 'final_attitude_error',
+               'max_sliding_norm', 'peak_torque_norm', 'overshoot_pct')
+
+
+def settling_time(t: np.ndarray, error_norm: np.ndarray, tol: float) -> Optional[float]:
+    """Return the earliest t after which error_norm stays below tol to the end, or None."""
+    above = np.nonzero(error_norm >= tol)[0]
+    if len(above) == 0:
+        return float(t[0])
+    if above[-1] == len(t) - 1:
+        return None
+    return float(t[above[-1] + 1])
+
+
+def overshoot_pct(x1: np.ndarray) -> float:
+    """Return the largest excursion of any x1 component past zero, against its initial sign,
+    as % of its initial magnitude (0 when none crosses)."""
+    worst = 0.0
+    for initial, series in zip(x1[0], x1.T):
+        if abs(initial) < _OVERSHOOT_MIN_INITIAL:
+            continue
+        excursion = float(np.max(-np.sign(initial) * series))
+        worst = max(worst, 100.0 * excursion / abs(initial))
+    return worst
+
+
+def compute_metrics(t: Sequence[float], x1: Sequence, s: Sequence, u: Sequence, T_c: float,
+                    settle_tol: float = 1e-3) -> dict:
+    """Return the metric keys of METRIC_KEYS from sampled t, x1, s and u."""
+    t = np.asarray(t, dtype=float)
+    x1 = np.asarray(x1, dtype=float).reshape(-1, 3)
+    x1_norm = np.linalg.norm(x1, axis=1)
+    at_tc = np.searchsorted(t, T_c - 1e-12)
+    return {
+        'settling_time_s': settling_time(t, x1_norm, settle_tol),
+        'attitude_error_at_tc': float(x1_norm[at_tc]) if at_tc < len(t) else None,
+        'final_attitude_error': float(x1_norm[-1]),
+        'max_sliding_norm': float(np.max(np.linalg.norm(np.asarray(s, float).reshape(-1, 3),
+                                                        axis=1))),
+        'peak_torque_norm': float(np.max(np.linalg.norm(np.asarray(u, float).reshape(-1, 3),
+                                                        axis=1))),
+        'overshoot_pct': overshoot_pct(x1),
+    }

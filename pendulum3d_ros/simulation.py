@@ -1,0 +1,96 @@
+"""Offline closed-loop simulation of a scenario: plant, reference and law in one process.
+
+The loop is the one the nodes run over DDS in lockstep: at t_k = k dt the controller sees the
+state and the command at t_k, its torque is held over [t_k, t_k + dt] and the plant steps.
+Times are integer nanoseconds (t_k = k * dt_ns), as ROS stamps are, so both agree exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import time
+from typing import Callable, List, Optional
+
+from pendulum3d_ros.config import Scenario
+from pendulum3d_ros.error_dynamics import error_state
+from pendulum3d_ros.metrics import compute_metrics
+from pendulum3d_ros.plant import step
+from pendulum3d_ros.vec3 import Vec
+
+
+def dt_nanoseconds(dt: float) -> int:
+    """Return the step in whole nanoseconds (ROS time resolution)."""
+    return int(round(dt * 1e9))
+
+
+def step_count(duration: float, dt: float) -> int:
+    """Return the number of control steps in `duration`."""
+    return int(round(duration / dt))
+
+
+@dataclass
+class TimeSeries:
+    """Samples at t_k, one per control step: state, command, x1, x2, s, torque, disturbance."""
+
+    t: List[float] = field(default_factory=list)
+    p: List[Vec] = field(default_factory=list)
+    w: List[Vec] = field(default_factory=list)
+    p_command: List[Vec] = field(default_factory=list)
+    x1: List[Vec] = field(default_factory=list)
+    x2: List[Vec] = field(default_factory=list)
+    s: List[Vec] = field(default_factory=list)
+    u: List[Vec] = field(default_factory=list)
+    d: List[Vec] = field(default_factory=list)
+
+
+@dataclass
+class RunResult:
+    """A finished run: its time series, its summary (the `--json` keys) and the final state."""
+
+    series: TimeSeries
+    summary: dict
+    final_state: tuple
+
+
+def summarize(scenario: Scenario, series: TimeSeries, wall_time_s: float,
+              settle_tol: float = 1e-3) -> dict:
+    """Return the summary dictionary of `pendulum3d simulate --json`."""
+    summary = {
+        'scenario': scenario.name,
+        'controller': scenario.controller.kind.value,
+        'integrator': scenario.integrator.value,
+        'dt': scenario.dt,
+        'duration': scenario.duration,
+        'steps': len(series.t),
+        'wall_time_s': wall_time_s,
+    }
+    summary.update(compute_metrics(series.t, series.x1, series.s, series.u,
+                                   T_c=scenario.controller.gptsmc.T_c, settle_tol=settle_tol))
+    return summary
+
+
+def simulate(scenario: Scenario, settle_tol: float = 1e-3,
+             progress: Optional[Callable[[float], None]] = None) -> RunResult:
+    """Run the scenario's closed loop for its duration and return the series and summary."""
+    plant, dt, reference = scenario.plant, scenario.dt, scenario.reference
+    law = scenario.controller.make_law()
+    dt_ns = dt_nanoseconds(dt)
+    steps = step_count(scenario.duration, dt)
+    x = scenario.initial_state
+    series = TimeSeries()
+    start = time.perf_counter()
+    for k in range(steps):
+        t = k * dt_ns * 1e-9
+        command = reference.at(t)
+        e = error_state(x[0], x[1], command, plant)
+        out = law.output(t, e, plant)
+        for name, value in (('t', t), ('p', x[0]), ('w', x[1]), ('p_command', command.p),
+                            ('x1', e.x1), ('x2', e.x2), ('s', out.s), ('u', out.u),
+                            ('d', plant.disturbance.at(t))):
+            getattr(series, name).append(value)
+        x = step(t, x, out.u, dt_ns * 1e-9, plant, scenario.integrator)
+        if progress is not None and k % 1000 == 0:
+            progress(t)
+    wall = time.perf_counter() - start
+    return RunResult(series=series, summary=summarize(scenario, series, wall, settle_tol),
+                     final_state=x)

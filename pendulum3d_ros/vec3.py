@@ -1,0 +1,105 @@
+"""Plain-float 3-vectors and 3x3 matrices for the per-step path.
+
+numpy on single 3-vectors is dominated by call overhead (about 20x slower per control step
+than plain floats on this machine, see DESIGN.md), so the core computes with tuples:
+a vector is ``(x, y, z)`` and a matrix is a tuple of three row tuples.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Tuple
+
+Vec = Tuple[float, float, float]
+Mat = Tuple[Vec, Vec, Vec]
+
+ZERO: Vec = (0.0, 0.0, 0.0)
+IDENTITY: Mat = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+def vec(values) -> Vec:
+    """Return `values` (any 3-sequence of numbers) as a float 3-tuple."""
+    x, y, z = values
+    return (float(x), float(y), float(z))
+
+
+def mat(rows) -> Mat:
+    """Return `rows` (any 3x3 nested sequence) as a tuple of float 3-tuples."""
+    r0, r1, r2 = rows
+    return (vec(r0), vec(r1), vec(r2))
+
+
+def add(a: Vec, b: Vec) -> Vec:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def sub(a: Vec, b: Vec) -> Vec:
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def scale(k: float, a: Vec) -> Vec:
+    return (k * a[0], k * a[1], k * a[2])
+
+
+def dot(a: Vec, b: Vec) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def cross(a: Vec, b: Vec) -> Vec:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def norm(a: Vec) -> float:
+    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+def hadamard(a: Vec, b: Vec) -> Vec:
+    """Componentwise product."""
+    return (a[0] * b[0], a[1] * b[1], a[2] * b[2])
+
+
+def matvec(m: Mat, a: Vec) -> Vec:
+    return (dot(m[0], a), dot(m[1], a), dot(m[2], a))
+
+
+def transpose(m: Mat) -> Mat:
+    return ((m[0][0], m[1][0], m[2][0]), (m[0][1], m[1][1], m[2][1]),
+            (m[0][2], m[1][2], m[2][2]))
+
+
+def matmul(a: Mat, b: Mat) -> Mat:
+    bt = transpose(b)
+    return ((dot(a[0], bt[0]), dot(a[0], bt[1]), dot(a[0], bt[2])),
+            (dot(a[1], bt[0]), dot(a[1], bt[1]), dot(a[1], bt[2])),
+            (dot(a[2], bt[0]), dot(a[2], bt[1]), dot(a[2], bt[2])))
+
+
+def mat_add(a: Mat, b: Mat) -> Mat:
+    return (add(a[0], b[0]), add(a[1], b[1]), add(a[2], b[2]))
+
+
+def mat_scale(k: float, m: Mat) -> Mat:
+    return (scale(k, m[0]), scale(k, m[1]), scale(k, m[2]))
+
+
+def outer(a: Vec, b: Vec) -> Mat:
+    return (scale(a[0], b), scale(a[1], b), scale(a[2], b))
+
+
+def diag(a: Vec) -> Mat:
+    return ((a[0], 0.0, 0.0), (0.0, a[1], 0.0), (0.0, 0.0, a[2]))
+
+
+def trace(m: Mat) -> float:
+    return m[0][0] + m[1][1] + m[2][2]
+
+
+def inverse(m: Mat) -> Mat:
+    """Inverse by the adjugate; raises ZeroDivisionError for a singular matrix."""
+    c0 = cross(m[1], m[2])
+    c1 = cross(m[2], m[0])
+    c2 = cross(m[0], m[1])
+    det = dot(m[0], c0)
+    if det == 0.0:
+        raise ZeroDivisionError('singular 3x3 matrix')
+    return transpose(mat_scale(1.0 / det, (c0, c1, c2)))
