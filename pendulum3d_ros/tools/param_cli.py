@@ -323,7 +323,13 @@ class ParameterClient:
             raise ParameterServiceError(
                 f'{self.node_name} answered {len(response.results)} results '
                 f'for {len(parameters)} parameters')
-        return {p.name: r for p, r in zip(parameters, response.results)}
+        results = {p.name: r for p, r in zip(parameters, response.results)}
+        for name, result in results.items():
+            # rclpy's reason for an undeclared name does not name it ('...parameter(s): []').
+            if coerce and not result.successful and name not in descriptors:
+                if name not in result.reason:
+                    result.reason += f' ({name!r} is not declared by {self.node_name})'
+        return results
 
 
 def set_parameters(node_name: str, values: dict, timeout: float = DEFAULT_TIMEOUT,
