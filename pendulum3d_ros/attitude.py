@@ -1,4 +1,5 @@
-"""Attitude math: skew matrix, MRP kinematics, MRP <-> DCM <-> quaternion, Euler 1-2-3.
+"""
+Attitude math: skew matrix, MRP kinematics, MRP <-> DCM <-> quaternion, Euler 1-2-3.
 
 Conventions (the paper's, after Schaub and Junkins):
 
@@ -16,8 +17,8 @@ from __future__ import annotations
 
 import math
 
-from pendulum3d_ros.vec3 import (IDENTITY, Mat, Vec, dot, mat_add, mat_scale, matmul, outer,
-                                 scale, trace, transpose)
+from pendulum3d_ros.vec3 import (dot, IDENTITY, Mat, mat_add, mat_scale, matmul, outer, scale,
+                                 trace, transpose, Vec)
 
 # Below this value of trace(D) + 1 = zeta^2 (principal angle above about 174 degrees) eq. (10)
 # loses digits (its error grows like eps / zeta^2) and the quaternion route takes over.
@@ -73,7 +74,8 @@ def mrp_to_dcm(p: Vec) -> Mat:
 
 
 def dcm_to_mrp(d: Mat) -> Vec:
-    """Return the short MRP (|p| <= 1) of the attitude matrix `d`.
+    """
+    Return the short MRP (|p| <= 1) of the attitude matrix `d`.
 
     Uses eq. (10), p = [D23 - D32, D31 - D13, D12 - D21] / (zeta (zeta + 2)) with
     zeta = sqrt(trace(D) + 1), while it is well conditioned; near a 180 degree rotation
@@ -88,7 +90,8 @@ def dcm_to_mrp(d: Mat) -> Vec:
 
 
 def dcm_to_quat(d: Mat) -> tuple:
-    """Return the quaternion (w, x, y, z), w >= 0, of `d` by Shepperd's method.
+    """
+    Return the quaternion (w, x, y, z), w >= 0, of `d` by Shepperd's method.
 
     The largest of 4 w^2, 4 x^2, 4 y^2, 4 z^2 (read off the diagonal) is taken first, so the
     division is always by a number of at least 1/2.
@@ -135,7 +138,8 @@ def quat_to_mrp(q) -> Vec:
 
 
 def euler123_to_mrp(angles_rad: Vec) -> Vec:
-    """Return the short MRP of the Euler 1-2-3 angles (theta1, theta2, theta3) in radians.
+    """
+    Return the short MRP of the Euler 1-2-3 angles (theta1, theta2, theta3) in radians.
 
     The 1-2-3 sequence rotates the frame about body axis 1, then the new axis 2, then the
     newest axis 3: D = M3(theta3) M2(theta2) M1(theta1). Successive rotations about the moving
@@ -165,4 +169,3 @@ def quat_multiply(a, b) -> tuple:
 def mrp_error(p: Vec, p_command: Vec) -> Vec:
     """Return x1, the MRP of the attitude error D~ = D(p) D(p_command)' (eq. 9, 10)."""
     return dcm_to_mrp(matmul(mrp_to_dcm(p), transpose(mrp_to_dcm(p_command))))
-

@@ -44,7 +44,8 @@ def finite_vector(name: str, values, length: int = 3) -> tuple:
     try:
         items = list(values)
     except TypeError:
-        raise ParameterError(f'{name} must be a list of {length} numbers, got {values!r}') from None
+        raise ParameterError(
+            f'{name} must be a list of {length} numbers, got {values!r}') from None
     if len(items) != length:
         raise ParameterError(f'{name} must have {length} elements, got {len(items)}')
     return tuple(finite(f'{name}[{i}]', v) for i, v in enumerate(items))

@@ -1,4 +1,5 @@
-"""Scenarios from ROS params files (``config/*.yaml``), shared by the nodes and the simulator.
+"""
+Scenarios from ROS params files (``config/*.yaml``), shared by the nodes and the simulator.
 
 A params file has one block per node (``plant``, ``controller``, ``reference``) and a
 wildcard block ``/**`` whose values every node receives (the model constants, use_sim_time).
@@ -15,8 +16,6 @@ import os
 from pathlib import Path
 from typing import Dict
 
-import yaml
-
 from pendulum3d_ros import checks
 from pendulum3d_ros.attitude import euler123_to_mrp
 from pendulum3d_ros.controllers import ControllerConfig, parse_enum
@@ -24,6 +23,7 @@ from pendulum3d_ros.exceptions import ConfigError, ParameterError
 from pendulum3d_ros.plant import Disturbance, Integrator, PlantParams, State
 from pendulum3d_ros.reference import (ConstantReference, Reference, ReferenceKind,
                                       SinusoidReference)
+import yaml
 
 PACKAGE = 'pendulum3d_ros'
 SCENARIOS = ('upright', 'tracking')
@@ -161,9 +161,11 @@ class Scenario:
 
 
 def load_scenario(scenario: str = 'upright', **overrides) -> Scenario:
-    """Return the scenario of a name or params file; `overrides` replace plant-level settings.
+    """
+    Return the scenario of a name or params file; `overrides` replace plant-level settings.
 
-    Recognised overrides: controller (name), integrator, dt, duration.
+    Recognised overrides: controller (name), integrator, dt, duration, and `parameters`, a
+    dict of controller parameters such as {'gptsmc.variant': 'printed'}.
     """
     path = scenario_path(scenario)
     values = read_params_file(path)
@@ -174,6 +176,7 @@ def load_scenario(scenario: str = 'upright', **overrides) -> Scenario:
             plant_values[key] = overrides[key]
     if overrides.get('controller') is not None:
         controller_values['controller'] = overrides['controller']
+    controller_values.update(overrides.get('parameters') or {})
     values = {**values, 'plant': plant_values, 'controller': controller_values}
     return Scenario(
         name=path.stem,

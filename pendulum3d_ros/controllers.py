@@ -1,4 +1,5 @@
-"""The three global sliding mode laws: GPTSMC (the paper's), GSMC and GFNTSMC.
+"""
+The three global sliding mode laws: GPTSMC (the paper's), GSMC and GFNTSMC.
 
 All three act on the regular form of `error_dynamics` (eq. 15-18), x1' = f1, x2' = f2 + B u + B d,
 with B = J^-1 and df1/dx2 = Sigma(x1) / 4, so the common input matrix of eq. (33) is
@@ -88,7 +89,8 @@ def matched_disturbance(e: ErrorState, params: PlantParams, d: Vec) -> Vec:
 
 @dataclass(frozen=True)
 class GptsmcGains:
-    """Gains of the predefined-time global sliding mode law (paper, section 4).
+    """
+    Gains of the predefined-time global sliding mode law (paper, section 4).
 
     T_c = 4 s, p1 = 0.45, T = 0.8 s and kappa = |d| + 0.05 with |d| = |(0.1, 0.1, 0.1)| are the
     paper's; epsilon = 0.001 is its boundary layer.
@@ -115,7 +117,7 @@ class GptsmcGains:
 
 
 def g_p(x: Vec, T_c: float, p: float) -> Vec:
-    """Return g_p(x) = exp(|x|^p) x / (T_c p |x|^p) (eq. 24); g_p(0) = 0."""
+    """Return the g_p of eq. (24), exp(|x|^p) x / (T_c p |x|^p); zero at x = 0."""
     r = norm(x)
     if r == 0.0:
         return ZERO
@@ -124,7 +126,8 @@ def g_p(x: Vec, T_c: float, p: float) -> Vec:
 
 
 def g_p_jacobian(x: Vec, T_c: float, p: float) -> Mat:
-    """Return dg_p/dx = exp(r^p) / (T_c p) [r^-p I + p (1 - r^-p) x x' / r^2], r = |x|.
+    """
+    Return dg_p/dx = exp(r^p) / (T_c p) [r^-p I + p (1 - r^-p) x x' / r^2], r = |x|.
 
     g_p = a(r) x with a = exp(r^p) r^-p / (T_c p), so dg/dx = a I + a'(r) x x' / r and
     a'(r) = exp(r^p) p (1 - r^-p) / (T_c p r). It grows like r^-p at the origin, where it is
@@ -149,7 +152,8 @@ def decay_P(tau: float, T: float) -> tuple:
 
 @dataclass
 class Gptsmc:
-    """Predefined-time global sliding mode control (eq. 27-33).
+    """
+    Predefined-time global sliding mode control (eq. 27-33).
 
     sigma(x1) = x1' + g_p1(x1) = f1 + g_p1(x1)                         (28)
     s = sigma(x1) - P(t) I_[0,T] sigma(x10),  P(t) = (1 - t/T)^2 I      (27), (29), (30)
@@ -206,7 +210,8 @@ class Gptsmc:
 
 @dataclass(frozen=True)
 class GsmcGains:
-    """Gains of the classical global sliding mode law.
+    """
+    Gains of the classical global sliding mode law.
 
     c sets the linear surface x1' = -c x1 (time constant 1/c); lam the decay of the global
     term. kappa and epsilon are the GPTSMC's, so all three laws reject the same disturbance
@@ -225,7 +230,8 @@ class GsmcGains:
 
 @dataclass
 class Gsmc:
-    """Global sliding mode control with a linear surface (Choi et al.; Bartoszewicz).
+    """
+    Global sliding mode control with a linear surface (Choi et al.; Bartoszewicz).
 
     sigma_L = x1' + c x1 = f1 + c x1
     s = sigma_L - sigma_L(t0) exp(-lam (t - t0))            so s(t0) = 0
@@ -270,7 +276,8 @@ class Gsmc:
 
 @dataclass(frozen=True)
 class GfntsmcGains:
-    """Gains of the global fast nonsingular terminal sliding mode law.
+    """
+    Gains of the global fast nonsingular terminal sliding mode law.
 
     1 < gamma2 < 2 keeps the law nonsingular (only |xi'|^(2 - gamma2) appears), gamma1 > gamma2
     makes the surface 'fast' far from the origin. kappa, epsilon as for the GPTSMC.
@@ -308,7 +315,8 @@ def abs_pow(x: Vec, a: float) -> Vec:
 
 @dataclass
 class Gfntsmc:
-    """Global fast nonsingular terminal sliding mode control.
+    """
+    Global fast nonsingular terminal sliding mode control.
 
     The surface is the fast nonsingular terminal one of Yang and Yang (2011),
     s = xi + k1 sig^gamma1(xi) + k2 sig^gamma2(xi'), applied to xi = x1 - phi(t), where the
@@ -400,7 +408,8 @@ class ControllerConfig:
         return law_type(gains=self.gains())
 
     def with_values(self, values: dict) -> 'ControllerConfig':
-        """Return a copy with flat values {'controller': ..., 'gptsmc.T_c': ...} applied.
+        """
+        Return a copy with flat values {'controller': ..., 'gptsmc.T_c': ...} applied.
 
         Raises ParameterError (from the gains' checks) naming the offending parameter.
         """
@@ -436,4 +445,3 @@ def flat_values(config: ControllerConfig) -> dict:
             value = getattr(gains, f.name)
             values[f'{group}.{f.name}'] = value.value if isinstance(value, enum.Enum) else value
     return values
-

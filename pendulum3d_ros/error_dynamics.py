@@ -1,4 +1,5 @@
-"""Tracking error in regular form (eq. 9-18).
+"""
+Tracking error in regular form (eq. 9-18).
 
 x1 = p~, the MRP of D~ = D^{b/n} (D_c)' (eq. 9, 10); x2 = w~ = w - D~ w_c (eq. 11), with w_c the
 commanded body rate. Then (eq. 15-18)
@@ -52,7 +53,8 @@ def error_state(p: Vec, w: Vec, command: Command, params: PlantParams) -> ErrorS
 
 
 def df1_dx1(x1: Vec, x2: Vec) -> Mat:
-    """Return d/dx1 of f1 = 1/4 Sigma(x1) x2.
+    """
+    Return d/dx1 of f1 = 1/4 Sigma(x1) x2.
 
     With Sigma(p) w = (1 - p'p) w + 2 p x w + 2 p (p'w):
     d/dp = -2 w p' - 2 [w x] + 2 (p'w) I + 2 p w'.

@@ -24,8 +24,12 @@ def settling_time(t: np.ndarray, error_norm: np.ndarray, tol: float) -> Optional
 
 
 def overshoot_pct(x1: np.ndarray) -> float:
-    """Return the largest excursion of any x1 component past zero, against its initial sign,
-    as % of its initial magnitude (0 when none crosses)."""
+    """
+    Return the overshoot of x1 in percent.
+
+    That is the largest excursion of any x1 component past zero, against its initial sign, as
+    % of its initial magnitude (0 when none crosses).
+    """
     worst = 0.0
     for initial, series in zip(x1[0], x1.T):
         if abs(initial) < _OVERSHOOT_MIN_INITIAL:

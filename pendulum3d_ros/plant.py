@@ -1,4 +1,5 @@
-"""The 3D pendulum (eq. 4, 8): parameters, gravity torque, disturbance, integrators.
+"""
+The 3D pendulum (eq. 4, 8): parameters, gravity torque, disturbance, integrators.
 
 State x = (p, w): p is the MRP of D^{b/n} (body w.r.t. inertial), w = omega_b^{b/n} the body
 angular velocity in body components [rad/s]. The inertial axis n3 points up: gravity acts
@@ -16,7 +17,7 @@ from typing import Callable, Tuple
 from pendulum3d_ros import checks
 from pendulum3d_ros.attitude import mrp_rate, mrp_to_dcm, short_mrp
 from pendulum3d_ros.exceptions import ParameterError
-from pendulum3d_ros.vec3 import Mat, Vec, add, cross, inverse, mat, matvec, scale, sub
+from pendulum3d_ros.vec3 import add, cross, inverse, Mat, mat, matvec, scale, sub, Vec
 
 State = Tuple[Vec, Vec]
 
@@ -146,7 +147,8 @@ _STEPPERS = {Integrator.EULER: _euler, Integrator.RK4: _rk4}
 
 def step(t: float, x: State, u: Vec, dt: float, params: PlantParams,
          integrator: Integrator = Integrator.EULER, f: Callable = dynamics) -> State:
-    """Advance x from t to t + dt with u held constant; return the short-MRP state.
+    """
+    Advance x from t to t + dt with u held constant; return the short-MRP state.
 
     After the step the MRP is switched to its shadow set when |p| > 1, so it stays bounded.
     `f(t, x, u, params)` defaults to the pendulum; tests pass other vector fields.

@@ -1,4 +1,5 @@
-"""Attitude commands: a constant attitude and the sinusoid of eq. (44), with analytic rates.
+"""
+Attitude commands: a constant attitude and the sinusoid of eq. (44), with analytic rates.
 
 A command carries the MRP p_c(t), the commanded body rate w_c and its derivative. From the
 MRP kinematics (eq. 4), p_c' = 1/4 Sigma(p_c) w_c, so
@@ -44,7 +45,8 @@ class ConstantReference:
 
 @dataclass(frozen=True)
 class SinusoidReference:
-    """p_c,i(t) = offset_i + amplitude_i cos(frequency_i t + phase_i) (eq. 44).
+    """
+    p_c,i(t) = offset_i + amplitude_i cos(frequency_i t + phase_i) (eq. 44).
 
     The paper's command is amplitude 0.1, frequency (0.5, 0.6, 0.4) rad/s, zero phase and
     offset.

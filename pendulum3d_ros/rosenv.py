@@ -5,7 +5,8 @@ import sys
 
 
 def ros_environment(domain_id=None, base=None) -> dict:
-    """Return a copy of `base` (default os.environ) ready for starting nodes.
+    """
+    Return a copy of `base` (default os.environ) ready for starting nodes.
 
     Discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST). The domain is
     `domain_id` if given, else the caller's ROS_DOMAIN_ID, else one derived from the process

@@ -1,4 +1,5 @@
-"""Offline closed-loop simulation of a scenario: plant, reference and law in one process.
+"""
+Offline closed-loop simulation of a scenario: plant, reference and law in one process.
 
 The loop is the one the nodes run over DDS in lockstep: at t_k = k dt the controller sees the
 state and the command at t_k, its torque is held over [t_k, t_k + dt] and the plant steps.

@@ -1,4 +1,5 @@
-"""Plain-float 3-vectors and 3x3 matrices for the per-step path.
+"""
+Plain-float 3-vectors and 3x3 matrices for the per-step path.
 
 numpy on single 3-vectors is dominated by call overhead (about 20x slower per control step
 than plain floats on this machine, see DESIGN.md), so the core computes with tuples:

@@ -1,0 +1,46 @@
+"""Commanded rate and acceleration of eq. (44) against MRP kinematics and finite differences."""
+
+import numpy as np
+from pendulum3d_ros.attitude import mrp_rate
+from pendulum3d_ros.exceptions import ParameterError
+from pendulum3d_ros.reference import ConstantReference, SinusoidReference
+import pytest
+
+H = 1e-5
+
+
+@pytest.mark.parametrize('t', [0.0, 0.7, 3.3, 12.9])
+def test_sinusoid_rate_reproduces_the_mrp_derivative(t):
+    reference = SinusoidReference()
+    command = reference.at(t)
+    p_dot = (np.array(reference.at(t + H).p) - reference.at(t - H).p) / (2 * H)
+    np.testing.assert_allclose(mrp_rate(command.p, command.w), p_dot, atol=1e-10)
+    w_dot = (np.array(reference.at(t + H).w) - reference.at(t - H).w) / (2 * H)
+    np.testing.assert_allclose(command.w_dot, w_dot, atol=1e-9)
+
+
+def test_sinusoid_is_eq44():
+    command = SinusoidReference().at(2.0)
+    np.testing.assert_allclose(command.p, 0.1 * np.cos(np.array([0.5, 0.6, 0.4]) * 2.0))
+
+
+def test_large_offset_sinusoid_rate():
+    """The rate formulas hold where Sigma is far from the identity, too."""
+    reference = SinusoidReference(amplitude=(0.3, 0.2, 0.4), frequency=(1.0, 2.0, 0.7),
+                                  phase=(0.1, 0.2, 0.3), offset=(0.4, -0.3, 0.2))
+    for t in (0.2, 1.1):
+        command = reference.at(t)
+        w_dot = (np.array(reference.at(t + H).w) - reference.at(t - H).w) / (2 * H)
+        np.testing.assert_allclose(command.w_dot, w_dot, atol=1e-8)
+
+
+def test_constant_reference_has_no_rate():
+    command = ConstantReference(p=(0.1, 0.0, 0.0)).at(5.0)
+    assert command.w == (0.0, 0.0, 0.0) and command.w_dot == (0.0, 0.0, 0.0)
+
+
+def test_bad_reference_refused():
+    with pytest.raises(ParameterError, match=r'reference.frequency must have 3 elements'):
+        SinusoidReference(frequency=(1.0, 2.0))
+    with pytest.raises(ParameterError, match=r'reference.p\[2\] must be finite'):
+        ConstantReference(p=(0.0, 0.0, float('nan')))
