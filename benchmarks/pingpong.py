@@ -1,0 +1,314 @@
+"""
+Bare two-process rclpy ping-pong: the ceiling for one lockstep step.
+
+A pong process echoes every geometry_msgs/msg/Vector3Stamped it receives on `pingpong/ping`
+back on `pingpong/pong`; the ping process (the caller) sends one message, waits for its echo
+and sends the next from the subscription callback, for a warm-up and then N round trips.
+Both sides use reliable QoS, keep-last depth 10, the default RMW (Fast DDS) and loopback
+discovery. Each lockstep step needs at least one such round trip (plant -> controller ->
+plant), so round trips per second bound the lockstep step rate.
+
+How each process waits is chosen by `--executor` (both sides use the same):
+
+- `single`: rclpy's SingleThreadedExecutor, `spin_once` in a loop (what most nodes do);
+- `events`: rclpy.experimental.EventsExecutor (Jazzy's experimental C++ events executor);
+- `waitset`: no executor, a bare rcl wait set and `take_message` through rclpy's internal
+  `_rclpy` binding (a ceiling for what rclpy can do, not an API a node should rely on).
+
+Usage: `python benchmarks/pingpong.py --n 2000 [--executor all]`. Another benchmark imports
+`measure_round_trips(n, domain_id)` and prints its numbers beside its own.
+"""
+
+import argparse
+import math
+import os
+from pathlib import Path
+import selectors
+import statistics
+import subprocess
+import sys
+import time
+
+from geometry_msgs.msg import Vector3Stamped
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.qos import DurabilityPolicy
+from rclpy.qos import HistoryPolicy
+from rclpy.qos import QoSProfile
+from rclpy.qos import ReliabilityPolicy
+
+PING_TOPIC = 'pingpong/ping'
+PONG_TOPIC = 'pingpong/pong'
+EXECUTORS = ('single', 'events', 'waitset')
+DEFAULT_DOMAIN_ID = 221
+STARTUP_TIMEOUT = 20.0
+TRIP_TIMEOUT = 5.0
+
+# Reliable and keep-last 10, as the lockstep loop uses: no step may be lost.
+QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE)
+
+
+class BenchmarkError(RuntimeError):
+    """The ping-pong could not start or a round trip did not come back."""
+
+
+def _init_context(domain_id) -> Context:
+    # A private context: the caller may have its own rclpy set up.
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    return context
+
+
+def _make_executor(kind: str, context: Context):
+    if kind == 'single':
+        return SingleThreadedExecutor(context=context)
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    raise ValueError(f'no executor for {kind!r}')
+
+
+def _wait_matched(publisher, subscription, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while publisher.get_subscription_count() < 1 or subscription.get_publisher_count() < 1:
+        if time.monotonic() > deadline:
+            raise BenchmarkError('ping and pong did not discover each other')
+        time.sleep(0.01)
+
+
+class _WaitSetTaker:
+    """Waits on one subscription with a bare rcl wait set and takes its messages."""
+
+    def __init__(self, subscription, context: Context):
+        self._subscription = subscription
+        self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context.handle)
+
+    def take(self, timeout: float):
+        """
+        Return the next message, or None after `timeout` seconds.
+
+        :param timeout: Seconds to wait.
+        """
+        handle = self._subscription.handle
+        message = handle.take_message(self._subscription.msg_type, False)
+        if message is None:
+            self._wait_set.clear_entities()
+            self._wait_set.add_subscription(handle)
+            self._wait_set.wait(int(timeout * 1e9))
+            message = handle.take_message(self._subscription.msg_type, False)
+        return None if message is None else message[0]
+
+
+def run_pong(domain_id, executor: str) -> None:
+    """Echo pings until terminated; print `ready` once matched both ways."""
+    context = _init_context(domain_id)
+    node = rclpy.create_node('pingpong_pong', context=context, enable_rosout=False,
+                             start_parameter_services=False)
+    publisher = node.create_publisher(Vector3Stamped, PONG_TOPIC, QOS)
+    subscription = node.create_subscription(Vector3Stamped, PING_TOPIC, publisher.publish, QOS)
+    spinner = None
+    if executor != 'waitset':
+        # Added before any ping can arrive (the events executor misses earlier ones).
+        spinner = _make_executor(executor, context)
+        spinner.add_node(node)
+    try:
+        _wait_matched(publisher, subscription, STARTUP_TIMEOUT)
+        print('ready', flush=True)
+        if spinner is not None:
+            # spin_once in a loop, not spin(): rclpy 7.1.6's EventsExecutor.spin() ran no
+            # callback here (observed), and the loop costs the single executor nothing.
+            while context.ok():
+                spinner.spin_once(timeout_sec=1.0)
+        else:
+            taker = _WaitSetTaker(subscription, context)
+            while context.ok():
+                message = taker.take(1.0)
+                if message is not None:
+                    publisher.publish(message)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        context.try_shutdown()
+
+
+def _start_pong(domain_id: int, executor: str) -> subprocess.Popen:
+    from pendulum3d_ros.rosenv import ros_environment
+
+    process = subprocess.Popen(
+        [sys.executable, str(Path(__file__).resolve()), '--role', 'pong',
+         '--domain-id', str(domain_id), '--executor', executor],
+        stdout=subprocess.PIPE, text=True, env=ros_environment(domain_id))
+    with selectors.DefaultSelector() as selector:
+        selector.register(process.stdout, selectors.EVENT_READ)
+        ready = selector.select(STARTUP_TIMEOUT) and process.stdout.readline().strip() == 'ready'
+    if not ready:
+        process.kill()
+        process.wait()
+        raise BenchmarkError(f'pong process did not get ready within {STARTUP_TIMEOUT} s')
+    return process
+
+
+class _Ping:
+    """The ping side: sends the next ping from the callback that receives the last echo."""
+
+    def __init__(self, node, total: int):
+        self.publisher = node.create_publisher(Vector3Stamped, PING_TOPIC, QOS)
+        self.subscription = node.create_subscription(
+            Vector3Stamped, PONG_TOPIC, self.on_pong, QOS)
+        self.total = total
+        self.latencies_ns = []
+        self.message = Vector3Stamped()
+        self.sent_ns = 0
+
+    def send(self) -> None:
+        self.message.vector.x = float(len(self.latencies_ns))
+        self.sent_ns = time.perf_counter_ns()
+        self.publisher.publish(self.message)
+
+    def on_pong(self, message) -> None:
+        received_ns = time.perf_counter_ns()
+        if message.vector.x != float(len(self.latencies_ns)):
+            raise BenchmarkError(
+                f'echo {message.vector.x} out of order at {len(self.latencies_ns)}')
+        self.latencies_ns.append(received_ns - self.sent_ns)
+        if not self.done:
+            self.send()
+
+    @property
+    def done(self) -> bool:
+        return len(self.latencies_ns) >= self.total
+
+
+def _run_ping(ping: _Ping, executor: str, context: Context, node) -> None:
+    ping.send()
+    if executor == 'waitset':
+        taker = _WaitSetTaker(ping.subscription, context)
+        while not ping.done:
+            message = taker.take(TRIP_TIMEOUT)
+            if message is None:
+                raise BenchmarkError(f'no echo within {TRIP_TIMEOUT} s')
+            ping.on_pong(message)
+        return
+    spinner = _make_executor(executor, context)
+    spinner.add_node(node)
+    try:
+        received, last_progress = 0, time.monotonic()
+        while not ping.done:
+            spinner.spin_once(timeout_sec=TRIP_TIMEOUT)
+            if len(ping.latencies_ns) > received:
+                received, last_progress = len(ping.latencies_ns), time.monotonic()
+            elif time.monotonic() - last_progress > TRIP_TIMEOUT:
+                raise BenchmarkError(f'no echo within {TRIP_TIMEOUT} s')
+    finally:
+        spinner.shutdown()
+
+
+def _percentile(sorted_values, fraction: float):
+    # Nearest rank: the smallest value with at least `fraction` of the values at or below it.
+    return sorted_values[max(math.ceil(fraction * len(sorted_values)) - 1, 0)]
+
+
+def measure_round_trips(n: int = 2000, domain_id=None, warmup: int = 200,
+                        executor: str = 'single') -> dict:
+    """
+    Run the ping-pong in a fresh pong process and return its numbers.
+
+    :param n: Round trips measured, after `warmup` unmeasured ones.
+    :param domain_id: ROS domain for both processes (default: ROS_DOMAIN_ID, else 221).
+    :param warmup: Round trips sent first and not counted.
+    :param executor: How both sides wait: 'single', 'events' or 'waitset' (module docstring).
+    :return: dict with n, executor, domain_id, elapsed_s, round_trips_per_s, median_ms,
+        p99_ms, mean_ms, min_ms, max_ms.
+    """
+    if executor not in EXECUTORS:
+        raise ValueError(f'executor must be one of {EXECUTORS}, not {executor!r}')
+    if n < 1 or warmup < 0:
+        raise ValueError(f'need n >= 1 and warmup >= 0, got n={n}, warmup={warmup}')
+    if domain_id is None:
+        domain_id = int(os.environ.get('ROS_DOMAIN_ID') or DEFAULT_DOMAIN_ID)
+    context = _init_context(domain_id)
+    pong = None
+    try:
+        node = rclpy.create_node(f'pingpong_ping_{os.getpid()}', context=context,
+                                 enable_rosout=False, start_parameter_services=False)
+        ping = _Ping(node, warmup + n)
+        # Pong says `ready` once its writer sees our reader and its reader our writer; with
+        # ours matched as well, no ping or echo can be sent before its reader is known.
+        pong = _start_pong(domain_id, executor)
+        _wait_matched(ping.publisher, ping.subscription, STARTUP_TIMEOUT)
+        started = time.perf_counter()
+        _run_ping(ping, executor, context, node)
+        # Trips are strictly sequential: the measured ones took the sum of their latencies.
+        latencies_ms = sorted(t / 1e6 for t in ping.latencies_ns[warmup:])
+        elapsed = time.perf_counter() - started
+        node.destroy_node()
+    finally:
+        context.try_shutdown()
+        if pong is not None:
+            pong.terminate()
+            pong.wait(timeout=STARTUP_TIMEOUT)
+    measured_s = sum(latencies_ms) / 1e3
+    return {
+        'n': n,
+        'executor': executor,
+        'domain_id': domain_id,
+        'elapsed_s': elapsed,
+        'round_trips_per_s': n / measured_s,
+        'median_ms': statistics.median(latencies_ms),
+        'p99_ms': _percentile(latencies_ms, 0.99),
+        'mean_ms': statistics.fmean(latencies_ms),
+        'min_ms': latencies_ms[0],
+        'max_ms': latencies_ms[-1],
+    }
+
+
+def format_result(result: dict) -> str:
+    """Return one line for a `measure_round_trips` result."""
+    return (f"ping-pong [{result['executor']:>7}] n={result['n']}: "
+            f"{result['round_trips_per_s']:7.0f} round trips/s, "
+            f"median {result['median_ms']:.3f} ms, p99 {result['p99_ms']:.3f} ms, "
+            f"max {result['max_ms']:.3f} ms")
+
+
+def main(argv=None) -> int:
+    """Run the ping side (or, with --role pong, the echo side) and print the numbers."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--n', type=int, default=2000, help='measured round trips')
+    parser.add_argument('--warmup', type=int, default=200, help='unmeasured round trips first')
+    parser.add_argument('--domain-id', type=int, default=None, help='ROS domain')
+    parser.add_argument(
+        '--executor', choices=EXECUTORS + ('all',), default='all',
+        help='how both processes wait for messages (default %(default)s)')
+    parser.add_argument('--repeat', type=int, default=1, help='runs per executor')
+    parser.add_argument('--role', choices=('ping', 'pong'), default='ping', help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.role == 'pong':
+        run_pong(args.domain_id, args.executor)
+        return 0
+    kinds = EXECUTORS if args.executor == 'all' else (args.executor,)
+    results = {kind: [] for kind in kinds}
+    for _ in range(args.repeat):
+        for kind in kinds:
+            results[kind].append(
+                measure_round_trips(args.n, args.domain_id, args.warmup, kind))
+            print(format_result(results[kind][-1]), flush=True)
+    if args.repeat > 1:
+        for kind, runs in results.items():
+            rates = sorted(r['round_trips_per_s'] for r in runs)
+            medians = sorted(r['median_ms'] for r in runs)
+            print(f'{kind:>7} over {args.repeat} runs: {statistics.median(rates):.0f} '
+                  f'round trips/s (range {rates[0]:.0f}-{rates[-1]:.0f}), '
+                  f'median latency {statistics.median(medians):.3f} ms')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
