@@ -13,6 +13,8 @@ import sys
 
 import pytest
 
+pytestmark = pytest.mark.dds
+
 DOMAIN_ID = 211
 TIMEOUT = 20.0
 REFUSED_GAIN = 7.5
