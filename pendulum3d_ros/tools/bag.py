@@ -888,11 +888,17 @@ def read_messages(bag, topics=None):
             if found is not None:
                 reader, summary = found
                 types = {sid: s.name for sid, s in summary.schemas.items()}
-                for _, channel, message in reader.iter_messages(
-                        topics=None if wanted is None else sorted(wanted),
-                        log_time_order=True):
-                    yield BagMessage(channel.topic, types.get(channel.schema_id, ''),
-                                     message.log_time, message.publish_time, message.data)
+                messages = reader.iter_messages(
+                    topics=None if wanted is None else sorted(wanted), log_time_order=True)
+                try:
+                    for _, channel, message in messages:
+                        yield BagMessage(channel.topic, types.get(channel.schema_id, ''),
+                                         message.log_time, message.publish_time,
+                                         message.data)
+                except _DAMAGE as error:
+                    raise BagError(
+                        f'{path} is damaged ({error}); `pendulum3d bag reindex '
+                        f'{path.parent}` keeps what is whole') from None
                 return
     scan = _scan(path)
     types = {sid: s.name for sid, s in scan.schemas.items()}
@@ -1161,7 +1167,7 @@ def _field_names(value):
     if hasattr(kind, 'get_fields_and_field_types'):
         return list(kind.get_fields_and_field_types())
     if is_dataclass(value) and not isinstance(value, type):
-        return [f.name for f in dataclass_fields(value)]
+        return [f.name for f in dataclass_fields(value) if not f.name.startswith('__')]
     if isinstance(value, dict):
         return list(value)
     slots = getattr(kind, '__slots__', None)
