@@ -16,8 +16,11 @@ How: one subscription per topic with ``raw=True``, so messages stay CDR bytes an
 decoded on the hot path. Its QoS follows the publishers' offers as rosbag2's
 ``adapt_request_to_offers`` does: reliable when every publisher offers reliable (else best
 effort), transient local when every publisher offers it (so a latched topic such as
-``active_controller`` is received even if published before the recorder started), keep last
-``queue_depth``. The offers and the publishers' type hash go into the channel metadata.
+``active_controller`` is received even if published before the recorder started). Unlike
+rosbag2 (keep last 10) the history keeps all by default (``queue_depth`` 0): a reliable
+publisher then waits for a lagging recorder instead of having messages dropped from its queue,
+which in lockstep slows the loop rather than lose a step; ``queue_depth`` N keeps the last N.
+The offers and the publishers' type hash go into the channel metadata.
 
 Times: the log time is the receive time on the node clock (``self.get_clock().now()``), which
 with ``use_sim_time`` is the simulated time of the last ``/clock`` received. Before any
@@ -76,7 +79,7 @@ NODE_NAME = 'recorder'
 #: Topics left out unless named in ``topics``.
 DEFAULT_EXCLUDE = ('/rosout', '/parameter_events')
 DEFAULT_DISCOVERY_PERIOD = 0.5
-DEFAULT_QUEUE_DEPTH = 1000
+DEFAULT_QUEUE_DEPTH = 0
 
 # Signals received (numbers); see the module docstring.
 _signals_received = []
@@ -105,7 +108,8 @@ def subscription_qos(offered, depth: int) -> QoSProfile:
     Return the QoS to subscribe with to publishers offering ``offered`` (QoSProfiles).
 
     As rosbag2's ``Rosbag2QoS::adapt_request_to_offers``: reliable only if all publishers
-    are, transient local only if all publishers are, so that every publisher matches.
+    are, transient local only if all publishers are, so that every publisher matches. History:
+    keep all when ``depth`` is 0, else keep last ``depth``.
     """
     offered = list(offered)
     reliable = bool(offered) and all(
@@ -113,7 +117,8 @@ def subscription_qos(offered, depth: int) -> QoSProfile:
     transient_local = bool(offered) and all(
         p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered)
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        history=HistoryPolicy.KEEP_ALL if depth == 0 else HistoryPolicy.KEEP_LAST,
+        depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
                     else DurabilityPolicy.VOLATILE))
@@ -190,8 +195,9 @@ class Recorder(Node):
                 floating_point_range=[FloatingPointRange(
                     from_value=0.01, to_value=60.0, step=0.0)])
         declare('queue_depth', DEFAULT_QUEUE_DEPTH,
-                'history depth of each subscription (keep last)',
-                integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)])
+                'history of each subscription: 0 keeps all (a reliable publisher then waits '
+                'for the recorder rather than lose a message), N keeps the last N',
+                integer_range=[IntegerRange(from_value=0, to_value=100000, step=1)])
 
     def _value(self, name, default=None):
         try:
