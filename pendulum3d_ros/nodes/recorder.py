@@ -17,9 +17,10 @@ decoded on the hot path. Its QoS follows the publishers' offers as rosbag2's
 ``adapt_request_to_offers`` does: reliable when every publisher offers reliable (else best
 effort), transient local when every publisher offers it (so a latched topic such as
 ``active_controller`` is received even if published before the recorder started). Unlike
-rosbag2 (keep last 10) the history keeps all by default (``queue_depth`` 0): a reliable
-publisher then waits for a lagging recorder instead of having messages dropped from its queue,
-which in lockstep slows the loop rather than lose a step; ``queue_depth`` N keeps the last N.
+rosbag2 (keep last 10) the history keeps all by default (``queue_depth`` 0): messages from
+reliable publishers queue up in a lagging recorder's reader instead of being replaced (a burst
+of 15 000 at 5 000 per second was recorded whole; with keep last 1000 about a tenth was lost);
+``queue_depth`` N keeps the last N.
 The offers and the publishers' type hash go into the channel metadata.
 
 Times: the log time is the receive time on the node clock (``self.get_clock().now()``), which
