@@ -56,3 +56,18 @@ def compute_metrics(t: Sequence[float], x1: Sequence, s: Sequence, u: Sequence, 
                                                         axis=1))),
         'overshoot_pct': overshoot_pct(x1),
     }
+
+
+def metrics_from_stamped(x1: dict, s: dict, u: dict, T_c: float, settle_tol: float = 1e-3):
+    """
+    Return (steps, metrics) from samples keyed by stamp in integer nanoseconds.
+
+    Only stamps present in all three series count (a run over DDS and its recording both
+    give x1, s and the torque stamped with the state they answer).
+    """
+    stamps = sorted(set(x1) & set(s) & set(u))
+    if not stamps:
+        raise ValueError('no control step with x1, s and torque all present')
+    t = [ns * 1e-9 for ns in stamps]
+    return len(stamps), compute_metrics(t, [x1[k] for k in stamps], [s[k] for k in stamps],
+                                        [u[k] for k in stamps], T_c, settle_tol)
