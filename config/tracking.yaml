@@ -4,6 +4,7 @@
 /**:
   ros__parameters:
     use_sim_time: true
+    dt: 0.001                            # integration / control step [s] (plant, reference)
     # Physical constants (plant and controller's model), after [13] of the paper.
     model:
       mass: 30.5                         # m [kg]
@@ -15,7 +16,6 @@
 
 plant:
   ros__parameters:
-    dt: 0.001                            # integration / control step [s]
     integrator: euler                    # euler (as in the paper) | rk4
     duration: 20.0                       # [s] of sim time
     mode: lockstep                       # lockstep | realtime

@@ -1,0 +1,51 @@
+"""What every node of the set shares: the Jazzy main() shape and a completion future."""
+
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.task import Future
+
+from pendulum3d_ros.exceptions import Pendulum3dError
+
+
+def run(node_type, args=None) -> int:
+    """
+    Start `node_type`, spin it until it is done or shut down, and clean up.
+
+    rclpy's signal handlers turn SIGINT and SIGTERM into a context shutdown, which ends the
+    spin with ExternalShutdownException (or KeyboardInterrupt); either way the node's
+    `close()` runs before the node is destroyed, and the exit code is 0. A node whose
+    parameters are refused at start-up exits with 2 and the reason.
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_type()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while not node.done.done():
+            executor.spin_once(timeout_sec=0.1)
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    except Pendulum3dError as error:
+        print(f'[{getattr(node_type, "NODE_NAME", node_type.__name__)}] error: {error}',
+              file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+class DoneMixin:
+    """A `done` future the node sets when its work is finished (the plant at the run's end)."""
+
+    def init_done(self) -> None:
+        self.done = Future()
+
+    def close(self) -> None:
+        """Release what the node holds; subclasses extend it."""

@@ -1,0 +1,32 @@
+"""
+QoS of every topic of the set, chosen in one place.
+
+Lockstep needs every state and every torque delivered, so the loop topics are reliable with a
+deep queue; the attitude command is also transient_local, so a controller that matches late
+still gets the commands published before it arrived; the active law's name is latched.
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+# state, torque: one round trip per lockstep step; nothing may be dropped.
+LOOP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+# command: published ahead by the reference; late joiners get the last few.
+COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# Plots (attitude_mrp, command_mrp, x1, x2, s, error_norm, disturbance): reliable, so a
+# recording holds every sample.
+DIAGNOSTICS = LOOP
+
+# active_controller: latched, the newest value for anyone who joins later.
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# /clock: reliable towards our own subscribers; rclpy's time source subscribes best effort,
+# which matches a reliable publisher.
+CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                   reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
