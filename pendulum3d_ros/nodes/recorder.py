@@ -23,6 +23,13 @@ of 15 000 at 5 000 per second was recorded whole; with keep last 1000 about a te
 ``queue_depth`` N keeps the last N.
 The offers and the publishers' type hash go into the channel metadata.
 
+Run description: ``custom_data`` (``-p 'custom_data:=[scenario=upright, T_c=4.0]'``) is a list of
+``key=value`` strings, written as string pairs into metadata.yaml's ``custom_data`` map and into
+the MCAP ``rosbag2`` metadata record (where rosbag2 keeps it too); `parse_custom_data` refuses
+an item without ``=``, with an empty key or a key holding white space, and a repeated key.
+``pendulum3d bag metrics`` and ``bag plot`` read the run's scenario, controller, integrator,
+dt, duration, T_c and settle_tol from there.
+
 Times: the log time is the receive time on the node clock (``self.get_clock().now()``), which
 with ``use_sim_time`` is the simulated time of the last ``/clock`` received. Before any
 ``/clock`` has arrived that clock reads 0; the wall time is logged then instead (so the first
@@ -133,6 +140,29 @@ def _type_hash_string(endpoints) -> str:
     return ''
 
 
+def parse_custom_data(items) -> dict:
+    """
+    Return the ``custom_data`` mapping of a list of ``key=value`` strings, in their order.
+
+    The value is everything after the first ``=`` (it may be empty or hold ``=``).
+
+    :raises ParameterError: naming the item, when it has no ``=``, its key is empty or holds
+        white space, or its key was given before.
+    """
+    out = {}
+    for item in items:
+        key, sep, value = str(item).partition('=')
+        if not sep or not key or any(c.isspace() for c in key):
+            raise ParameterError(
+                f'parameter custom_data: item {item!r} is not key=value (a non-empty key '
+                'without white space, then =, then the value)')
+        if key in out:
+            raise ParameterError(
+                f'parameter custom_data: item {item!r} repeats the key {key!r}')
+        out[key] = value
+    return out
+
+
 def _is_hidden(topic: str) -> bool:
     return any(part.startswith('_') for part in topic.split('/'))
 
@@ -153,7 +183,8 @@ class Recorder(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._bag = BagWriter(
             settings['output'], compression=settings['compression'],
-            chunk_size=settings['chunk_size'], flush_period=settings['flush_period'])
+            chunk_size=settings['chunk_size'], flush_period=settings['flush_period'],
+            custom_data=settings['custom_data'])
         self._bag.start()
         self._discovery_timer = self.create_timer(
             settings['discovery_period'], self._discover, clock=steady)
@@ -199,6 +230,9 @@ class Recorder(Node):
                 'history of each subscription: 0 keeps all (a reliable publisher then waits '
                 'for the recorder rather than lose a message), N keeps the last N',
                 integer_range=[IntegerRange(from_value=0, to_value=100000, step=1)])
+        declare('custom_data', Parameter.Type.STRING_ARRAY,
+                'key=value strings written into the bag metadata custom_data (the run '
+                'description: scenario, controller, integrator, dt, duration, T_c, ...)')
 
     def _value(self, name, default=None):
         try:
@@ -211,6 +245,7 @@ class Recorder(Node):
             'output', 'topic_pattern', 'exclude_topics', 'compression', 'chunk_size',
             'flush_period', 'discovery_period', 'queue_depth')}
         settings['topics'] = list(self._value('topics', []) or [])
+        settings['custom_data'] = parse_custom_data(self._value('custom_data', []) or [])
         if not settings['output']:
             raise ParameterError('parameter output (the bag folder) is required')
         if settings['compression'] not in COMPRESSIONS:
