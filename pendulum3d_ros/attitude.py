@@ -137,6 +137,11 @@ def quat_to_mrp(q) -> Vec:
     return (k * x, k * y, k * z)
 
 
+def via_quaternion(p: Vec) -> Vec:
+    """Return p after the trip MRP -> quaternion -> MRP that every ROS message makes it take."""
+    return quat_to_mrp(mrp_to_quat(p))
+
+
 def euler123_to_mrp(angles_rad: Vec) -> Vec:
     """
     Return the short MRP of the Euler 1-2-3 angles (theta1, theta2, theta3) in radians.

@@ -8,11 +8,13 @@ Times are integer nanoseconds (t_k = k * dt_ns), as ROS stamps are, so both agre
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import time
-from typing import Callable, List, Optional
+from typing import Callable, Dict, List, Optional
 
+from pendulum3d_ros.attitude import via_quaternion
 from pendulum3d_ros.config import Scenario
+from pendulum3d_ros.controllers import ControllerConfig
 from pendulum3d_ros.error_dynamics import error_state
 from pendulum3d_ros.metrics import compute_metrics
 from pendulum3d_ros.plant import step
@@ -71,8 +73,14 @@ def summarize(scenario: Scenario, series: TimeSeries, wall_time_s: float,
 
 
 def simulate(scenario: Scenario, settle_tol: float = 1e-3,
-             progress: Optional[Callable[[float], None]] = None) -> RunResult:
-    """Run the scenario's closed loop for its duration and return the series and summary."""
+             progress: Optional[Callable[[float], None]] = None,
+             switches: Optional[Dict[int, ControllerConfig]] = None) -> RunResult:
+    """
+    Run the scenario's closed loop for its duration and return the series and summary.
+
+    `switches` maps a step index k to a controller configuration that takes over at t_k,
+    re-anchored there, as the controller node does when a parameter changes.
+    """
     plant, dt, reference = scenario.plant, scenario.dt, scenario.reference
     law = scenario.controller.make_law()
     dt_ns = dt_nanoseconds(dt)
@@ -83,7 +91,13 @@ def simulate(scenario: Scenario, settle_tol: float = 1e-3,
     for k in range(steps):
         t = k * dt_ns * 1e-9
         command = reference.at(t)
-        e = error_state(x[0], x[1], command, plant)
+        # The controller sees attitudes as the state and command messages carry them: as
+        # unit quaternions. Near x1 = 0 the law is not Lipschitz (dg/dx1 ~ |x1|^-p1), so even
+        # that last-bit difference would grow; with it, DDS and offline runs agree bit for bit.
+        seen = replace(command, p=via_quaternion(command.p))
+        e = error_state(via_quaternion(x[0]), x[1], seen, plant)
+        if switches and k in switches:
+            law = switches[k].make_law()
         out = law.output(t, e, plant)
         for name, value in (('t', t), ('p', x[0]), ('w', x[1]), ('p_command', command.p),
                             ('x1', e.x1), ('x2', e.x2), ('s', out.s), ('u', out.u),

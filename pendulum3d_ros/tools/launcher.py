@@ -50,6 +50,8 @@ class Monitor(Node):
         self.samples: Dict[str, Dict[int, tuple]] = {name: {} for name in self.WATCHED}
         self.active: List[str] = []
         self.latest_ns = -1
+        self.torque_wall = [None, None]     # wall time of the first and the latest torque
+        self.bad_messages: List[str] = []
         for name in self.WATCHED:
             self.create_subscription(convert.TOPICS[name], name,
                                      lambda msg, name=name: self.on_message(name, msg),
@@ -58,17 +60,22 @@ class Monitor(Node):
                                  lambda msg: self.active.append(msg.data), qos.LATCHED)
 
     def on_message(self, name: str, msg) -> None:
-        if name == 'state':
-            ns, p, w = convert.state_from_msg(msg)
-            self.samples[name][ns] = (p, w)
+        try:
+            if name == 'state':
+                ns, p, w = convert.state_from_msg(msg)
+                value = (p, w)
+            elif name == 'torque':
+                ns, value = convert.torque_from_msg(msg)
+                self.latest_ns = max(self.latest_ns, ns)
+                now = time.monotonic()
+                self.torque_wall = [self.torque_wall[0] or now, now]
+            else:
+                ns = convert.stamp_to_ns(msg.header.stamp)
+                value = (msg.vector.x, msg.vector.y, msg.vector.z)
+        except ValueError as error:          # the nodes refuse it too; the run goes on
+            self.bad_messages.append(f'{name}: {error}')
             return
-        if name == 'torque':
-            ns, u = convert.torque_from_msg(msg)
-            self.latest_ns = max(self.latest_ns, ns)
-        else:
-            ns = convert.stamp_to_ns(msg.header.stamp)
-            u = (msg.vector.x, msg.vector.y, msg.vector.z)
-        self.samples[name][ns] = u
+        self.samples[name][ns] = value
 
 
 @dataclass
@@ -271,6 +278,9 @@ def _summary(scenario: config.Scenario, monitor: Monitor, wall: float,
                                               scenario.controller.gptsmc.T_c, settle_tol)
     except ValueError as error:
         raise LaunchError(f'the run produced no data: {error}') from None
+    first, last = monitor.torque_wall
+    if first is not None and last > first:
+        wall = last - first          # the loop itself, without start-up and discovery
     summary.update({'steps': steps, 'wall_time_s': wall})
     summary.update(metrics)
     return summary

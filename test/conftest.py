@@ -1,0 +1,19 @@
+"""Shared fixtures: a DDS domain of its own for every test that starts nodes."""
+
+import itertools
+import os
+
+import pytest
+
+# Every node stays on loopback, in every test.
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('MPLBACKEND', 'Agg')
+
+# Ten domains per test session, spread by process id so parallel sessions do not meet.
+_DOMAINS = itertools.count(10 + (os.getpid() % 20) * 10)
+
+
+@pytest.fixture
+def domain_id():
+    """Return a ROS_DOMAIN_ID no other test of this session uses."""
+    return next(_DOMAINS)

@@ -1,0 +1,209 @@
+"""
+The node set over real DDS.
+
+Lockstep equals the offline simulator; run-time switching; refusals and bad messages leave the
+loop untouched; signals end every node with 0; the timeout fallback; real-time mode.
+"""
+
+from dataclasses import replace
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from pendulum3d_ros import rosenv
+from pendulum3d_ros.config import load_scenario, scenario_path
+from pendulum3d_ros.controllers import ControllerKind
+from pendulum3d_ros.nodes import qos
+from pendulum3d_ros.simulation import dt_nanoseconds, simulate
+from pendulum3d_ros.tools.launcher import run_closed_loop
+from pendulum3d_ros.tools.param_cli import set_parameters
+import pytest
+
+pytestmark = pytest.mark.dds
+
+DURATION = 2.0
+
+
+def offline_states(scenario, switches=None):
+    result = simulate(scenario, switches=switches)
+    dt_ns = dt_nanoseconds(scenario.dt)
+    return {k * dt_ns: (p, w) for k, (p, w) in enumerate(zip(result.series.p, result.series.w))}
+
+
+def max_state_difference(samples, offline):
+    """Return the largest |p - p_offline|, |w - w_offline| over every state that arrived."""
+    assert set(samples['attitude_mrp']) == set(offline), 'a state is missing or extra'
+    worst = 0.0
+    for ns, (p, w) in offline.items():
+        worst = max(worst, np.abs(np.subtract(samples['attitude_mrp'][ns], p)).max(),
+                    np.abs(np.subtract(samples['state'][ns][1], w)).max(),
+                    np.abs(np.subtract(samples['state'][ns][0], p)).max())
+    return worst
+
+
+def param_set(domain_id, *args):
+    return subprocess.run([sys.executable, '-m', 'pendulum3d_ros.tools.cli', 'param', 'set',
+                           *args], env=rosenv.ros_environment(domain_id), capture_output=True,
+                          text=True, timeout=60)
+
+
+def test_lockstep_matches_offline_simulator(domain_id, tmp_path):
+    outcome = run_closed_loop('upright', duration=DURATION, domain_id=domain_id,
+                              log_dir=str(tmp_path), progress=False)
+    assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
+    assert outcome.messages == []
+    offline = offline_states(load_scenario('upright', duration=DURATION))
+    assert max_state_difference(outcome.samples, offline) < 1e-9
+    sim = simulate(load_scenario('upright', duration=DURATION)).summary
+    for key in ('steps', 'settling_time_s', 'final_attitude_error', 'max_sliding_norm',
+                'peak_torque_norm', 'overshoot_pct'):
+        expected = sim[key]
+        assert outcome.summary[key] == (expected if expected is None else pytest.approx(
+            expected, rel=1e-6, abs=1e-12)), key
+    assert outcome.active_controllers == ['gptsmc']
+
+
+def test_switch_mid_run_reanchors_and_keeps_converging(domain_id, tmp_path):
+    results = {}
+
+    def switch_when_due(monitor, elapsed):
+        if 'thread' not in results and monitor.latest_ns > 1.0e9:
+            results['thread'] = threading.Thread(target=lambda: results.update(
+                completed=param_set(domain_id, '/controller', 'controller', 'gsmc')))
+            results['thread'].start()
+
+    outcome = run_closed_loop('upright', duration=3.0, domain_id=domain_id, progress=False,
+                              log_dir=str(tmp_path), during=switch_when_due)
+    results['thread'].join()
+    assert results['completed'].returncode == 0, results['completed'].stderr
+    assert outcome.active_controllers == ['gptsmc', 'gsmc']       # the latched topic
+    s = outcome.samples['s']
+    anchored = sorted(ns for ns, v in s.items() if ns > 0 and v == (0.0, 0.0, 0.0))
+    assert len(anchored) == 1, 'the new law is anchored at exactly one step'
+    switch_ns = anchored[0]
+    dt_ns = dt_nanoseconds(0.001)
+    before = s[switch_ns - dt_ns]
+    assert 0.0 < np.linalg.norm(before) < 1e-3
+    # The DDS run equals the offline run switched at the same step.
+    scenario = load_scenario('upright', duration=3.0)
+    switches = {switch_ns // dt_ns: replace(scenario.controller, kind=ControllerKind.GSMC)}
+    assert max_state_difference(outcome.samples, offline_states(scenario, switches)) < 1e-9
+    # The torque jump across the switch: bounded (the two laws' target accelerations differ),
+    # against the largest step-to-step change elsewhere.
+    u = outcome.samples['torque']
+    jump = np.linalg.norm(np.subtract(u[switch_ns], u[switch_ns - dt_ns]))
+    others = max(np.linalg.norm(np.subtract(u[ns], u[ns - dt_ns])) for ns in u
+                 if ns > 0 and ns != switch_ns)
+    peak = max(np.linalg.norm(v) for v in u.values())
+    print(f'torque jump at the switch {jump:.3f} N m, elsewhere at most {others:.3f} N m, '
+          f'peak {peak:.1f} N m')
+    assert jump < 0.15 * peak
+    x1 = outcome.samples['x1']
+    at_switch, final = np.linalg.norm(x1[switch_ns]), np.linalg.norm(x1[max(x1)])
+    assert final < 0.1 * at_switch, (at_switch, final)          # still converging
+
+
+def test_refused_parameters_and_bad_messages_leave_the_loop_untouched(domain_id, tmp_path):
+    results = {}
+    bad_torque = WrenchStamped()
+    bad_torque.wrench.torque.x = float('nan')
+    bad_state = Odometry()
+    bad_state.pose.pose.orientation.w = 0.0          # zero quaternion: not a rotation
+
+    def refuse(monitor, elapsed):
+        if 'thread' in results or monitor.latest_ns < 0.2e9:
+            return
+
+        def attempts():
+            results['cli'] = param_set(domain_id, '/controller', 'gptsmc.T_c', '0.5')
+            results['api'] = set_parameters('/controller', {
+                'controller': 'pid', 'gptsmc.p1': 0.7, 'model.mass': 10.0},
+                domain_id=domain_id, timeout=20.0)
+        results['thread'] = threading.Thread(target=attempts)
+        results['thread'].start()
+        monitor.create_publisher(WrenchStamped, 'torque', qos.LOOP).publish(bad_torque)
+        monitor.create_publisher(Odometry, 'state', qos.LOOP).publish(bad_state)
+
+    outcome = run_closed_loop('upright', duration=2 * DURATION, domain_id=domain_id,
+                              progress=False, log_dir=str(tmp_path), during=refuse)
+    results['thread'].join()
+    assert results['cli'].returncode != 0
+    assert ('Setting parameter failed: gptsmc.T_c must exceed T: T_c = 0.5 s <= T = 0.8 s'
+            in results['cli'].stderr), results['cli'].stderr
+    for name, reason in (('controller', 'controller must be one of gptsmc, gsmc, gfntsmc, got '
+                                        "'pid'"),
+                         ('gptsmc.p1', 'p1'), ('model.mass', 'read-only')):
+        result = results['api'][name]
+        assert not result.successful and reason in result.reason, (name, result.reason)
+    offline = offline_states(load_scenario('upright', duration=2 * DURATION))
+    assert max_state_difference(outcome.samples, offline) < 1e-9
+    assert 'ignoring torque' in (tmp_path / 'plant.log').read_text()
+    assert 'ignoring message' in (tmp_path / 'controller.log').read_text()
+    assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
+
+
+def start_node(name, env, log, *extra):
+    return subprocess.Popen(
+        [sys.executable, '-m', f'pendulum3d_ros.nodes.{name}', '--ros-args', '--params-file',
+         str(scenario_path('upright')), *extra], env=env, stdout=log, stderr=subprocess.STDOUT)
+
+
+def wait_for_text(path, text, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while text not in path.read_text():
+        assert time.monotonic() < deadline, f'{text!r} not in {path}:\n{path.read_text()}'
+        time.sleep(0.1)
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_signal_ends_every_node_with_exit_code_0(domain_id, tmp_path, signum):
+    env = rosenv.ros_environment(domain_id)
+    procs = {}
+    for name, extra in (('controller', ()), ('reference', ()),
+                        ('plant', ('-p', 'duration:=0.0'))):
+        procs[name] = start_node(name, env, open(tmp_path / f'{name}.log', 'w'), *extra)
+    wait_for_text(tmp_path / 'plant.log', 'starting')
+    time.sleep(1.0)                                   # mid-run
+    for proc in procs.values():
+        proc.send_signal(signum)
+    codes = {name: proc.wait(timeout=20) for name, proc in procs.items()}
+    assert codes == {'controller': 0, 'reference': 0, 'plant': 0}, codes
+
+
+def test_missing_torque_falls_back_to_zero_and_never_hangs(domain_id, tmp_path):
+    env = rosenv.ros_environment(domain_id)
+    overrides = tmp_path / 'short.yaml'
+    overrides.write_text('plant:\n  ros__parameters:\n    duration: 0.6\n'
+                         '    torque_timeout: 0.01\n')
+    controller = start_node('controller', env, open(tmp_path / 'controller.log', 'w'))
+    reference = start_node('reference', env, open(tmp_path / 'reference.log', 'w'))
+    plant = start_node('plant', env, open(tmp_path / 'plant.log', 'w'),
+                       '--params-file', str(overrides))
+    wait_for_text(tmp_path / 'plant.log', 'starting')
+    os.kill(controller.pid, signal.SIGKILL)           # the controller dies mid-run
+    assert plant.wait(timeout=60) == 0                # the plant finishes its duration
+    log = (tmp_path / 'plant.log').read_text()
+    assert 'applying zero torque (fallback)' in log
+    final = [line for line in log.splitlines() if 'final:' in line][-1]
+    assert 'timeouts 0' not in final and '600 steps' in final
+    reference.send_signal(signal.SIGINT)
+    assert reference.wait(timeout=20) == 0
+    controller.wait()
+
+
+def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
+    outcome = run_closed_loop('upright', mode='realtime', duration=3.0, domain_id=domain_id,
+                              progress=False, log_dir=str(tmp_path))
+    assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
+    log = (tmp_path / 'plant.log').read_text()
+    final = [line for line in log.splitlines() if 'final:' in line][-1]
+    assert 'late' in final and 'missing' in final and 'latency median' in final
+    assert '3000 steps' in final
+    assert outcome.summary['steps'] >= 2900
+    print(final)
