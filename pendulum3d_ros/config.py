@@ -40,8 +40,9 @@ def config_dir() -> Path:
     try:
         from ament_index_python.packages import get_package_share_directory
         return Path(get_package_share_directory(PACKAGE)) / 'config'
-    except (ImportError, LookupError):
-        raise ConfigError(f'cannot find the {PACKAGE} config folder') from None
+    except (ImportError, LookupError, OSError):
+        raise ConfigError(f'cannot find the {PACKAGE} config folder (is the package installed '
+                          'and AMENT_PREFIX_PATH set?)') from None
 
 
 def scenario_path(scenario: str) -> Path:

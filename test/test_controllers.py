@@ -93,6 +93,8 @@ def sliding_rate_residuals(scenario_name, kind, variant='consistent', samples=40
 @pytest.mark.parametrize('kind', ['gptsmc', 'gsmc', 'gfntsmc'])
 def test_closed_loop_s_dynamics_are_the_designed_ones(scenario, kind):
     residuals, scales = sliding_rate_residuals(scenario, kind)
+    print(f"{scenario} {kind}: max |s'_numeric - s'_designed| = {residuals.max():.2e} "
+          f'(|f2| up to {scales.max():.2f})')
     assert len(residuals) >= 10
     assert residuals.max() < 1e-5, residuals.max()
     assert scales.max() > 0.1           # the terms the law cancels are not small
@@ -101,6 +103,7 @@ def test_closed_loop_s_dynamics_are_the_designed_ones(scenario, kind):
 @pytest.mark.parametrize('scenario', ['upright', 'tracking'])
 def test_printed_eq32_does_not_produce_eq37(scenario):
     residuals, _ = sliding_rate_residuals(scenario, 'gptsmc', variant='printed')
+    print(f"{scenario} gptsmc printed: max |s'_numeric - s'_eq37| = {residuals.max():.2e}")
     assert residuals.max() > 0.1, residuals.max()
 
 

@@ -30,10 +30,10 @@ an item without ``=``, with an empty key or a key holding white space, and a rep
 ``pendulum3d bag metrics`` and ``bag plot`` read the run's scenario, controller, integrator,
 dt, duration, T_c and settle_tol from there.
 
-Times: the log time is the receive time on the node clock (``self.get_clock().now()``), which
-with ``use_sim_time`` is the simulated time of the last ``/clock`` received. Before any
-``/clock`` has arrived that clock reads 0; the wall time is logged then instead (so the first
-messages of a sim-time recording can carry wall times). The publish time is the message's own
+Times: the log time is the receive time: with ``use_sim_time`` the simulated time of the last
+``/clock`` received (0 before the first one, as ``ros2 bag record --use-sim-time`` logs it;
+mixing in wall times would make the bag's duration meaningless), otherwise the wall time
+(``time.time_ns``). The publish time is the message's own
 stamp when its type begins with a builtin_interfaces/Time (a std_msgs/Header first, or a
 Clock), read from the 8 bytes after the CDR encapsulation header without decoding; otherwise
 it is the log time.
@@ -72,9 +72,11 @@ from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock
 from rclpy.clock import ClockType
+from rclpy.exceptions import InvalidHandle
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -186,15 +188,20 @@ class Recorder(Node):
             chunk_size=settings['chunk_size'], flush_period=settings['flush_period'],
             custom_data=settings['custom_data'])
         self._bag.start()
-        self._discovery_timer = self.create_timer(
-            settings['discovery_period'], self._discover, clock=steady)
-        self._flush_timer = self.create_timer(
-            settings['flush_period'], self._bag.maybe_flush, clock=steady)
-        self.get_logger().info(
-            f'recording to {self._bag.path} (compression {settings["compression"]}, '
-            f'chunks of {settings["chunk_size"]} B, flushed every '
-            f'{settings["flush_period"]} s)')
-        self._discover()
+        try:
+            self._discovery_timer = self.create_timer(
+                settings['discovery_period'], self._discover, clock=steady)
+            self._flush_timer = self.create_timer(
+                settings['flush_period'], self._bag.maybe_flush, clock=steady)
+            self.get_logger().info(
+                f'recording to {self._bag.path} (compression {settings["compression"]}, '
+                f'chunks of {settings["chunk_size"]} B, flushed every '
+                f'{settings["flush_period"]} s)')
+            self._discover()
+        except BaseException:
+            # main() has no node to close yet (a signal now raises KeyboardInterrupt here).
+            self._bag.close()
+            raise
 
     # Parameters ---------------------------------------------------------------------------
 
@@ -277,6 +284,16 @@ class Recorder(Node):
         """Subscribe to every selected topic that has a publisher and no subscription yet."""
         if _signals_received and self.context.ok():
             raise KeyboardInterrupt  # between callbacks: the same path as SIGINT
+        if not self.context.ok():
+            return  # shut down by rclpy's signal handler: spin returns, main closes the bag
+        try:
+            self._discover_topics()
+        except (_rclpy.RCLError, InvalidHandle):
+            if self.context.ok():
+                raise
+            # The context was shut down (a signal) during the look: as above.
+
+    def _discover_topics(self) -> None:
         for topic, types in self.get_topic_names_and_types():
             if topic in self._subscriptions_by_topic or topic in self._refused:
                 continue
@@ -318,7 +335,10 @@ class Recorder(Node):
         wall_ns = time.time_ns
 
         def on_message(data: bytes) -> None:
-            log_time = clock.now().nanoseconds or wall_ns()
+            if clock.ros_time_is_active:          # use_sim_time: sim time, 0 before /clock
+                log_time = clock.now().nanoseconds
+            else:
+                log_time = wall_ns()
             write(topic, data, log_time, leading_stamp_ns(data) if stamped else log_time)
 
         return on_message
@@ -358,6 +378,11 @@ def main(args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (_rclpy.RCLError, InvalidHandle):
+        if rclpy.ok():
+            raise
+        # rclpy's signal handler shut the context down inside spin, between its check of the
+        # context and its wait: the same ending as ExternalShutdownException.
     except Pendulum3dError as error:
         get_logger(NODE_NAME).error(str(error))
         status = 2

@@ -112,7 +112,7 @@ def share_directory(package: str) -> Path:
     """
     try:
         return Path(get_package_share_directory(package))
-    except (PackageNotFoundError, ValueError):
+    except (PackageNotFoundError, ValueError, OSError):     # OSError: AMENT_PREFIX_PATH unset
         candidate = Path(sys.prefix) / 'share' / package
         if candidate.is_dir():
             return candidate

@@ -1,0 +1,52 @@
+"""`pendulum3d run --record`: the bag alone reproduces the run's summary."""
+
+import json
+import subprocess
+import sys
+
+from pendulum3d_ros import rosenv
+from pendulum3d_ros.tools import bag
+from pendulum3d_ros.tools.figures import bag_metrics
+from pendulum3d_ros.tools.launcher import LaunchError, run_closed_loop
+import pytest
+
+pytestmark = pytest.mark.dds
+
+
+def test_bag_metrics_equal_the_run_summary(domain_id, tmp_path):
+    record = tmp_path / 'tracking_gfntsmc'
+    outcome = run_closed_loop('tracking', controller='gfntsmc', duration=1.5,
+                              domain_id=domain_id, record=str(record), progress=False,
+                              log_dir=str(tmp_path / 'logs'))
+    assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0, 'recorder': 0}
+    from_bag = bag_metrics(record)
+    for key, value in outcome.summary.items():
+        if key != 'wall_time_s':
+            assert from_bag[key] == value, key
+    # Every state the monitor saw is in the bag, once.
+    stamps = [bag.leading_stamp_ns(m.data) for m in bag.read_messages(record, ['/state'])]
+    assert sorted(stamps) == sorted(outcome.samples['state'])
+    metadata = bag.read_metadata(record)
+    assert metadata['custom_data']['controller'] == 'gfntsmc'
+
+
+def test_run_refuses_to_overwrite_a_recording(tmp_path):
+    (tmp_path / 'exists').mkdir()
+    with pytest.raises(LaunchError, match='already exists: refusing to overwrite'):
+        run_closed_loop('upright', record=str(tmp_path / 'exists'), progress=False)
+
+
+def test_run_cli_json_and_record(domain_id, tmp_path):
+    out = tmp_path / 'run.json'
+    completed = subprocess.run(
+        [sys.executable, '-m', 'pendulum3d_ros.tools.cli', 'run', '--scenario', 'upright',
+         '--controller', 'gsmc', '--duration', '1', '--json', str(out), '--record',
+         str(tmp_path / 'bag'), '--compression', 'zstd'],
+        env=rosenv.ros_environment(domain_id), capture_output=True, text=True, timeout=300)
+    assert completed.returncode == 0, completed.stderr
+    summary = json.loads(out.read_text())
+    assert summary['controller'] == 'gsmc' and summary['steps'] == 1000
+    assert 'real-time factor' in completed.stderr           # progress was shown
+    info = subprocess.run([sys.executable, '-m', 'pendulum3d_ros.tools.cli', 'bag', 'info',
+                           str(tmp_path / 'bag')], capture_output=True, text=True, timeout=60)
+    assert info.returncode == 0 and '/torque' in info.stdout and 'zstd' in info.stdout
