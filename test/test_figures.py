@@ -13,6 +13,7 @@ import json
 import os
 from pathlib import Path
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -279,6 +280,28 @@ def test_a_bag_without_a_series_is_refused(tmp_path):
     bag_dir = write_run_bag(tmp_path / 'run', series, custom_data=CUSTOM)
     with pytest.raises(BagError, match='no /s messages'):
         bag_metrics(bag_dir)
+
+
+@pytest.mark.parametrize('frame_id', ['', 'b', 'body', 'world12', 'abcdefgh', 'ü' * 9])
+def test_stamped_vector_reads_what_rclpy_decodes(frame_id):
+    vector = vector_msg(12_345_678_901, (0.1, -2.5e-300, 3e7))
+    vector.header.frame_id = frame_id
+    wrench = torque_msg(98_765_432_101, (1.5, -0.25, 7.0))
+    wrench.header.frame_id = frame_id
+    wrench.wrench.force.x, wrench.wrench.force.z = 11.0, -13.0
+    for msg, type_name, expected in (
+            (vector, VECTOR, (0.1, -2.5e-300, 3e7)),
+            (wrench, TOPICS['/torque'], (1.5, -0.25, 7.0))):
+        data = serialize_message(msg)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        assert figures.stamped_vector(type_name, data) == (stamp, expected)
+
+
+def test_stamped_vector_big_endian():
+    frame = b'body\x00'
+    data = (b'\x00\x00\x00\x00' + struct.pack('>iII', 7, 250, len(frame)) + frame
+            + b'\x00' * 7 + struct.pack('>ddd', 1.0, -2.0, 0.5))
+    assert figures.stamped_vector(VECTOR, data) == (7_000_000_250, (1.0, -2.0, 0.5))
 
 
 def test_namespaced_topics_are_found(tmp_path):

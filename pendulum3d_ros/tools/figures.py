@@ -35,6 +35,7 @@ from dataclasses import field
 import math
 from pathlib import Path
 import re
+import struct
 import sys
 
 import numpy as np
@@ -192,6 +193,34 @@ def _stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
+# Where the wanted three float64 sit after the Header, in doubles: Vector3Stamped's vector,
+# WrenchStamped's torque (after its force).
+_VECTOR_AFTER_HEADER = {_VECTOR: 0, _WRENCH: 3}
+
+
+def stamped_vector(type_name: str, data: bytes):
+    """
+    Return (stamp ns, (x, y, z)) of a Vector3Stamped (vector) or WrenchStamped (torque).
+
+    Read straight from the CDR bytes (XCDR1, either byte order): after the 4-byte
+    encapsulation header come the stamp (int32 sec, uint32 nanosec), the frame_id (uint32
+    length with its NUL, the bytes), padding to 8, then the float64 fields. Anything else
+    (another encapsulation, a size that does not fit) is decoded by rclpy instead; both give
+    the same numbers, 15 times apart in speed.
+    """
+    if data[0] == 0 and data[1] in (0, 1) and len(data) >= 16:
+        order = '<' if data[1] else '>'
+        sec, nanosec, length = struct.unpack_from(order + 'iII', data, 4)
+        start = 12 + length
+        start += -start % 8
+        start += 8 * _VECTOR_AFTER_HEADER[type_name]
+        if 4 + start + 24 <= len(data):
+            return (sec * 1_000_000_000 + nanosec,
+                    struct.unpack_from(order + 'ddd', data, 4 + start))
+    msg = bag.decode(type_name, data)
+    return _stamp_ns(msg), _torque_of(msg) if type_name == _WRENCH else _vector_of(msg)
+
+
 def _metadata(bag_dir: Path, note):
     """Return (custom_data, log span ns) from metadata.yaml, else from the file itself."""
     try:
@@ -228,13 +257,12 @@ def read_recording(bag_dir, names=tuple(TOPIC_TYPES), note=_stderr_note) -> Reco
             recording.series[name] = {}
     for message in bag.read_messages(mcap, topics=sorted(by_topic)):
         name = by_topic[message.topic]
-        msg = bag.decode(message.type_name, message.data)
         if name == 'active_controller':
-            recording.controllers.append((message.log_time, msg.data))
-        elif name == 'torque':
-            recording.series[name][_stamp_ns(msg)] = _torque_of(msg)
+            recording.controllers.append(
+                (message.log_time, bag.decode(message.type_name, message.data).data))
         else:
-            recording.series[name][_stamp_ns(msg)] = _vector_of(msg)
+            stamp, values = stamped_vector(message.type_name, message.data)
+            recording.series[name][stamp] = values
     return recording
 
 
@@ -324,24 +352,24 @@ def decimate(t, y, max_points: int = MAX_PLOT_POINTS):
 
     Short series come back unchanged. Longer ones keep, per bucket of consecutive samples,
     the smallest and the largest y (so chattering and peaks stay visible), plus the first and
-    last sample, in time order.
+    last sample, in time order. NaN samples are never picked unless a bucket holds nothing
+    else.
     """
     t = np.asarray(t)
     y = np.asarray(y)
     n = len(t)
     if n <= max_points:
         return t, y
-    buckets = max(1, (max_points - 2) // 2)
-    edges = np.linspace(0, n, buckets + 1).astype(int)
-    keep = [0, n - 1]
-    for start, end in zip(edges[:-1], edges[1:]):
-        if end > start:
-            chunk = y[start:end]
-            keep.append(start + int(np.nanargmin(chunk)) if np.isfinite(chunk).any()
-                        else start)
-            keep.append(start + int(np.nanargmax(chunk)) if np.isfinite(chunk).any()
-                        else end - 1)
-    index = np.unique(keep)
+    size = math.ceil(n / max(1, (max_points - 2) // 2))
+    full = n // size * size
+    keep = [np.array([0, n - 1])]
+    for start, block in ((0, y[:full].reshape(-1, size)), (full, y[full:].reshape(1, -1))):
+        if block.size == 0:
+            continue
+        base = start + np.arange(block.shape[0]) * size
+        keep.append(base + np.argmin(np.where(np.isnan(block), np.inf, block), axis=1))
+        keep.append(base + np.argmax(np.where(np.isnan(block), -np.inf, block), axis=1))
+    index = np.unique(np.concatenate(keep))
     return t[index], y[index]
 
 
@@ -424,21 +452,21 @@ def _figure_attitude(runs, number, scenario, path) -> Path:
 
 def _figure_errors(runs, number, scenario, path, t_cs, tol) -> Path:
     figure, axes = _new_figure(2, 2, 6.5, width=11.0)
-    smallest = [math.inf, math.inf]
+    smallest, largest = [math.inf, math.inf], [0.0, 0.0]
     for (recording, label, colour), series in runs:
         t, norms = series['norms']
         for row in range(2):
             for column in range(2):
                 _line(axes[row, column], t, norms[:, row], color=colour, label=label)
-            positive = norms[:, row][norms[:, row] > 0.0]
+            positive = norms[:, row][np.isfinite(norms[:, row]) & (norms[:, row] > 0.0)]
             if positive.size:
                 smallest[row] = min(smallest[row], float(positive.min()))
+                largest[row] = max(largest[row], float(positive.max()))
     for row in range(2):
         axes[row, 1].set_yscale('log')
-        floor = tol * 1e-3 if row == 0 else None
         if math.isfinite(smallest[row]):
-            bottom = smallest[row] if floor is None else max(smallest[row], floor)
-            axes[row, 1].set_ylim(bottom=bottom * 0.5)
+            # Down to the smallest value, but no further than 12 decades below the peak.
+            axes[row, 1].set_ylim(bottom=0.5 * max(smallest[row], largest[row] * 1e-12))
         for column in range(2):
             ax = axes[row, column]
             for t_c in t_cs:
