@@ -80,9 +80,11 @@ def _x2_drift_in_x1(e: ErrorState) -> Vec:
     return add(matvec(e.df1_dx1, e.f1), scale(0.25, matvec(e.sigma, e.f2)))
 
 
-def matched_disturbance(e: ErrorState, params: PlantParams, d: Vec) -> Vec:
-    """Return df1/dx2 B d = 1/4 Sigma(x1) J^-1 d, the disturbance as it enters s (eq. 37)."""
-    return scale(0.25, matvec(e.sigma, matvec(params.inertia_inv, d)))
+def eq37_rate(e: ErrorState, params: PlantParams, d: Vec, s: Vec, kappa: float,
+              epsilon: float) -> Vec:
+    """Return df1/dx2 B d - kappa sat(s) = 1/4 Sigma(x1) J^-1 d - kappa sat(s) (eq. 37)."""
+    return sub(scale(0.25, matvec(e.sigma, matvec(params.inertia_inv, d))),
+               scale(kappa, _sat(s, epsilon)))
 
 
 # --- GPTSMC (eq. 24-33) ---------------------------------------------------------------------
@@ -201,9 +203,7 @@ class Gptsmc:
 
     def designed_s_rate(self, t: float, e: ErrorState, params: PlantParams, d: Vec) -> Vec:
         """Return s' that the law is built to produce: eq. (37)."""
-        s = self.sliding(t, e)
-        return sub(matched_disturbance(e, params, d),
-                   scale(self.gains.kappa, _sat(s, self.gains.epsilon)))
+        return eq37_rate(e, params, d, self.sliding(t, e), self.gains.kappa, self.gains.epsilon)
 
 
 # --- GSMC -----------------------------------------------------------------------------------
@@ -267,9 +267,8 @@ class Gsmc:
         return ControlOutput(u=_apply_delta(e, params, v), s=s, x1=e.x1, x2=e.x2)
 
     def designed_s_rate(self, t: float, e: ErrorState, params: PlantParams, d: Vec) -> Vec:
-        s = self.sliding(t, e)
-        return sub(matched_disturbance(e, params, d),
-                   scale(self.gains.kappa, _sat(s, self.gains.epsilon)))
+        """Return s' that the law is built to produce: eq. (37) as for the GPTSMC."""
+        return eq37_rate(e, params, d, self.sliding(t, e), self.gains.kappa, self.gains.epsilon)
 
 
 # --- GFNTSMC --------------------------------------------------------------------------------
@@ -354,17 +353,20 @@ class Gfntsmc:
         phi, phi_dot, phi_ddot = self.transient(t)
         return sub(e.x1, phi), sub(e.f1, phi_dot), phi_ddot
 
-    def sliding(self, t: float, e: ErrorState) -> Vec:
-        xi, xi_dot, _ = self._xi(t, e)
+    def _surface(self, xi: Vec, xi_dot: Vec) -> Vec:
         g = self.gains
         return add(add(xi, scale(g.k1, sig(xi, g.gamma1))), scale(g.k2, sig(xi_dot, g.gamma2)))
+
+    def sliding(self, t: float, e: ErrorState) -> Vec:
+        xi, xi_dot, _ = self._xi(t, e)
+        return self._surface(xi, xi_dot)
 
     def output(self, t: float, e: ErrorState, params: PlantParams) -> ControlOutput:
         if self.t0 is None:
             self.anchor(t, e)
         g = self.gains
         xi, xi_dot, phi_ddot = self._xi(t, e)
-        s = add(add(xi, scale(g.k1, sig(xi, g.gamma1))), scale(g.k2, sig(xi_dot, g.gamma2)))
+        s = self._surface(xi, xi_dot)
         gain = tuple(1.0 + g.k1 * g.gamma1 * v for v in abs_pow(xi, g.gamma1 - 1.0))
         terminal = scale(1.0 / (g.k2 * g.gamma2), hadamard(sig(xi_dot, 2.0 - g.gamma2), gain))
         v = add(sub(_x2_drift_in_x1(e), phi_ddot),
@@ -372,10 +374,10 @@ class Gfntsmc:
         return ControlOutput(u=_apply_delta(e, params, v), s=s, x1=e.x1, x2=e.x2)
 
     def designed_s_rate(self, t: float, e: ErrorState, params: PlantParams, d: Vec) -> Vec:
+        """Return s' = k2 gamma2 |xi'|^(gamma2 - 1) o (eq. 37's right-hand side)."""
         g = self.gains
         _, xi_dot, _ = self._xi(t, e)
-        s = self.sliding(t, e)
-        rate = sub(matched_disturbance(e, params, d), scale(g.kappa, _sat(s, g.epsilon)))
+        rate = eq37_rate(e, params, d, self.sliding(t, e), g.kappa, g.epsilon)
         return hadamard(scale(g.k2 * g.gamma2, abs_pow(xi_dot, g.gamma2 - 1.0)), rate)
 
 
