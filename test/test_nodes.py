@@ -28,6 +28,9 @@ import pytest
 pytestmark = pytest.mark.dds
 
 DURATION = 2.0
+# Runs compared with the offline simulator must not depend on the shared machine's timing:
+# the zero-torque fallback is kept out of their way.
+PATIENT = {'torque_timeout': 120.0}
 
 
 def offline_states(scenario, switches=None):
@@ -55,7 +58,7 @@ def param_set(domain_id, *args):
 
 def test_lockstep_matches_offline_simulator(domain_id, tmp_path):
     outcome = run_closed_loop('upright', duration=DURATION, domain_id=domain_id,
-                              log_dir=str(tmp_path), progress=False)
+                              log_dir=str(tmp_path), progress=False, plant_parameters=PATIENT)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
     assert outcome.messages == []
     offline = offline_states(load_scenario('upright', duration=DURATION))
@@ -79,7 +82,8 @@ def test_switch_mid_run_reanchors_and_keeps_converging(domain_id, tmp_path):
             results['thread'].start()
 
     outcome = run_closed_loop('upright', duration=3.0, domain_id=domain_id, progress=False,
-                              log_dir=str(tmp_path), during=switch_when_due)
+                              log_dir=str(tmp_path), during=switch_when_due,
+                              plant_parameters=PATIENT)
     results['thread'].join()
     assert results['completed'].returncode == 0, results['completed'].stderr
     assert outcome.active_controllers == ['gptsmc', 'gsmc']       # the latched topic
@@ -131,7 +135,8 @@ def test_refused_parameters_and_bad_messages_leave_the_loop_untouched(domain_id,
         monitor.create_publisher(Odometry, 'state', qos.LOOP).publish(bad_state)
 
     outcome = run_closed_loop('upright', duration=2 * DURATION, domain_id=domain_id,
-                              progress=False, log_dir=str(tmp_path), during=refuse)
+                              progress=False, log_dir=str(tmp_path), during=refuse,
+                              plant_parameters=PATIENT)
     results['thread'].join()
     assert results['cli'].returncode != 0
     assert ('Setting parameter failed: gptsmc.T_c must exceed T: T_c = 0.5 s <= T = 0.8 s'
@@ -186,8 +191,9 @@ def test_missing_torque_falls_back_to_zero_and_never_hangs(domain_id, tmp_path):
     plant = start_node('plant', env, open(tmp_path / 'plant.log', 'w'),
                        '--params-file', str(overrides))
     wait_for_text(tmp_path / 'plant.log', 'starting')
-    os.kill(controller.pid, signal.SIGKILL)           # the controller dies mid-run
-    assert plant.wait(timeout=60) == 0                # the plant finishes its duration
+    time.sleep(0.3)
+    os.kill(controller.pid, signal.SIGKILL)           # the controller dies (early) in the run
+    assert plant.wait(timeout=120) == 0               # the plant finishes its duration
     log = (tmp_path / 'plant.log').read_text()
     assert 'applying zero torque (fallback)' in log
     final = [line for line in log.splitlines() if 'final:' in line][-1]

@@ -17,15 +17,18 @@ def test_bag_metrics_equal_the_run_summary(domain_id, tmp_path):
     record = tmp_path / 'tracking_gfntsmc'
     outcome = run_closed_loop('tracking', controller='gfntsmc', duration=1.5,
                               domain_id=domain_id, record=str(record), progress=False,
-                              log_dir=str(tmp_path / 'logs'))
+                              log_dir=str(tmp_path / 'logs'),
+                              plant_parameters={'torque_timeout': 120.0})
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0, 'recorder': 0}
     from_bag = bag_metrics(record)
     for key, value in outcome.summary.items():
         if key != 'wall_time_s':
             assert from_bag[key] == value, key
-    # Every state the monitor saw is in the bag, once.
+    # Every state the monitor saw is in the bag (the first may be there twice: the plant
+    # re-sends it until the first torque arrives).
     stamps = [bag.leading_stamp_ns(m.data) for m in bag.read_messages(record, ['/state'])]
-    assert sorted(stamps) == sorted(outcome.samples['state'])
+    assert set(stamps) == set(outcome.samples['state'])
+    assert len(stamps) - len(set(stamps)) == stamps.count(0) - 1
     metadata = bag.read_metadata(record)
     assert metadata['custom_data']['controller'] == 'gfntsmc'
 

@@ -2,12 +2,11 @@
 
 import sys
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
-from rclpy.task import Future
-
 from pendulum3d_ros.exceptions import Pendulum3dError
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.task import Future
 
 
 def run(node_type, args=None) -> int:
@@ -23,13 +22,17 @@ def run(node_type, args=None) -> int:
     node = None
     try:
         node = node_type()
-        executor = EventsExecutor()
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not node.done.done():
             executor.spin_once(timeout_sec=0.1)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
+    except _rclpy.RCLError:
+        if rclpy.ok():
+            raise
+        return 0             # a signal shut the context down while a callback was publishing
     except Pendulum3dError as error:
         print(f'[{getattr(node_type, "NODE_NAME", node_type.__name__)}] error: {error}',
               file=sys.stderr)

@@ -25,6 +25,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 STARTUP_RESEND_PERIOD = 0.5      # [s] wall, while no torque has arrived yet
+STARTUP_GRACE = 10.0             # [s] wall, for the first torque before the fallback applies
 
 
 class Mode(enum.Enum):
@@ -171,6 +172,7 @@ class Plant(Node, DoneMixin):
         if not self.started:
             if self.ready():
                 self.started = True
+                self.started_at = time.monotonic()
                 self.get_logger().info('subscribers matched: starting')
                 self.publish_state()
                 if self.step_timer is not None:
@@ -179,11 +181,15 @@ class Plant(Node, DoneMixin):
         if self.mode is not Mode.LOCKSTEP or self.waiting_since is None:
             return
         waited = time.monotonic() - self.waiting_since
-        if not self.torque_seen:
+        timeout = self.get_parameter('torque_timeout').value
+        grace = max(timeout, STARTUP_GRACE)
+        if not self.torque_seen and time.monotonic() - self.started_at < grace:
+            # Before the first torque the controller may not have matched yet: re-send, and
+            # give discovery STARTUP_GRACE before the fallback applies.
             if waited > STARTUP_RESEND_PERIOD:
-                self.publish_state()           # the controller may not have matched yet
+                self.publish_state()
             return
-        if waited > self.get_parameter('torque_timeout').value:
+        if waited > timeout:
             self.stats['timeouts'] += 1
             self.get_logger().warning(
                 f'no torque for t = {self.stamp() * 1e-9:.3f} s within {waited:.2f} s: '

@@ -99,10 +99,11 @@ def _node_command(node: str, params_files: List[str], ros_args: List[str]) -> Li
 
 
 def _write_overrides(path: Path, scenario: config.Scenario, mode: str, listeners: int,
-                     controller_values: dict, recorder: Optional[dict]) -> None:
+                     controller_values: dict, recorder: Optional[dict],
+                     plant_values: dict) -> None:
     blocks = {
         'plant': {'duration': scenario.duration, 'integrator': scenario.integrator.value,
-                  'mode': mode, 'wait_for_subscribers': listeners},
+                  'mode': mode, 'wait_for_subscribers': listeners, **plant_values},
         '/**': {'dt': scenario.dt},
         'controller': dict(controller_values),
     }
@@ -124,10 +125,12 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                     parameters: Optional[dict] = None, record: Optional[str] = None,
                     domain_id: Optional[int] = None, log_dir: Optional[str] = None,
                     settle_tol: float = 1e-3, progress: bool = True,
-                    compression: str = 'none', during=None) -> RunOutcome:
+                    compression: str = 'none', plant_parameters: Optional[dict] = None,
+                    during=None) -> RunOutcome:
     """
     Run one scenario through the real nodes over DDS and return its summary and samples.
 
+    `plant_parameters` are extra plant parameters (e.g. {'torque_timeout': 30.0}).
     `during(monitor, elapsed_wall)` is called about 20 times a second while the plant runs
     (tests use it to switch the law mid-run).
     """
@@ -150,7 +153,8 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
         recorder_values = {'output': os.path.abspath(record), 'compression': compression,
                            'custom_data': [f'{k}={v}' for k, v in custom.items()]}
     overrides = logs / 'overrides.yaml'
-    _write_overrides(overrides, scenario, mode, listeners, controller_values, recorder_values)
+    _write_overrides(overrides, scenario, mode, listeners, controller_values, recorder_values,
+                     plant_parameters or {})
     params_files = [str(config.scenario_path(scenario_name)), str(overrides)]
 
     context = rclpy.Context()
