@@ -77,6 +77,7 @@ class Controller(Node, DoneMixin):
         self.commands = {}          # stamp -> Command
         self.last_answer = None     # (stamp, torque message) for a re-sent state
         self.bad_messages = 0
+        self.lost_commands = 0
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
         self.torque_pub = self.create_publisher(convert.TOPICS['torque'], 'torque', qos.LOOP)
@@ -130,10 +131,20 @@ class Controller(Node, DoneMixin):
                                   throttle_duration_sec=1.0)
 
     def answer_ready_states(self) -> None:
+        """Answer the waiting states, oldest first, each with the command of its stamp."""
         for ns in sorted(self.states):
             command = self.commands.get(ns)
             if command is None:
-                return
+                later = [k for k in self.commands if k > ns]
+                if not later:
+                    return                      # its command is on the way
+                # Its command was dropped (a controller falling behind in real time): use the
+                # next one rather than wait for ever, and say so.
+                self.lost_commands += 1
+                self.get_logger().warning(
+                    f'no command for t = {ns * 1e-9:.3f} s ({self.lost_commands} so far): '
+                    'using the next one', throttle_duration_sec=1.0)
+                command = self.commands[min(later)]
             self.control(ns, *self.states.pop(ns), command)
             for old in [k for k in self.commands if k < ns]:
                 del self.commands[old]

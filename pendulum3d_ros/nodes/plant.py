@@ -223,8 +223,13 @@ class Plant(Node, DoneMixin):
             ms = sorted(1e3 * v for v in self.latencies)
             latency = (f', state->torque latency median {statistics.median(ms):.3f} ms, '
                        f'p99 {ms[int(0.99 * (len(ms) - 1))]:.3f} ms')
-        counts = (f'late {s["late"]}, missing {s["missing"]}' if self.mode is Mode.REALTIME
-                  else f'timeouts {s["timeouts"]}, stale {s["stale"]}')
+        if self.mode is Mode.REALTIME:
+            rate = s['steps'] / max(time.monotonic() - self.started_at, 1e-9)
+            counts = (f'{rate:.0f} steps/s wall (target {1e9 / self.dt_ns:.0f}), late '
+                      f'{s["late"]}, missing {s["missing"]}')
+        else:
+            counts = f'timeouts {s["timeouts"]}, stale {s["stale"]}'
+
         self.get_logger().info(f'{"final: " if final else ""}t = {self.stamp() * 1e-9:.3f} s, '
                                f'{s["steps"]} steps, {counts}, bad {s["bad"]}{latency}')
         if not final:
