@@ -19,6 +19,7 @@ plant:
     integrator: euler                    # euler (as in the paper) | rk4
     duration: 20.0                       # [s] of sim time
     mode: lockstep                       # lockstep | realtime
+    torque_timeout: 5.0                  # lockstep: wall s to wait before zero torque
     initial:
       euler123_deg: [-180.0, 10.0, 10.0]
       rate: [0.0, 0.0, 0.0]              # [rad/s]

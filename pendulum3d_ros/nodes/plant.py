@@ -48,7 +48,8 @@ SPECS = params.model_specs() + [
     params.Spec('disturbance.frequency', 0.5, 'd_b frequency [Hz]', 0.0, 1e3, True),
     params.Spec('disturbance.phase', (0.0, 0.0, 0.0), 'd_b phase per axis [rad]',
                 read_only=True),
-    params.Spec('torque_timeout', 1.0,
+    # 5 s: on this shared 2-core machine a torque was once 1.6 s late under load 14.
+    params.Spec('torque_timeout', 5.0,
                 'lockstep: wall seconds to wait for a torque before applying zero', 1e-3, 3600.0),
     params.Spec('wait_for_subscribers', 1,
                 'start once the state has this many subscribers (controller, recorders, '
