@@ -4,9 +4,33 @@ import sys
 
 from pendulum3d_ros.exceptions import Pendulum3dError
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.task import Future
+
+# How long one spin_once may wait before the loop checks `done` again [s].
+SPIN_PERIOD = 0.1
+
+
+def make_executor(context=None):
+    """
+    Return the executor every node of the set (and the launcher's monitor) spins with.
+
+    rclpy's EventsExecutor (experimental in Jazzy, callbacks dispatched from rmw events in C++)
+    rather than the SingleThreadedExecutor, which rebuilds a wait set in Python for every
+    callback: measured on the 2-core machine (benchmarks/lockstep.py), the lockstep loop ran
+    about twice as many steps per second with it, and each node spent about half the CPU per
+    step. Spin it with `spin_once(timeout)` in a loop (see `spin_until_done`): in rclpy 7.1.6
+    its `spin()` runs no callback at all and holds the GIL until the process is killed.
+    """
+    return EventsExecutor(context=context)
+
+
+def spin_until_done(executor, done: Future) -> None:
+    """Run callbacks until `done` is set; ExternalShutdownException once shut down."""
+    while not done.done():
+        executor.spin_once(timeout_sec=SPIN_PERIOD)
 
 
 def run(node_type, args=None) -> int:
@@ -22,10 +46,9 @@ def run(node_type, args=None) -> int:
     node = None
     try:
         node = node_type()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
-        while not node.done.done():
-            executor.spin_once(timeout_sec=0.1)
+        spin_until_done(executor, node.done)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
