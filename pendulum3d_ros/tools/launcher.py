@@ -22,9 +22,9 @@ from pendulum3d_ros import config, rosenv
 from pendulum3d_ros.exceptions import Pendulum3dError
 from pendulum3d_ros.metrics import metrics_from_stamped
 from pendulum3d_ros.nodes import convert, qos
+from pendulum3d_ros.nodes.common import make_executor
 from pendulum3d_ros.simulation import dt_nanoseconds, step_count
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -161,7 +161,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     rclpy.init(context=context, domain_id=domain,
                signal_handler_options=SignalHandlerOptions.NO)
     monitor = Monitor(context)
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(context)        # the nodes' executor: see nodes/common.py
     executor.add_node(monitor)
     processes: Dict[str, subprocess.Popen] = {}
     log_files = []
