@@ -21,6 +21,15 @@ COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 # recording holds every sample.
 DIAGNOSTICS = LOOP
 
+# A listener that must see every sample of the topics above (the launcher's monitor; the
+# recorder has its own, the same): keep all. A reliable keep-last reader that falls more than
+# `depth` samples behind loses the oldest from its queue, and the writer does not wait for it:
+# a monitor taking 0.5 ms per message (three times the step) left the loop's rate as it was
+# and lost over half the samples with keep last 100, none of those it had time to take with
+# keep all. Writers stay keep-last, so a dead or stuck reader cannot stall the loop.
+LISTENER = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
 # active_controller: latched, the newest value for anyone who joins later.
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,

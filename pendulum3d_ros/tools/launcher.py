@@ -55,7 +55,7 @@ class Monitor(Node):
         for name in self.WATCHED:
             self.create_subscription(convert.TOPICS[name], name,
                                      lambda msg, name=name: self.on_message(name, msg),
-                                     qos.DIAGNOSTICS)
+                                     qos.LISTENER)
         self.create_subscription(String, 'active_controller',
                                  lambda msg: self.active.append(msg.data), qos.LATCHED)
 
