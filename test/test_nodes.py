@@ -169,9 +169,11 @@ def wait_for_text(path, text, timeout=30.0):
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
 def test_signal_ends_every_node_with_exit_code_0(domain_id, tmp_path, signum):
     env = rosenv.ros_environment(domain_id)
+    unlimited = tmp_path / 'unlimited.yaml'          # run until the signal comes
+    unlimited.write_text('plant:\n  ros__parameters:\n    duration: 0.0\n')
     procs = {}
     for name, extra in (('controller', ()), ('reference', ()),
-                        ('plant', ('-p', 'duration:=0.0'))):
+                        ('plant', ('--params-file', str(unlimited)))):
         procs[name] = start_node(name, env, open(tmp_path / f'{name}.log', 'w'), *extra)
     wait_for_text(tmp_path / 'plant.log', 'starting')
     time.sleep(1.0)                                   # mid-run

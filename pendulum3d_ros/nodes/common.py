@@ -1,6 +1,7 @@
 """What every node of the set shares: the Jazzy main() shape and a completion future."""
 
 import sys
+import time
 
 from pendulum3d_ros.exceptions import Pendulum3dError
 import rclpy
@@ -33,6 +34,16 @@ def spin_until_done(executor, done: Future) -> None:
         executor.spin_once(timeout_sec=SPIN_PERIOD)
 
 
+def _shutting_down(grace: float = 1.0) -> bool:
+    """Return True if the default context is, or within `grace` seconds becomes, shut down."""
+    deadline = time.monotonic() + grace
+    while rclpy.ok():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def run(node_type, args=None) -> int:
     """
     Start `node_type`, spin it until it is done or shut down, and clean up.
@@ -52,10 +63,13 @@ def run(node_type, args=None) -> int:
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
-    except _rclpy.RCLError:
-        if rclpy.ok():
+    except (_rclpy.RCLError, RuntimeError):
+        # A signal shuts the context down while a callback is publishing, or while the
+        # EventsExecutor waits: it then raises a bare pybind11 RuntimeError, sometimes a
+        # moment before the context reports the shutdown. Anything else is re-raised.
+        if not _shutting_down():
             raise
-        return 0             # a signal shut the context down while a callback was publishing
+        return 0
     except Pendulum3dError as error:
         print(f'[{getattr(node_type, "NODE_NAME", node_type.__name__)}] error: {error}',
               file=sys.stderr)
