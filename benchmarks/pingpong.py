@@ -12,11 +12,17 @@ How each process waits is chosen by `--executor` (both sides use the same):
 
 - `single`: rclpy's SingleThreadedExecutor, `spin_once` in a loop (what most nodes do);
 - `events`: rclpy.experimental.EventsExecutor (Jazzy's experimental C++ events executor);
+- `nodes`: whatever executor the pendulum3d nodes spin with (`nodes.common.make_executor`),
+  spun as they spin it;
 - `waitset`: no executor, a bare rcl wait set and `take_message` through rclpy's internal
   `_rclpy` binding (a ceiling for what rclpy can do, not an API a node should rely on).
 
-Usage: `python benchmarks/pingpong.py --n 2000 [--executor all]`. Another benchmark imports
-`measure_round_trips(n, domain_id)` and prints its numbers beside its own.
+What travels is chosen by `--messages`: `vector` (the default above), or `loop`: the lockstep
+loop's own types and QoS, a nav_msgs/Odometry "state" built as the plant builds it one way and
+a geometry_msgs/WrenchStamped "torque" stamped like it back, both with `nodes.qos.LOOP`.
+
+Usage: `python benchmarks/pingpong.py --n 2000 [--executor all] [--messages loop]`. Another
+benchmark imports `measure_round_trips(n, domain_id)` and prints its numbers beside its own.
 """
 
 import argparse
@@ -42,7 +48,8 @@ from rclpy.qos import ReliabilityPolicy
 
 PING_TOPIC = 'pingpong/ping'
 PONG_TOPIC = 'pingpong/pong'
-EXECUTORS = ('single', 'events', 'waitset')
+EXECUTORS = ('single', 'events', 'nodes', 'waitset')
+MESSAGES = ('vector', 'loop')
 DEFAULT_DOMAIN_ID = 221
 STARTUP_TIMEOUT = 20.0
 TRIP_TIMEOUT = 5.0
@@ -72,7 +79,52 @@ def _make_executor(kind: str, context: Context):
         from rclpy.experimental import EventsExecutor
 
         return EventsExecutor(context=context)
+    if kind == 'nodes':
+        from pendulum3d_ros.nodes.common import make_executor
+
+        return make_executor(context)
     raise ValueError(f'no executor for {kind!r}')
+
+
+class _Kind:
+    """Message types, QoS, and how a ping is built, answered and recognised."""
+
+    def __init__(self, messages: str):
+        if messages not in MESSAGES:
+            raise ValueError(f'messages must be one of {MESSAGES}, not {messages!r}')
+        self.loop = messages == 'loop'
+        if self.loop:
+            from geometry_msgs.msg import WrenchStamped
+            from nav_msgs.msg import Odometry
+            from pendulum3d_ros.nodes import convert, qos
+
+            self.convert = convert
+            self.ping_type, self.pong_type, self.qos = Odometry, WrenchStamped, qos.LOOP
+            self.ping_topic, self.pong_topic = 'pingpong/state', 'pingpong/torque'
+        else:
+            self.ping_type = self.pong_type = Vector3Stamped
+            self.qos = QOS
+            self.ping_topic, self.pong_topic = PING_TOPIC, PONG_TOPIC
+
+    def ping(self, k: int):
+        """Return ping number `k` (a state stamped k ms, as the plant builds it)."""
+        if self.loop:
+            return self.convert.state_to_msg(k * 1_000_000, (0.1, 0.2, 0.3), (0.0, 0.0, 0.0))
+        message = Vector3Stamped()
+        message.vector.x = float(k)
+        return message
+
+    def answer(self, ping):
+        """Return the echo of `ping` (a torque with the state's stamp, as the controller)."""
+        if self.loop:
+            ns = self.convert.stamp_to_ns(ping.header.stamp)
+            return self.convert.torque_msg(ns, (1.0, 2.0, 3.0))
+        return ping
+
+    def number(self, pong) -> int:
+        if self.loop:
+            return self.convert.stamp_to_ns(pong.header.stamp) // 1_000_000
+        return int(pong.vector.x)
 
 
 def _wait_matched(publisher, subscription, timeout: float) -> None:
@@ -106,13 +158,16 @@ class _WaitSetTaker:
         return None if message is None else message[0]
 
 
-def run_pong(domain_id, executor: str) -> None:
+def run_pong(domain_id, executor: str, messages: str = 'vector') -> None:
     """Echo pings until terminated; print `ready` once matched both ways."""
+    kind = _Kind(messages)
     context = _init_context(domain_id)
     node = rclpy.create_node('pingpong_pong', context=context, enable_rosout=False,
                              start_parameter_services=False)
-    publisher = node.create_publisher(Vector3Stamped, PONG_TOPIC, QOS)
-    subscription = node.create_subscription(Vector3Stamped, PING_TOPIC, publisher.publish, QOS)
+    publisher = node.create_publisher(kind.pong_type, kind.pong_topic, kind.qos)
+    subscription = node.create_subscription(
+        kind.ping_type, kind.ping_topic, lambda ping: publisher.publish(kind.answer(ping)),
+        kind.qos)
     spinner = None
     if executor != 'waitset':
         # Added before any ping can arrive (the events executor misses earlier ones).
@@ -131,7 +186,7 @@ def run_pong(domain_id, executor: str) -> None:
             while context.ok():
                 message = taker.take(1.0)
                 if message is not None:
-                    publisher.publish(message)
+                    publisher.publish(kind.answer(message))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -139,12 +194,12 @@ def run_pong(domain_id, executor: str) -> None:
         context.try_shutdown()
 
 
-def _start_pong(domain_id: int, executor: str) -> subprocess.Popen:
+def _start_pong(domain_id: int, executor: str, messages: str) -> subprocess.Popen:
     from pendulum3d_ros.rosenv import ros_environment
 
     process = subprocess.Popen(
         [sys.executable, str(Path(__file__).resolve()), '--role', 'pong',
-         '--domain-id', str(domain_id), '--executor', executor],
+         '--domain-id', str(domain_id), '--executor', executor, '--messages', messages],
         stdout=subprocess.PIPE, text=True, env=ros_environment(domain_id))
     with selectors.DefaultSelector() as selector:
         selector.register(process.stdout, selectors.EVENT_READ)
@@ -159,25 +214,24 @@ def _start_pong(domain_id: int, executor: str) -> subprocess.Popen:
 class _Ping:
     """The ping side: sends the next ping from the callback that receives the last echo."""
 
-    def __init__(self, node, total: int):
-        self.publisher = node.create_publisher(Vector3Stamped, PING_TOPIC, QOS)
+    def __init__(self, node, total: int, kind: _Kind):
+        self.kind = kind
+        self.publisher = node.create_publisher(kind.ping_type, kind.ping_topic, kind.qos)
         self.subscription = node.create_subscription(
-            Vector3Stamped, PONG_TOPIC, self.on_pong, QOS)
+            kind.pong_type, kind.pong_topic, self.on_pong, kind.qos)
         self.total = total
         self.latencies_ns = []
-        self.message = Vector3Stamped()
         self.sent_ns = 0
 
     def send(self) -> None:
-        self.message.vector.x = float(len(self.latencies_ns))
-        self.sent_ns = time.perf_counter_ns()
-        self.publisher.publish(self.message)
+        self.sent_ns = time.perf_counter_ns()          # building the ping counts, as in a step
+        self.publisher.publish(self.kind.ping(len(self.latencies_ns)))
 
     def on_pong(self, message) -> None:
         received_ns = time.perf_counter_ns()
-        if message.vector.x != float(len(self.latencies_ns)):
+        if self.kind.number(message) != len(self.latencies_ns):
             raise BenchmarkError(
-                f'echo {message.vector.x} out of order at {len(self.latencies_ns)}')
+                f'echo {self.kind.number(message)} out of order at {len(self.latencies_ns)}')
         self.latencies_ns.append(received_ns - self.sent_ns)
         if not self.done:
             self.send()
@@ -217,21 +271,24 @@ def _percentile(sorted_values, fraction: float):
 
 
 def measure_round_trips(n: int = 2000, domain_id=None, warmup: int = 200,
-                        executor: str = 'single') -> dict:
+                        executor: str = 'single', messages: str = 'vector') -> dict:
     """
     Run the ping-pong in a fresh pong process and return its numbers.
 
     :param n: Round trips measured, after `warmup` unmeasured ones.
     :param domain_id: ROS domain for both processes (default: ROS_DOMAIN_ID, else 221).
     :param warmup: Round trips sent first and not counted.
-    :param executor: How both sides wait: 'single', 'events' or 'waitset' (module docstring).
-    :return: dict with n, executor, domain_id, elapsed_s, round_trips_per_s, median_ms,
-        p99_ms, mean_ms, min_ms, max_ms.
+    :param executor: How both sides wait: 'single', 'events', 'nodes' or 'waitset' (module
+        docstring).
+    :param messages: What travels: 'vector' or 'loop' (module docstring).
+    :return: dict with n, executor, messages, domain_id, elapsed_s, round_trips_per_s,
+        median_ms, p99_ms, mean_ms, min_ms, max_ms.
     """
     if executor not in EXECUTORS:
         raise ValueError(f'executor must be one of {EXECUTORS}, not {executor!r}')
     if n < 1 or warmup < 0:
         raise ValueError(f'need n >= 1 and warmup >= 0, got n={n}, warmup={warmup}')
+    kind = _Kind(messages)
     if domain_id is None:
         domain_id = int(os.environ.get('ROS_DOMAIN_ID') or DEFAULT_DOMAIN_ID)
     context = _init_context(domain_id)
@@ -239,10 +296,10 @@ def measure_round_trips(n: int = 2000, domain_id=None, warmup: int = 200,
     try:
         node = rclpy.create_node(f'pingpong_ping_{os.getpid()}', context=context,
                                  enable_rosout=False, start_parameter_services=False)
-        ping = _Ping(node, warmup + n)
+        ping = _Ping(node, warmup + n, kind)
         # Pong says `ready` once its writer sees our reader and its reader our writer; with
         # ours matched as well, no ping or echo can be sent before its reader is known.
-        pong = _start_pong(domain_id, executor)
+        pong = _start_pong(domain_id, executor, messages)
         _wait_matched(ping.publisher, ping.subscription, STARTUP_TIMEOUT)
         started = time.perf_counter()
         _run_ping(ping, executor, context, node)
@@ -259,6 +316,7 @@ def measure_round_trips(n: int = 2000, domain_id=None, warmup: int = 200,
     return {
         'n': n,
         'executor': executor,
+        'messages': messages,
         'domain_id': domain_id,
         'elapsed_s': elapsed,
         'round_trips_per_s': n / measured_s,
@@ -272,7 +330,8 @@ def measure_round_trips(n: int = 2000, domain_id=None, warmup: int = 200,
 
 def format_result(result: dict) -> str:
     """Return one line for a `measure_round_trips` result."""
-    return (f"ping-pong [{result['executor']:>7}] n={result['n']}: "
+    return (f"ping-pong [{result['executor']:>7}, {result.get('messages', 'vector')}] "
+            f"n={result['n']}: "
             f"{result['round_trips_per_s']:7.0f} round trips/s, "
             f"median {result['median_ms']:.3f} ms, p99 {result['p99_ms']:.3f} ms, "
             f"max {result['max_ms']:.3f} ms")
@@ -288,17 +347,19 @@ def main(argv=None) -> int:
         '--executor', choices=EXECUTORS + ('all',), default='all',
         help='how both processes wait for messages (default %(default)s)')
     parser.add_argument('--repeat', type=int, default=1, help='runs per executor')
+    parser.add_argument('--messages', choices=MESSAGES, default='vector',
+                        help='what travels (default %(default)s; loop: the lockstep types)')
     parser.add_argument('--role', choices=('ping', 'pong'), default='ping', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.role == 'pong':
-        run_pong(args.domain_id, args.executor)
+        run_pong(args.domain_id, args.executor, args.messages)
         return 0
     kinds = EXECUTORS if args.executor == 'all' else (args.executor,)
     results = {kind: [] for kind in kinds}
     for _ in range(args.repeat):
         for kind in kinds:
             results[kind].append(
-                measure_round_trips(args.n, args.domain_id, args.warmup, kind))
+                measure_round_trips(args.n, args.domain_id, args.warmup, kind, args.messages))
             print(format_result(results[kind][-1]), flush=True)
     if args.repeat > 1:
         for kind, runs in results.items():
