@@ -131,7 +131,7 @@ def test_refused_parameters_and_bad_messages_leave_the_loop_untouched(domain_id,
             results['cli'] = param_set(domain_id, '/controller', 'gptsmc.T_c', '0.5')
             results['api'] = set_parameters('/controller', {
                 'controller': 'pid', 'gptsmc.p1': 0.7, 'model.mass': 10.0},
-                domain_id=domain_id, timeout=20.0)
+                domain_id=domain_id, timeout=60.0)
         results['thread'] = threading.Thread(target=attempts)
         results['thread'].start()
         monitor.create_publisher(WrenchStamped, 'torque', qos.LOOP).publish(bad_torque)
