@@ -33,6 +33,10 @@ import yaml
 
 STOP_TIMEOUT = 15.0          # [s] for a node to end after SIGINT before it is killed
 READY_TIMEOUT = 60.0         # [s] for the set to discover each other
+# What controller and reference publish: the recorder must have subscribed before the plant
+# starts, or the first samples would be missing from the bag.
+_CONTROLLER_TOPICS = ('torque', 'x1', 'x2', 's', 'error_norm', 'active_controller', 'command',
+                      'command_mrp')
 
 
 class LaunchError(Pendulum3dError, RuntimeError):
@@ -241,10 +245,6 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     return RunOutcome(summary=summary, samples=monitor.samples,
                       active_controllers=list(monitor.active), exit_codes=exit_codes,
                       log_dir=logs, interrupted=interrupted, messages=outcome_messages)
-
-
-_CONTROLLER_TOPICS = ('torque', 'x1', 'x2', 's', 'error_norm', 'active_controller', 'command',
-                      'command_mrp')
 
 
 def _stop_all(processes: Dict[str, subprocess.Popen], order) -> Dict[str, int]:

@@ -6,6 +6,7 @@ import sys
 
 from pendulum3d_ros.config import SCENARIOS
 from pendulum3d_ros.controllers import ControllerKind
+from pendulum3d_ros.tools.figures import plot_bags
 from pendulum3d_ros.tools.launcher import run_closed_loop
 from pendulum3d_ros.tools.simulate_cli import (add_scenario_arguments, format_summary,
                                                format_table, parse_assignments, write_json)
@@ -52,13 +53,8 @@ def demo_command(args) -> int:
     print(table)
     (out / 'summary.md').write_text(table + '\n')
     (out / 'summary.json').write_text(json.dumps(summaries, indent=2) + '\n')
-    try:
-        from pendulum3d_ros.tools.figures import plot_bags
-    except ImportError:
-        print('figures: not available in this version', file=sys.stderr)
-    else:
-        paths = plot_bags([p for group in bags.values() for p in group], out / 'figures')
-        print(f'{len(paths)} figures in {out / "figures"}', file=sys.stderr)
+    paths = plot_bags([p for group in bags.values() for p in group], out / 'figures')
+    print(f'{len(paths)} figures in {out / "figures"}', file=sys.stderr)
     return 1 if failures else 0
 
 
