@@ -3,10 +3,12 @@
 import itertools
 import os
 
+from pendulum3d_ros.ros import environment
 import pytest
 
-# Every node stays on loopback, in every test.
+# Every node stays on loopback, in every test (and in this process: the package's profile).
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+environment.apply_to_this_process()
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
 # Ten domains per test session, spread by process id so parallel sessions do not meet.

@@ -183,10 +183,9 @@ def test_console_script(node_name):
     assert (done.returncode, done.stdout.strip()) == (0, 'Double value is: 30.5'), done.stderr
 
 
-def test_python_api(node_name, monkeypatch):
+def test_python_api(node_name):
     from pendulum3d_ros.ros import param_client as param_cli
 
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     results = param_cli.set_parameters(
         node_name, {'gain': 3, 'count': 9}, timeout=TIMEOUT, domain_id=DOMAIN_ID)
     assert all(r.successful for r in results.values()), results

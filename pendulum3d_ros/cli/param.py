@@ -6,7 +6,6 @@ What `ros2 param` does, for the pip path where there is no ros2cli, through
 """
 
 import argparse
-import os
 import sys
 
 from pendulum3d_ros.core.exceptions import Pendulum3dError
@@ -23,8 +22,6 @@ def _format_value(value: ParameterValue) -> str:
 
 
 def _client(args) -> ParameterClient:
-    # Every command keeps DDS on loopback unless the user chose otherwise.
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     return ParameterClient(args.node_name, args.timeout, args.domain_id)
 
 

@@ -7,20 +7,59 @@ import sys
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 
 PACKAGE = 'pendulum3d_ros'
+# The Fast DDS profile that keeps every socket on 127.0.0.1 (and shared memory).
+LOOPBACK_PROFILE = Path(__file__).with_name('loopback_profile.xml')
+PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+FAST_DDS_RMWS = ('', 'rmw_fastrtps_cpp', 'rmw_fastrtps_dynamic_cpp')
+
+
+def confine_to_loopback(env: dict) -> None:
+    """
+    Give LOCALHOST discovery in `env` its full meaning with Fast DDS: no socket off loopback.
+
+    With ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, rmw_fastrtps (participant.cpp) adds a UDPv4
+    transport of its own without an interface whitelist, whose sockets bind 0.0.0.0 and every
+    interface, whatever profile is loaded. So the package loads its loopback profile instead
+    (LOOPBACK_PROFILE: shared memory, UDPv4 whitelisted to 127.0.0.1, unicast discovery on
+    127.0.0.1) and sets the range to SYSTEM_DEFAULT, the value with which the rmw leaves the
+    participant as the profile made it. Nothing changes if the environment chose another
+    range (SUBNET: the multi-host opt-out), its own Fast DDS profile, or another rmw.
+    """
+    ours = env.get('FASTRTPS_DEFAULT_PROFILES_FILE') == str(LOOPBACK_PROFILE)
+    if (env.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST'
+            or (not ours and any(env.get(name) for name in PROFILE_VARIABLES))
+            or env.get('RMW_IMPLEMENTATION', '') not in FAST_DDS_RMWS):
+        return
+    if not LOOPBACK_PROFILE.is_file():
+        raise Pendulum3dError(f'the loopback DDS profile {LOOPBACK_PROFILE} is missing: '
+                              'reinstall pendulum3d_ros')
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(LOOPBACK_PROFILE)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
+
+
+def discovery(env=None) -> str:
+    """Describe the discovery `env` (default os.environ) gives a node, for messages."""
+    env = os.environ if env is None else env
+    if env.get('FASTRTPS_DEFAULT_PROFILES_FILE') == str(LOOPBACK_PROFILE):
+        return 'discovery on loopback (the package\'s Fast DDS profile)'
+    return 'ROS_AUTOMATIC_DISCOVERY_RANGE=' + env.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                                       'unset (LOCALHOST)')
 
 
 def ros_environment(domain_id=None, base=None) -> dict:
     """
     Return a copy of `base` (default os.environ) ready for starting nodes.
 
-    Discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless the caller's
-    environment chose a range. The domain is ROS's: `domain_id` if given, else the caller's
+    Discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, enforced by the
+    package's Fast DDS profile: `confine_to_loopback`) unless the caller's environment chose
+    a range. The domain is ROS's: `domain_id` if given, else the caller's
     ROS_DOMAIN_ID, else 0, so that `pendulum3d param` or `ros2 param` in a second terminal
     finds a running set. On the pip path AMENT_PREFIX_PATH is pointed at the virtual
     environment, where the wheels put share/<pkg>/msg/.
     """
     env = dict(os.environ if base is None else base)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    confine_to_loopback(env)
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
     elif not env.get('ROS_DOMAIN_ID'):

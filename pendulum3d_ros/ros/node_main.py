@@ -4,6 +4,7 @@ import sys
 import time
 
 from pendulum3d_ros.core.exceptions import Pendulum3dError
+from pendulum3d_ros.ros import environment
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -55,6 +56,7 @@ def run(*node_types, args=None) -> int:
     the exit code is 0. A node whose parameters are refused at start-up exits with 2 and the
     reason.
     """
+    environment.apply_to_this_process()     # loopback DDS before the participant exists
     rclpy.init(args=args)
     nodes = []
     try:

@@ -23,6 +23,7 @@ import os
 import time
 
 from pendulum3d_ros.core.exceptions import Pendulum3dError
+from pendulum3d_ros.ros import environment
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
@@ -207,6 +208,7 @@ class ParameterClient:
     def __init__(self, node_name: str, timeout: float = DEFAULT_TIMEOUT, domain_id=None):
         self.node_name = absolute_node_name(node_name)
         self.timeout = float(timeout)
+        environment.apply_to_this_process()     # loopback DDS, as the nodes have it
         self._context = Context()
         rclpy.init(context=self._context, domain_id=domain_id)
         try:
@@ -261,10 +263,9 @@ class ParameterClient:
 
     def _timeout_message(self, service: str, what: str) -> str:
         domain = self._context.get_domain_id()
-        discovery = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'default (SUBNET)')
         return (f'node {self.node_name} did not {what} within {self.timeout:g} s '
-                f'(service {service}; ROS_DOMAIN_ID={domain}, '
-                f'ROS_AUTOMATIC_DISCOVERY_RANGE={discovery}): is the node running?')
+                f'(service {service}; ROS_DOMAIN_ID={domain}, {environment.discovery()}): '
+                'is the node running?')
 
     def describe(self, names) -> dict:
         """Return {name: ParameterDescriptor} for the declared ones among `names`."""

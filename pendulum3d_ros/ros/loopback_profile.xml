@@ -1,0 +1,45 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  pendulum3d_ros: Fast DDS on this host only (loaded through FASTRTPS_DEFAULT_PROFILES_FILE by
+  pendulum3d_ros.ros.environment, with ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT so that
+  rmw_fastrtps leaves the participant as this profile makes it).
+  Shared memory first, then UDPv4 on 127.0.0.1 only; discovery by unicast to the participant
+  ports of 127.0.0.1 (no multicast), as rmw_fastrtps does for LOCALHOST, with room for 32
+  participants (processes) per domain.
+-->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>pendulum3d_shm</transport_id>
+      <type>SHM</type>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>pendulum3d_loopback_udp</transport_id>
+      <type>UDPv4</type>
+      <interfaceWhiteList>
+        <address>127.0.0.1</address>
+      </interfaceWhiteList>
+      <maxInitialPeersRange>32</maxInitialPeersRange>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="pendulum3d_loopback" is_default_profile="true">
+    <rtps>
+      <useBuiltinTransports>false</useBuiltinTransports>
+      <userTransports>
+        <transport_id>pendulum3d_shm</transport_id>
+        <transport_id>pendulum3d_loopback_udp</transport_id>
+      </userTransports>
+      <builtin>
+        <metatrafficUnicastLocatorList>
+          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+        </metatrafficUnicastLocatorList>
+        <initialPeersList>
+          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+        </initialPeersList>
+      </builtin>
+      <defaultUnicastLocatorList>
+        <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+      </defaultUnicastLocatorList>
+    </rtps>
+  </participant>
+</profiles>
