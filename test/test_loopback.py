@@ -25,7 +25,7 @@ pytestmark = pytest.mark.dds
 NODES = ('plant', 'controller', 'reference', 'recorder')
 
 # The rmw's own LOCALHOST mode, as any ROS tool has it: hears one state of the set.
-STOCK_LISTENER = '''
+STOCK_LISTENER = """
 import sys
 import rclpy
 from nav_msgs.msg import Odometry
@@ -37,7 +37,7 @@ while not got:
     rclpy.spin_once(node, timeout_sec=0.1)
 print('heard', got[0].header.stamp.sec, flush=True)
 sys.stdin.read()
-'''
+"""
 
 
 def _address(hex_address: str):

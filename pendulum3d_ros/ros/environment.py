@@ -41,9 +41,8 @@ def discovery(env=None) -> str:
     """Describe the discovery `env` (default os.environ) gives a node, for messages."""
     env = os.environ if env is None else env
     if env.get('FASTRTPS_DEFAULT_PROFILES_FILE') == str(LOOPBACK_PROFILE):
-        return 'discovery on loopback (the package\'s Fast DDS profile)'
-    return 'ROS_AUTOMATIC_DISCOVERY_RANGE=' + env.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                                       'unset (LOCALHOST)')
+        return "discovery on loopback (the package's Fast DDS profile)"
+    return 'ROS_AUTOMATIC_DISCOVERY_RANGE=' + env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'unset')
 
 
 def ros_environment(domain_id=None, base=None) -> dict:
