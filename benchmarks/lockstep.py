@@ -10,7 +10,9 @@ noisy: every round measures everything back to back, and the ratios are taken wi
     (`publish(bytes)`, `raw=True`), the higher ceiling (`pingpong.measure_round_trips`);
 (b) the lockstep loop as `pendulum3d run` runs it (upright, dt = 1 ms): steps per second over
     the loop itself (first to last torque) and the real-time factor; and the same with
-    controller, reference and plant composed in one process (`--composed`);
+    controller, reference and plant composed in one process (`--composed`); and with the
+    nodes on the rmw's own LOCALHOST transports instead of the package's loopback profile
+    (the profile's effect; this process's monitor keeps the profile);
 (c) (b) / (a);
 (d) the loop with the recorder writing a bag, and the recorder's cost as the ratio of steps
     per second with and without it;
@@ -37,6 +39,7 @@ import re
 import statistics
 import sys
 import tempfile
+from unittest import mock
 
 from pendulum3d_ros.analysis.figures import bag_metrics
 from pendulum3d_ros.core.config import load_scenario
@@ -116,16 +119,25 @@ def _bag_problems(bag: Path, summary: dict) -> list:
     return problems
 
 
+def _stock_dds(tmp: str) -> dict:
+    """Return the environment that leaves the nodes on the rmw's own LOCALHOST transports."""
+    empty = Path(tmp, 'no_profile.xml')      # a profile file of the user's: ours stays out
+    empty.write_text('<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"/>')
+    return {'FASTRTPS_DEFAULT_PROFILES_FILE': str(empty),
+            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+
+
 def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool = False,
-                composed: bool = False, mode: str = 'lockstep') -> dict:
+                composed: bool = False, mode: str = 'lockstep', stock_dds: bool = False) -> dict:
     """Run the loop once as `pendulum3d run` does; return its rates and what went wrong."""
     with tempfile.TemporaryDirectory(prefix='lockstep-bench-') as tmp:
         logs = Path(tmp, 'logs')
         bag = Path(tmp, 'bag')
-        outcome = run_closed_loop(SCENARIO, duration=sim_seconds, domain_id=domain_id,
-                                  progress=False, log_dir=str(logs), mode=mode,
-                                  record=str(bag) if record else None, composed=composed,
-                                  plant_parameters=PATIENT)
+        with mock.patch.dict(os.environ, _stock_dds(tmp) if stock_dds else {}):
+            outcome = run_closed_loop(SCENARIO, duration=sim_seconds, domain_id=domain_id,
+                                      progress=False, log_dir=str(logs), mode=mode,
+                                      record=str(bag) if record else None, composed=composed,
+                                      plant_parameters=PATIENT)
         summary = outcome.summary
         problems = list(outcome.messages)
         if mode == 'lockstep':
@@ -195,6 +207,7 @@ def main(argv=None) -> int:
              'raw_pingpong': measure_round_trips(args.round_trips, domain, executor='nodes',
                                                  messages='raw'),
              'loop': closed_loop(args.sim_seconds, domain, offline),
+             'loop_stock_dds': closed_loop(args.sim_seconds, domain, offline, stock_dds=True),
              'composed': closed_loop(args.sim_seconds, domain, offline, composed=True),
              'recorded': closed_loop(args.sim_seconds, domain, offline, record=True),
              'composed_recorded': closed_loop(args.sim_seconds, domain, offline, record=True,
@@ -205,7 +218,8 @@ def main(argv=None) -> int:
         rounds.append(r)
         print(f"  round {i + 1}: ping-pong {r['pingpong']['round_trips_per_s']:.0f}/s (raw "
               f"{r['raw_pingpong']['round_trips_per_s']:.0f}/s), loop "
-              f"{r['loop']['steps_per_s']:.0f} steps/s, composed "
+              f"{r['loop']['steps_per_s']:.0f} steps/s (stock DDS "
+              f"{r['loop_stock_dds']['steps_per_s']:.0f}), composed "
               f"{r['composed']['steps_per_s']:.0f}, recorded {r['recorded']['steps_per_s']:.0f} "
               f"(composed {r['composed_recorded']['steps_per_s']:.0f}),"
               f" offline {r['offline_steps_per_s']:.0f}, load {r['load_average']:.1f}",
@@ -217,7 +231,8 @@ def main(argv=None) -> int:
                                     mode='realtime', composed=True)
     crt = composed_realtime['realtime'] or {}
     problems = [f'{what}: {p}' for r in rounds
-                for what in ('loop', 'composed', 'recorded', 'composed_recorded')
+                for what in ('loop', 'loop_stock_dds', 'composed', 'recorded',
+                             'composed_recorded')
                 for p in r[what]['problems']]
     problems += [f'realtime: {p}' for p in realtime_run['problems']]
     problems += [f'composed realtime: {p}' for p in composed_realtime['problems']]
@@ -237,6 +252,8 @@ def main(argv=None) -> int:
     raw = column('raw_pingpong', 'round_trips_per_s')
     loop = column('loop', 'steps_per_s')
     composed = column('composed', 'steps_per_s')
+    stock = column('loop_stock_dds', 'steps_per_s')
+    profile_over = [a / b for a, b in zip(loop, stock)]
     recorded = column('recorded', 'steps_per_s')
     over = [a / b for a, b in zip(loop, ping)]
     composed_over = [a / b for a, b in zip(composed, ping)]
@@ -249,7 +266,8 @@ def main(argv=None) -> int:
           f'{spread(column("pingpong", "median_ms"), 3)} ms); raw bytes {spread(raw)}/s')
     print(f'(b) lockstep loop, dt = {dt * 1e3:g} ms: {spread(loop)} steps/s, real-time factor '
           f'{spread(column("loop", "real_time_factor"), 2)}; composed {spread(composed)} '
-          f'steps/s')
+          f'steps/s; on the rmw LOCALHOST transports {spread(stock)} steps/s (loopback '
+          f'profile / stock {spread(profile_over, 2)})')
     print(f'(c) lockstep / ping-pong: {spread(over, 2)}; composed / ping-pong '
           f'{spread(composed_over, 2)}')
     print(f'(d) lockstep + recorder: {spread(recorded)} steps/s; with / without recorder '
@@ -273,6 +291,8 @@ def main(argv=None) -> int:
             'raw_pingpong_round_trips_per_s': med(raw),
             'lockstep_steps_per_s': med(loop),
             'lockstep_over_pingpong': med(over),
+            'stock_dds_steps_per_s': med(stock),
+            'loopback_profile_over_stock_dds': med(profile_over),
             'composed_steps_per_s': med(composed),
             'composed_over_pingpong': med(composed_over),
             'recorded_steps_per_s': med(recorded),
