@@ -100,6 +100,7 @@ def installed_environment(prefix):
     env['AMENT_PREFIX_PATH'] = env.get('AMENT_PREFIX_PATH') or sys.prefix
     _apply_dsv(prefix, prefix / 'share' / PACKAGE / 'package.dsv', env)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)   # the source tree's: the install has one
     return env
 
 
@@ -128,6 +129,7 @@ def test_ament_index_marker_and_share_files(prefix):
 def test_hooks_put_the_installed_package_first(prefix, installed_environment):
     site = Path(installed_environment['PYTHONPATH'].split(os.pathsep)[0])
     assert site.is_relative_to(prefix) and (site / PACKAGE / '__init__.py').is_file()
+    assert (site / PACKAGE / 'ros' / 'loopback_profile.xml').is_file()    # package_data
     assert installed_environment['AMENT_PREFIX_PATH'].split(os.pathsep)[0] == str(prefix)
 
 
