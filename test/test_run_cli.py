@@ -76,7 +76,8 @@ def test_switch_from_a_second_terminal_with_no_domain_set(tmp_path):
     assert 'ROS_DOMAIN_ID=0' in err
 
 
-def test_duration_0_runs_until_ctrl_c_then_summarizes(tmp_path, domain_id):
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['ctrl-c', 'kill'])
+def test_duration_0_runs_until_ctrl_c_then_summarizes(tmp_path, domain_id, signum):
     env = ros_environment(domain_id)
     logs = tmp_path / 'logs'
     run = pendulum3d('run', '--duration', '0', '--logs', str(logs), '--json',
@@ -84,7 +85,7 @@ def test_duration_0_runs_until_ctrl_c_then_summarizes(tmp_path, domain_id):
     wait_for_log(logs / 'plant.log', 'unlimited steps')
     wait_for_log(logs / 'plant.log', 'starting')
     time.sleep(3.0)
-    run.send_signal(signal.SIGINT)
+    run.send_signal(signum)
     code, out, err = finish(run)
     assert code == 0, err
     assert 'interrupted' in err

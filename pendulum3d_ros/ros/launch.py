@@ -98,6 +98,10 @@ def _format_progress(t_sim: float, duration: float, wall: float) -> str:
             f'{t_sim / duration * 100:5.1f} %')
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def _end_with_parent() -> None:
     """In a node's process: be sent SIGTERM when the launcher dies (Linux prctl)."""
     try:
@@ -205,6 +209,8 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
             executor.spin_once(timeout_sec=0.05)
 
     wall_start = wall_end = time.monotonic()
+    # `kill` (SIGTERM) ends a run as Ctrl-C does: nodes stopped in order, summary printed.
+    previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
     try:
         monitor_start = time.monotonic()
 
@@ -275,6 +281,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
         executor.shutdown()
         monitor.destroy_node()
         rclpy.try_shutdown(context=context)
+        signal.signal(signal.SIGTERM, previous_sigterm)
 
     for node, code in exit_codes.items():
         if code != 0 and not any(m.startswith(f'{node} exited') for m in messages):
