@@ -141,3 +141,28 @@ def test_a_node_started_by_hand_applies_the_profile(tmp_path, domain_id):
     finally:
         node.send_signal(signal.SIGINT)
         node.communicate(timeout=30)
+
+
+def test_stale_shared_memory_of_ended_processes_is_removed(tmp_path):
+    """A segment whose lock nobody holds goes (with lock and mutex); a held one stays."""
+    from pendulum3d_ros.ros.environment import remove_stale_shared_memory
+
+    for name in ('fastrtps_00000000000000aa', 'fastrtps_00000000000000bb', 'fastrtps_port7411'):
+        for suffix in ('', '_el'):
+            (tmp_path / (name + suffix)).write_bytes(b'')
+    (tmp_path / 'sem.fastrtps_port7411_mutex').write_bytes(b'')
+    (tmp_path / 'other_el').write_bytes(b'')            # not Fast DDS's
+    # A live owner: another process holds the lock (flock locks belong to open files).
+    holder = subprocess.Popen(
+        [sys.executable, '-c', 'import fcntl, sys; f = open(sys.argv[1], "ab"); '
+         'fcntl.flock(f, fcntl.LOCK_EX); print("locked", flush=True); sys.stdin.read()',
+         str(tmp_path / 'fastrtps_00000000000000bb_el')],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == 'locked\n'
+        assert remove_stale_shared_memory(tmp_path) == 5
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=30)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        'fastrtps_00000000000000bb', 'fastrtps_00000000000000bb_el', 'other_el']

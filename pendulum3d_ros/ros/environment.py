@@ -1,5 +1,6 @@
 """Environment for anything that starts a node: loopback DDS, the domain, the executables."""
 
+import fcntl
 import os
 from pathlib import Path
 import sys
@@ -11,6 +12,7 @@ PACKAGE = 'pendulum3d_ros'
 LOOPBACK_PROFILE = Path(__file__).with_name('loopback_profile.xml')
 PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 FAST_DDS_RMWS = ('', 'rmw_fastrtps_cpp', 'rmw_fastrtps_dynamic_cpp')
+SHARED_MEMORY = Path('/dev/shm')
 
 
 def confine_to_loopback(env: dict) -> None:
@@ -95,3 +97,31 @@ def executable(node: str) -> Path:
     raise Pendulum3dError(
         f'no {node} executable in ' + ' or '.join(str(p / 'lib' / PACKAGE) for p in prefixes)
         + ' (run `make setup`, or `colcon build` and source install/setup.bash)')
+
+
+def remove_stale_shared_memory(folder: Path = SHARED_MEMORY) -> int:
+    """
+    Remove the Fast DDS shared-memory files of processes that ended; return how many.
+
+    A Fast DDS segment or port (``fastrtps_*``, ``fastdds_*``) has a lock file (``*_el``,
+    ``*_sl``) that its owner holds locked while it lives; a killed node leaves both behind.
+    As ``fastdds shm clean`` does (no wheel has it), a lock nobody holds marks the segment,
+    its lock and its mutex (``sem.*_mutex``) as stale.
+    """
+    removed = 0
+    for lock in sorted(folder.glob('fast*_[es]l')):
+        if not lock.name.startswith(('fastrtps_', 'fastdds_')):
+            continue
+        try:
+            with open(lock, 'ab') as handle:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            continue        # held: its owner lives
+        base = lock.name[:-3]
+        for name in (base, lock.name, f'sem.{base}_mutex'):
+            try:
+                (folder / name).unlink()
+                removed += 1
+            except FileNotFoundError:
+                pass
+    return removed

@@ -165,8 +165,11 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                      recorder_values,
                      plant_parameters or {})
     params_files = [str(config.scenario_path(scenario_name)), str(overrides)]
+    stale = environment.remove_stale_shared_memory()      # left by killed nodes
     if progress:
-        print(f'pendulum3d run: ROS_DOMAIN_ID={domain}, node logs in {logs}', file=sys.stderr)
+        print(f'pendulum3d run: ROS_DOMAIN_ID={domain}, node logs in {logs}'
+              + (f'; removed {stale} stale Fast DDS shared-memory files' if stale else ''),
+              file=sys.stderr)
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain,
