@@ -67,8 +67,9 @@ class BenchmarkError(RuntimeError):
 
 
 def _init_context(domain_id) -> Context:
-    # A private context: the caller may have its own rclpy set up.
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # A private context: the caller may have its own rclpy set up. DDS as the nodes have it.
+    from pendulum3d_ros.ros.environment import apply_to_this_process
+    apply_to_this_process()
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
     return context
