@@ -15,6 +15,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+        ('share/' + package_name + '/foxglove', glob('foxglove/*.json')),
     ],
     # The Jazzy wheels exist for 3.10-3.13; the pip path's pinned set is a 3.11 freeze.
     python_requires='>=3.10',
@@ -33,6 +34,7 @@ setup(
             'reference = pendulum3d_ros.ros.nodes.reference:main',
             'recorder = pendulum3d_ros.ros.nodes.recorder:main',
             'composed = pendulum3d_ros.ros.nodes.composed:main',
+            'viz = pendulum3d_ros.ros.nodes.viz:main',
         ],
     },
 )

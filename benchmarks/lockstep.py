@@ -13,7 +13,8 @@ noisy: every round measures everything back to back, and the ratios are taken wi
     controller, reference and plant composed in one process (`--composed`);
 (c) (b) / (a);
 (d) the loop with the recorder writing a bag, and the recorder's cost as the ratio of steps
-    per second with and without it;
+    per second with and without it; likewise the viz node's cost (with / without it, no
+    recorder, the two runs back to back in each round);
 (e) real time at 1 kHz with the recorder on for `--realtime-seconds`: the fraction of steps
     whose torque was on time, late and missing counts, the state -> torque latency p99;
 (f) the offline simulator (`simulate`, same scenario) for scale.
@@ -117,7 +118,7 @@ def _bag_problems(bag: Path, summary: dict) -> list:
 
 
 def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool = False,
-                composed: bool = False, mode: str = 'lockstep') -> dict:
+                composed: bool = False, mode: str = 'lockstep', viz: bool = False) -> dict:
     """Run the loop once as `pendulum3d run` does; return its rates and what went wrong."""
     with tempfile.TemporaryDirectory(prefix='lockstep-bench-') as tmp:
         logs = Path(tmp, 'logs')
@@ -125,7 +126,7 @@ def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool 
         outcome = run_closed_loop(SCENARIO, duration=sim_seconds, domain_id=domain_id,
                                   progress=False, log_dir=str(logs), mode=mode,
                                   record=str(bag) if record else None, composed=composed,
-                                  plant_parameters=PATIENT)
+                                  plant_parameters=PATIENT, viz=viz)
         summary = outcome.summary
         problems = list(outcome.messages)
         if mode == 'lockstep':
@@ -195,6 +196,7 @@ def main(argv=None) -> int:
              'raw_pingpong': measure_round_trips(args.round_trips, domain, executor='nodes',
                                                  messages='raw'),
              'loop': closed_loop(args.sim_seconds, domain, offline),
+             'viz': closed_loop(args.sim_seconds, domain, offline, viz=True),
              'composed': closed_loop(args.sim_seconds, domain, offline, composed=True),
              'recorded': closed_loop(args.sim_seconds, domain, offline, record=True),
              'composed_recorded': closed_loop(args.sim_seconds, domain, offline, record=True,
@@ -205,7 +207,7 @@ def main(argv=None) -> int:
         rounds.append(r)
         print(f"  round {i + 1}: ping-pong {r['pingpong']['round_trips_per_s']:.0f}/s (raw "
               f"{r['raw_pingpong']['round_trips_per_s']:.0f}/s), loop "
-              f"{r['loop']['steps_per_s']:.0f} steps/s, composed "
+              f"{r['loop']['steps_per_s']:.0f} steps/s (viz {r['viz']['steps_per_s']:.0f}), composed "
               f"{r['composed']['steps_per_s']:.0f}, recorded {r['recorded']['steps_per_s']:.0f} "
               f"(composed {r['composed_recorded']['steps_per_s']:.0f}),"
               f" offline {r['offline_steps_per_s']:.0f}, load {r['load_average']:.1f}",
@@ -217,7 +219,7 @@ def main(argv=None) -> int:
                                     mode='realtime', composed=True)
     crt = composed_realtime['realtime'] or {}
     problems = [f'{what}: {p}' for r in rounds
-                for what in ('loop', 'composed', 'recorded', 'composed_recorded')
+                for what in ('loop', 'viz', 'composed', 'recorded', 'composed_recorded')
                 for p in r[what]['problems']]
     problems += [f'realtime: {p}' for p in realtime_run['problems']]
     problems += [f'composed realtime: {p}' for p in composed_realtime['problems']]
@@ -241,6 +243,7 @@ def main(argv=None) -> int:
     over = [a / b for a, b in zip(loop, ping)]
     composed_over = [a / b for a, b in zip(composed, ping)]
     rec_over = [a / b for a, b in zip(recorded, loop)]
+    viz_over = [a / b for a, b in zip(column('viz', 'steps_per_s'), loop)]
     composed_recorded = column('composed_recorded', 'steps_per_s')
     composed_rec_over = [a / b for a, b in zip(composed_recorded, composed)]
     print('median (min-max) over the rounds:')
@@ -254,7 +257,7 @@ def main(argv=None) -> int:
           f'{spread(composed_over, 2)}')
     print(f'(d) lockstep + recorder: {spread(recorded)} steps/s; with / without recorder '
           f'{spread(rec_over, 2)}; composed {spread(composed_recorded)} steps/s, with / without '
-          f'{spread(composed_rec_over, 2)}')
+          f'{spread(composed_rec_over, 2)}; with / without the viz node {spread(viz_over, 3)}')
     print(f'(e) real time at {1 / dt:.0f} Hz, recorder on, {args.realtime_seconds:g} s '
           f'(lockstep settles at {offline["settling_time_s"]} s):')
     for label, run in (('three processes', realtime_run), ('composed', composed_realtime)):
@@ -277,6 +280,8 @@ def main(argv=None) -> int:
             'composed_over_pingpong': med(composed_over),
             'recorded_steps_per_s': med(recorded),
             'recorded_over_lockstep': med(rec_over),
+            'viz_steps_per_s': med(column('viz', 'steps_per_s')),
+            'viz_over_lockstep': med(viz_over),
             'realtime_on_time_fraction': rt['on_time'] / max(rt['steps'], 1) if rt else None,
             'realtime_latency_p99_ms': rt.get('latency_p99_ms'),
             'realtime': rt,

@@ -16,6 +16,7 @@ import time
 
 from mcap_ros2.reader import read_ros2_messages
 from pendulum3d_ros import bag
+from pendulum3d_ros.bag.layout import LAYOUT_NAME, layout_text
 from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.environment import executable, ros_environment
 import pytest
@@ -232,7 +233,10 @@ def test_signal_mid_run_leaves_a_complete_bag(node, ros_env, tmp_path, recorders
     sent['/active_controller'] = [controller]
 
     bag_dir = recorder.output
-    assert sorted(p.name for p in bag_dir.iterdir()) == ['metadata.yaml', 'run_0.mcap']
+    assert sorted(p.name for p in bag_dir.iterdir()) == ['metadata.yaml',
+                                                         'pendulum3d.foxglove.json',
+                                                         'run_0.mcap']
+    assert (bag_dir / LAYOUT_NAME).read_text() == layout_text()
     metadata = assert_metadata_matches_file(bag_dir)
     assert metadata['message_count'] == sum(len(m) for m in sent.values())
     decoded = assert_bag_holds(bag_dir, sent)

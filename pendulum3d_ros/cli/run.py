@@ -22,7 +22,8 @@ def run_command(args) -> int:
         integrator=args.integrator, dt=args.dt, parameters=parse_assignments(args.parameters),
         record=args.record, domain_id=args.domain_id, log_dir=args.logs,
         settle_tol=args.settle_tol, compression=args.compression, composed=args.composed,
-        max_bag_size=args.max_bag_size, max_bag_duration=args.max_bag_duration)
+        max_bag_size=args.max_bag_size, max_bag_duration=args.max_bag_duration,
+        viz=not args.no_viz, foxglove_port=args.foxglove_port if args.foxglove else None)
     print(format_summary(outcome.summary))
     for message in outcome.messages:
         print(f'pendulum3d run: {message}', file=sys.stderr)
@@ -57,7 +58,7 @@ def demo_command(args) -> int:
                   f'{out / "bags" / name})', file=sys.stderr)
             outcome = run_closed_loop(scenario, controller=kind.value, duration=args.duration,
                                       record=str(out / 'bags' / name),
-                                      log_dir=str(out / 'logs' / name))
+                                      log_dir=str(out / 'logs' / name), viz=True)
             summaries.append(outcome.summary)
             bags.setdefault(scenario, []).append(out / 'bags' / name)
             failures += bool(outcome.messages)
@@ -105,6 +106,12 @@ def register(subparsers) -> None:
     parser.add_argument('--max-bag-duration', type=_non_negative(float), default=0.0,
                         metavar='S', help='split the recording every S seconds of log time, '
                         'as ros2 bag record --max-bag-duration (default 0: one file)')
+    parser.add_argument('--no-viz', action='store_true',
+                        help='do not start the viz node (markers and transform for a 3D view)')
+    parser.add_argument('--foxglove', action='store_true',
+                        help='serve the topics live to Foxglove (WebSocket on 127.0.0.1)')
+    parser.add_argument('--foxglove-port', type=int, default=8765, metavar='P',
+                        help='port of --foxglove (default %(default)s; 0: a free one)')
     parser.add_argument('--domain-id', type=int,
                         help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else 0, as ros2 does)')
     parser.add_argument('--logs', metavar='DIR', help='node logs (default: a temp folder)')

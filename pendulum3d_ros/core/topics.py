@@ -15,6 +15,7 @@ from typing import Dict, Tuple
 
 VECTOR3_STAMPED = 'geometry_msgs/msg/Vector3Stamped'
 PLOT_RATE = 'every plot_period steps'      # the plot-only topics
+VIZ_RATE = 'rate Hz of sim time (50)'     # the viz node's
 WORLD_FRAME = 'world'      # inertial frame S_n, n3 up
 BODY_FRAME = 'body'        # body frame S_b
 
@@ -57,6 +58,10 @@ TOPICS: Tuple[Topic, ...] = (
           'x = ‖x1‖, y = ‖x2‖, z = ‖s‖'),
     Topic('active_controller', 'std_msgs/msg/String', 'latched', '–', 'on change',
           'controller', 'the law in use, latched'),
+    Topic('viz/markers', 'visualization_msgs/msg/MarkerArray', 'diagnostics', 'world',
+          VIZ_RATE, 'viz', 'pivot, rod, body, axes, command ghost, torque, gravity'),
+    Topic('viz/body', 'geometry_msgs/msg/TransformStamped', 'diagnostics', 'world → body',
+          VIZ_RATE, 'viz', 'the attitude as a transform, for a 3D view following the body'),
 )
 
 BY_NAME: Dict[str, Topic] = {t.name: t for t in TOPICS}

@@ -43,6 +43,7 @@ _PR_SET_PDEATHSIG = 1
 # What controller and reference publish: the recorder must have subscribed before the plant
 # starts, or the first samples would be missing from the bag.
 _CONTROLLER_TOPICS = tuple(t.name for t in published_by('controller') + published_by('reference'))
+_VIZ_TOPICS = tuple(t.name for t in published_by('viz'))
 
 
 class LaunchError(Pendulum3dError, RuntimeError):
@@ -124,7 +125,8 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                     compression: str = 'none', plant_parameters: Optional[dict] = None,
                     keep_samples: bool = False, composed: bool = False,
                     during=None, max_bag_size: int = 0,
-                    max_bag_duration: float = 0.0) -> RunOutcome:
+                    max_bag_duration: float = 0.0, viz: bool = False,
+                    foxglove_port: Optional[int] = None) -> RunOutcome:
     """
     Run one scenario through the real nodes over DDS and return its summary.
 
@@ -135,6 +137,9 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     with the run). `during(monitor, elapsed_wall)` is called about 20 times a second while the
     plant runs (tests use it to switch the law mid-run). `max_bag_size` (bytes) and
     `max_bag_duration` (s) split the recording as ``ros2 bag record`` does (0: never).
+    `viz` starts the viz node (markers and transform for a 3D view, recorded like the rest);
+    `foxglove_port` serves the set's topics live to Foxglove on 127.0.0.1 (`ros/foxglove.py`,
+    0: a free port).
     """
     scenario = config.load_scenario(scenario_name, controller=controller, integrator=integrator,
                                     dt=dt, duration=duration, parameters=parameters)
@@ -205,7 +210,14 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
             executor.spin_once(timeout_sec=0.05)
 
     wall_start = wall_end = time.monotonic()
+    bridge = None
     try:
+        if foxglove_port is not None:
+            from pendulum3d_ros.ros.foxglove import FoxgloveBridge
+            bridge = FoxgloveBridge(context, foxglove_port)
+            executor.add_node(bridge)
+            print(f'pendulum3d run: Foxglove live at {bridge.url} (Foxglove: Open connection, '
+                  'Foxglove WebSocket)', file=sys.stderr, flush=True)
         monitor_start = time.monotonic()
 
         def no_other_set() -> bool:
@@ -216,20 +228,22 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                                   '(--domain-id N or ROS_DOMAIN_ID)')
             return True
 
-        for node in ('composed',) if composed else ('controller', 'reference'):
+        for node in (('composed',) if composed else ('controller', 'reference')) + (
+                ('viz',) if viz else ()):
             start(node)
+        awaited = ('torque', 'x1', 's', 'command') + (_VIZ_TOPICS if viz else ())
         spin_until(lambda: no_other_set() and all(monitor.count_publishers(t) >= 1
-                                                  for t in ('torque', 'x1', 's', 'command')),
+                                                  for t in awaited),
                    READY_TIMEOUT, 'waiting for controller and reference')
         # Another set is seen DISCOVERY_WINDOW after the monitor joins, and before our own
         # nodes (started after it, still importing) have heard of it.
         spin_until(lambda: no_other_set() and time.monotonic() - monitor_start
                    > DISCOVERY_WINDOW, READY_TIMEOUT, 'looking for another set on the domain')
         if record is not None:
-            base = {t: monitor.count_subscribers(t) for t in _CONTROLLER_TOPICS}
+            recorded = _CONTROLLER_TOPICS + (_VIZ_TOPICS if viz else ())
+            base = {t: monitor.count_subscribers(t) for t in recorded}
             start('recorder')
-            spin_until(lambda: all(monitor.count_subscribers(t) > base[t]
-                                   for t in _CONTROLLER_TOPICS),
+            spin_until(lambda: all(monitor.count_subscribers(t) > base[t] for t in recorded),
                        READY_TIMEOUT, 'waiting for the recorder to subscribe')
         if not composed:
             start('plant')
@@ -269,10 +283,13 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
         print('\npendulum3d run: interrupted, ending the node set', file=sys.stderr)
     finally:
         exit_codes = _stop_all(processes, order=('plant', 'composed', 'controller', 'reference',
-                                                 'recorder'))
+                                                 'viz', 'recorder'))
         for log in log_files:
             log.close()
         executor.shutdown()
+        if bridge is not None:
+            bridge.close()
+            bridge.destroy_node()
         monitor.destroy_node()
         rclpy.try_shutdown(context=context)
 

@@ -58,3 +58,9 @@ CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 # The QoS names of the topic table (pendulum3d_ros.core.topics).
 PROFILES = {'loop': LOOP, 'command': COMMAND, 'diagnostics': DIAGNOSTICS, 'latched': LATCHED,
             'clock': CLOCK}
+
+# The viz node's readers of state, command and torque: the newest only, best effort, so a slow
+# viewer owes the loop's writers no acknowledgements and gets no resends.
+VIEWER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                    reliability=ReliabilityPolicy.BEST_EFFORT,
+                    durability=DurabilityPolicy.VOLATILE)

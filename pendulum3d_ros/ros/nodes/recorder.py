@@ -41,6 +41,9 @@ stamp when its type begins with a builtin_interfaces/Time (a std_msgs/Header fir
 Clock), read from the 8 bytes after the CDR encapsulation header without decoding; otherwise
 it is the log time.
 
+Layout: the Foxglove layout of `pendulum3d_ros.bag.layout` goes next to the bag as
+``runs/x/pendulum3d.foxglove.json``.
+
 Ending: SIGINT and SIGTERM end it the same way. The recorder's own handlers (rclpy's are not
 installed) only take note; between callbacks the spin loop sees it, keeps recording what is
 still arriving (what publishers already sent and the reader had not yet taken) until nothing
@@ -63,6 +66,7 @@ from pendulum3d_ros.bag import DEFAULT_FLUSH_PERIOD
 from pendulum3d_ros.bag import dump_qos_profiles
 from pendulum3d_ros.bag import has_leading_stamp
 from pendulum3d_ros.bag import leading_stamp_ns
+from pendulum3d_ros.bag.layout import write_layout
 from pendulum3d_ros.bag import qos_profile_dict
 from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
@@ -195,6 +199,7 @@ class Recorder(Node):
             custom_data=settings['custom_data'], max_bag_size=settings['max_bag_size'],
             max_bag_duration=settings['max_bag_duration'])
         self._bag.start()
+        write_layout(settings['output'])      # the Foxglove layout, next to the bag
         try:
             self._discovery_timer = self.create_timer(
                 settings['discovery_period'], self._discover, clock=steady)

@@ -1,0 +1,166 @@
+"""
+The `viz` node: the pendulum as markers and a transform, for Foxglove's (or RViz's) 3D view.
+
+From state, command and torque it publishes, `rate` times per second of sim time (stamps
+crossing a multiple of 1/rate), `viz/markers` (visualization_msgs/MarkerArray in `world`: the
+pivot, the rod to the centre of mass r_cm, the body and its axes, a translucent ghost of the
+commanded attitude, the torque as an arrow at the centre of mass, gravity pointing down, the
+sim time) and `viz/body` (geometry_msgs/TransformStamped world → body). A TransformStamped
+topic rather than /tf: Foxglove's 3D panel reads transforms from either, and tf2_msgs has no
+wheel on the pip path.
+
+Off the critical path: its readers are newest-only and best effort (`qos.VIEWER`: no
+acknowledgements owed to the loop's writers), and no executor dispatches them. The node
+polls them instead, `poll_rate` times per wall second, taking the newest sample of each
+(`Subscription.handle.take_message`, what rclpy's executors call), so its Python work does not
+grow with the loop's rate: a callback per message on three per-step topics took a quarter of
+the loop's speed on the loaded 2-core machine. The torque shown is the newest received, in
+lockstep the one held over the step that led to the state shown; the command's is the newest
+(one step ahead). It keeps no sim-time clock of its own (`use_sim_time` off: the stamps are
+the states'), and its parameters are read at start (no parameter services while it polls).
+"""
+
+import time
+
+from geometry_msgs.msg import Point, TransformStamped
+from pendulum3d_ros.bag.schema import leading_stamp_ns
+from pendulum3d_ros.core import config
+from pendulum3d_ros.core.attitude import mrp_to_quat
+from pendulum3d_ros.core.scene import pose, to_world, TORQUE_SCALE
+from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
+from pendulum3d_ros.core.vec3 import add, norm, scale
+from pendulum3d_ros.ros import convert, params, qos, topics
+from pendulum3d_ros.ros.node_main import DoneMixin, run
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+SPECS = params.model_specs() + [
+    params.Spec('rate', 50.0, 'markers and transform per second of sim time [Hz]', 0.01, 1e4),
+    params.Spec('poll_rate', 100.0, 'readers polled per wall second [Hz]', 0.1, 1e4),
+]
+_AXIS_COLOURS = ((0.9, 0.2, 0.2), (0.2, 0.8, 0.2), (0.2, 0.4, 0.95))
+_GHOST = 0.3        # alpha of the commanded attitude
+
+
+def _colour(rgb, alpha: float = 1.0) -> ColorRGBA:
+    return ColorRGBA(r=float(rgb[0]), g=float(rgb[1]), b=float(rgb[2]), a=float(alpha))
+
+
+def _point(v) -> Point:
+    return Point(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+class Viz(Node, DoneMixin):
+    """Publishes `viz/markers` and `viz/body` at `rate` Hz of sim time."""
+
+    NODE_NAME = 'viz'
+
+    def __init__(self):
+        super().__init__(self.NODE_NAME,
+                         parameter_overrides=[Parameter('use_sim_time', value=False)])
+        self.init_done()
+        params.declare(self, SPECS)
+        values = params.values(self, SPECS)
+        self.r_cm = tuple(config.plant_from_values(values).r_cm)
+        self.period_ns = max(1, round(1e9 / values['rate']))
+        self.poll_s = 1.0 / values['poll_rate']
+        self.next_ns = 0
+        self.newest = {}
+        self.markers = topics.create_publisher(self, 'viz/markers')
+        self.body = topics.create_publisher(self, 'viz/body')
+        self.readers = [topics.create_subscription(
+            self, name, lambda data, name=name: self.newest.__setitem__(name, data),
+            qos.VIEWER, raw=True) for name in ('torque', 'command', 'state')]
+
+    def spin(self, executor) -> None:
+        """Poll the readers until shut down (the node leaves the executor: nothing to run)."""
+        executor.remove_node(self)
+        while self.context.ok() and not self.done.done():
+            time.sleep(self.poll_s)
+            for reader in self.readers:
+                with reader.handle:
+                    taken = reader.handle.take_message(reader.msg_type, True)
+                if taken is not None:
+                    reader.callback(taken[0])
+            if 'state' in self.newest:
+                self.show(self.newest.pop('state'))
+
+    def show(self, data: bytes) -> None:
+        """Publish the scene of the state `data` if its stamp reached the next one due."""
+        ns = leading_stamp_ns(data)
+        if ns < self.next_ns:
+            return
+        self.next_ns = ns - ns % self.period_ns + self.period_ns
+        try:
+            _, p, _ = convert.state_from_bytes(data)
+            torque, command = self.newest.get('torque'), self.newest.get('command')
+            u = convert.torque_from_bytes(torque)[1] if torque else (0.0, 0.0, 0.0)
+            p_c = convert.command_from_bytes(command)[1].p if command else None
+        except ValueError as error:
+            self.get_logger().warning(f'not shown: {error}')
+            return
+        stamp = convert.ns_to_stamp(ns)
+        self.markers.publish(MarkerArray(markers=scene_markers(stamp, p, p_c, u, self.r_cm)))
+        transform = TransformStamped()
+        transform.header.stamp = stamp
+        transform.header.frame_id = WORLD_FRAME
+        transform.child_frame_id = BODY_FRAME
+        q = transform.transform.rotation
+        q.w, q.x, q.y, q.z = mrp_to_quat(p)
+        self.body.publish(transform)
+
+
+def scene_markers(stamp, p, p_c, u, r_cm) -> list:
+    """Return the markers of attitude `p`, command `p_c` (None: none yet) and torque `u`."""
+    length = norm(r_cm) or 1.0
+    markers = []
+
+    def add_marker(kind, points=(), colour=(0.6, 0.6, 0.6), alpha=1.0, size=(0.01, 0, 0),
+                   position=(0.0, 0.0, 0.0), colours=None, text=''):
+        marker = Marker(ns='pendulum', id=len(markers), type=kind, action=Marker.ADD,
+                        frame_locked=False, text=text)
+        marker.header.stamp = stamp
+        marker.header.frame_id = WORLD_FRAME
+        marker.pose.position = _point(position)
+        marker.pose.orientation.w = 1.0
+        marker.scale.x, marker.scale.y, marker.scale.z = (float(s) for s in size)
+        marker.color = _colour(colour, alpha)
+        marker.points = [_point(v) for v in points]
+        marker.colors = [_colour(c, alpha) for c in colours or ()]
+        markers.append(marker)
+
+    def body(attitude, alpha):
+        cm, axes = pose(attitude, r_cm)
+        add_marker(Marker.LINE_LIST, ((0.0, 0.0, 0.0), cm), (0.55, 0.6, 0.7), alpha,
+                   (0.06 * length, 0, 0))
+        add_marker(Marker.SPHERE, colour=(0.95, 0.55, 0.15), alpha=alpha,
+                   size=(0.35 * length,) * 3, position=cm)
+        ends = [v for axis in axes for v in (cm, add(cm, scale(0.5 * length, axis)))]
+        add_marker(Marker.LINE_LIST, ends, alpha=alpha, size=(0.03 * length, 0, 0),
+                   colours=[c for c in _AXIS_COLOURS for _ in (0, 1)])
+        return cm
+
+    add_marker(Marker.SPHERE, colour=(0.2, 0.2, 0.2), size=(0.12 * length,) * 3)
+    cm = body(p, 1.0)
+    if p_c is not None:
+        body(p_c, _GHOST)
+    tip = add(cm, scale(TORQUE_SCALE * length, to_world(p, u)))
+    add_marker(Marker.ARROW, (cm, tip), (0.85, 0.1, 0.6),
+               size=(0.04 * length, 0.08 * length, 0.1 * length))
+    g0 = (-1.2 * length, 0.0, 0.5 * length)
+    add_marker(Marker.ARROW, (g0, add(g0, (0.0, 0.0, -0.5 * length))), (0.3, 0.3, 0.3),
+               size=(0.03 * length, 0.06 * length, 0.08 * length))
+    add_marker(Marker.TEXT_VIEW_FACING, colour=(0.1, 0.1, 0.1), size=(0, 0, 0.15 * length),
+               position=(0.0, 0.0, 1.6 * length),
+               text=f't = {stamp.sec + stamp.nanosec * 1e-9:.2f} s')
+    return markers
+
+
+def main(args=None) -> int:
+    return run(Viz, args=args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,130 @@
+"""
+`pendulum3d run --foxglove` against a plain WebSocket client speaking foxglove.websocket.v1.
+
+The client (the `websockets` package, not the SDK) reads the server info and the advertised
+channels, subscribes to every one, and decodes what comes with rclpy's deserializer. The
+values are checked against independent truth: the states and torques against the offline
+simulator (a lockstep run equals it bit for bit), the markers' rod against scipy's rotation
+of r_cm by the state's quaternion at the same stamp, the broadcast time against /clock.
+"""
+
+import json
+import os
+import socket
+import struct
+import subprocess
+import sys
+import time
+
+from geometry_msgs.msg import TransformStamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from pendulum3d_ros.bag.schema import message_definition
+from pendulum3d_ros.core.config import load_scenario
+from pendulum3d_ros.core.simulation import simulate
+from pendulum3d_ros.core.topics import TOPICS
+import pytest
+from rclpy.serialization import deserialize_message
+from scipy.spatial.transform import Rotation
+from visualization_msgs.msg import MarkerArray
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
+
+pytestmark = pytest.mark.dds
+DURATION = 3.0
+R_CM = (0.0, 0.0, 0.22)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def _connect(url: str, run: subprocess.Popen, timeout: float = 60.0):
+    deadline = time.monotonic() + timeout
+    while True:
+        assert run.poll() is None, f'pendulum3d run ended with {run.returncode} before serving'
+        try:
+            return connect(url, subprotocols=['foxglove.websocket.v1'], open_timeout=5)
+        except OSError:
+            assert time.monotonic() < deadline, f'no Foxglove server at {url}'
+            time.sleep(0.2)
+
+
+def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
+    port = _free_port()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+    run = subprocess.Popen(
+        [sys.executable, '-m', 'pendulum3d_ros.cli.main', 'run', '--duration', str(DURATION),
+         '--foxglove', '--foxglove-port', str(port), '--logs', str(tmp_path / 'logs')],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    channels, received, times = {}, {}, []
+    try:
+        with _connect(f'ws://127.0.0.1:{port}', run) as ws:
+            assert ws.subprotocol == 'foxglove.websocket.v1'
+            info = json.loads(ws.recv(timeout=10))
+            assert info['op'] == 'serverInfo' and 'time' in info['capabilities'], info
+            expected = {'/' + t.name.lstrip('/'): t.type_name for t in TOPICS}
+            while set(channels) != set(expected):
+                message = json.loads(ws.recv(timeout=10))
+                if message['op'] == 'advertise':
+                    channels.update({c['topic']: c for c in message['channels']})
+            for topic, type_name in expected.items():
+                channel = channels[topic]
+                assert (channel['encoding'], channel['schemaEncoding'],
+                        channel['schemaName']) == ('cdr', 'ros2msg', type_name)
+                assert channel['schema'] == message_definition(type_name), topic
+            by_id = {i: topic for i, topic in enumerate(sorted(channels))}
+            ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                {'id': i, 'channelId': channels[topic]['id']} for i, topic in by_id.items()]}))
+            try:
+                while True:
+                    data = ws.recv(timeout=60)
+                    if isinstance(data, str):
+                        continue
+                    if data[0] == 1:
+                        sub, log_time = struct.unpack_from('<IQ', data, 1)
+                        received.setdefault(by_id[sub], []).append((log_time, data[13:]))
+                    elif data[0] == 2:
+                        times.append(struct.unpack_from('<Q', data, 1)[0])
+            except ConnectionClosed:
+                pass
+        output = run.communicate(timeout=60)[0]
+    finally:
+        if run.poll() is None:
+            run.kill()
+    assert run.returncode == 0, output
+    assert f'ws://127.0.0.1:{port}' in output
+
+    offline = simulate(load_scenario('upright', duration=DURATION)).series
+    states = {}
+    for log_time, payload in received['/state']:
+        msg = deserialize_message(payload, Odometry)
+        k = round(log_time / 1e6)
+        assert log_time == k * 1_000_000
+        q = msg.pose.pose.orientation
+        states[k] = (q.x, q.y, q.z, q.w)
+        w = msg.twist.twist.angular
+        assert (w.x, w.y, w.z) == tuple(offline.w[k]), k
+    assert len(states) > 1000, f'{len(states)} states received'
+    torques = 0
+    for log_time, payload in received['/torque']:
+        msg = deserialize_message(payload, WrenchStamped)
+        u = msg.wrench.torque
+        assert (u.x, u.y, u.z) == tuple(offline.u[round(log_time / 1e6)])
+        torques += 1
+    assert torques > 1000
+    assert times and times == sorted(times) and all(t % 10_000_000 == 0 for t in times)
+
+    shown = 0
+    for (log_time, payload), (_, body) in zip(received['/viz/markers'], received['/viz/body']):
+        k = round(log_time / 1e6)
+        rod = deserialize_message(payload, MarkerArray).markers[1]
+        transform = deserialize_message(body, TransformStamped)
+        r = transform.transform.rotation
+        assert (r.x, r.y, r.z, r.w) == pytest.approx(states[k], abs=1e-12)
+        cm = Rotation.from_quat(states[k]).apply(R_CM)
+        end = rod.points[1]
+        assert (end.x, end.y, end.z) == pytest.approx(tuple(cm), abs=1e-12)
+        shown += 1
+    assert shown >= 0.5 * DURATION * 50, f'{shown} marker arrays'
