@@ -19,6 +19,7 @@
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
@@ -26,7 +27,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- Run-time Python packages rosdep has no key for (not in rosdistro rosdep/python.yaml):
-       mcap, mcap-ros2-support and zstandard, installed with pip at the versions of
+       mcap, mcap-ros2-support, zstandard, foxglove-sdk and imageio-ffmpeg, installed with pip at the versions of
        requirements.txt (the line is in README.md; test/test_dependencies.py PIP_ONLY). -->
 
   <test_depend>ament_copyright</test_depend>

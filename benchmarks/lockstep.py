@@ -207,7 +207,8 @@ def main(argv=None) -> int:
         rounds.append(r)
         print(f"  round {i + 1}: ping-pong {r['pingpong']['round_trips_per_s']:.0f}/s (raw "
               f"{r['raw_pingpong']['round_trips_per_s']:.0f}/s), loop "
-              f"{r['loop']['steps_per_s']:.0f} steps/s (viz {r['viz']['steps_per_s']:.0f}), composed "
+              f"{r['loop']['steps_per_s']:.0f} steps/s (viz "
+              f"{r['viz']['steps_per_s']:.0f}), composed "
               f"{r['composed']['steps_per_s']:.0f}, recorded {r['recorded']['steps_per_s']:.0f} "
               f"(composed {r['composed_recorded']['steps_per_s']:.0f}),"
               f" offline {r['offline_steps_per_s']:.0f}, load {r['load_average']:.1f}",

@@ -24,7 +24,8 @@ SCANNED = ('pendulum3d_ros', 'launch')
 # ROS packages: the import name is the package name, and a package name is its own rosdep key.
 ROS_PACKAGES = frozenset((
     'ament_index_python', 'builtin_interfaces', 'geometry_msgs', 'launch', 'launch_ros',
-    'nav_msgs', 'rcl_interfaces', 'rclpy', 'rosgraph_msgs', 'std_msgs', 'trajectory_msgs'))
+    'nav_msgs', 'rcl_interfaces', 'rclpy', 'rosgraph_msgs', 'std_msgs', 'trajectory_msgs',
+    'visualization_msgs'))
 
 # Python packages with a rosdep key, checked in ros/rosdistro rosdep/python.yaml (each has
 # debian and ubuntu rules there).
@@ -35,12 +36,15 @@ ROSDEP_KEYS = {
     'yaml': 'python3-yaml',
 }
 
-# Python packages rosdep/python.yaml has no key for (mcap, mcap_ros2, zstandard), or whose key
-# was not checked (dask, distributed, tqdm: the studies): import name -> PyPI distribution. The
-# one list of them; PIP_LINE (and the README) installs them at the versions of requirements.txt.
+# Python packages rosdep/python.yaml has no key for (mcap, mcap_ros2, zstandard, foxglove-sdk,
+# imageio-ffmpeg), or whose key was not checked (dask, distributed, tqdm: the studies): import
+# name -> PyPI distribution. The one list of them; PIP_LINE (and the README) installs them at
+# the versions of requirements.txt.
 PIP_ONLY = {
     'dask': 'dask',
     'distributed': 'distributed',
+    'foxglove': 'foxglove-sdk',
+    'imageio_ffmpeg': 'imageio-ffmpeg',
     'mcap': 'mcap',
     'mcap_ros2': 'mcap-ros2-support',
     'tqdm': 'tqdm',

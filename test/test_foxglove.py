@@ -1,11 +1,12 @@
 """
-`pendulum3d run --foxglove` against a plain WebSocket client speaking foxglove.websocket.v1.
+`pendulum3d run --foxglove` against a plain WebSocket client of the Foxglove protocol.
 
-The client (the `websockets` package, not the SDK) reads the server info and the advertised
-channels, subscribes to every one, and decodes what comes with rclpy's deserializer. The
-values are checked against independent truth: the states and torques against the offline
-simulator (a lockstep run equals it bit for bit), the markers' rod against scipy's rotation
-of r_cm by the state's quaternion at the same stamp, the broadcast time against /clock.
+The client (the `websockets` package, not the SDK; subprotocol `SUBPROTOCOL`) reads the server
+info and the advertised channels, subscribes to every one, and decodes what comes with rclpy's
+deserializer. The values are checked against independent truth: the states and torques against
+the offline simulator (a lockstep run equals it bit for bit), the viz node's transform and rod
+against scipy's rotation (of r_cm) from the offline attitude at the same stamp, the broadcast
+time against the /clock period.
 """
 
 import json
@@ -18,6 +19,7 @@ import time
 
 from geometry_msgs.msg import TransformStamped, WrenchStamped
 from nav_msgs.msg import Odometry
+import numpy as np
 from pendulum3d_ros.bag.schema import message_definition
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.simulation import simulate
@@ -30,6 +32,9 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 pytestmark = pytest.mark.dds
+# foxglove-sdk 0.30 speaks the WebSocket protocol under this name (the older servers'
+# foxglove.websocket.v1 is refused: "Missing expected sec-websocket-protocol header").
+SUBPROTOCOL = 'foxglove.sdk.v1'
 DURATION = 3.0
 R_CM = (0.0, 0.0, 0.22)
 
@@ -45,7 +50,8 @@ def _connect(url: str, run: subprocess.Popen, timeout: float = 60.0):
     while True:
         assert run.poll() is None, f'pendulum3d run ended with {run.returncode} before serving'
         try:
-            return connect(url, subprotocols=['foxglove.websocket.v1'], open_timeout=5)
+            return connect(url, subprotocols=[SUBPROTOCOL, 'foxglove.websocket.v1'],
+                           open_timeout=5)
         except OSError:
             assert time.monotonic() < deadline, f'no Foxglove server at {url}'
             time.sleep(0.2)
@@ -61,7 +67,7 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
     channels, received, times = {}, {}, []
     try:
         with _connect(f'ws://127.0.0.1:{port}', run) as ws:
-            assert ws.subprotocol == 'foxglove.websocket.v1'
+            assert ws.subprotocol == SUBPROTOCOL
             info = json.loads(ws.recv(timeout=10))
             assert info['op'] == 'serverInfo' and 'time' in info['capabilities'], info
             expected = {'/' + t.name.lstrip('/'): t.type_name for t in TOPICS}
@@ -74,7 +80,7 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
                 assert (channel['encoding'], channel['schemaEncoding'],
                         channel['schemaName']) == ('cdr', 'ros2msg', type_name)
                 assert channel['schema'] == message_definition(type_name), topic
-            by_id = {i: topic for i, topic in enumerate(sorted(channels))}
+            by_id = dict(enumerate(sorted(channels)))
             ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
                 {'id': i, 'channelId': channels[topic]['id']} for i, topic in by_id.items()]}))
             try:
@@ -97,16 +103,16 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
     assert f'ws://127.0.0.1:{port}' in output
 
     offline = simulate(load_scenario('upright', duration=DURATION)).series
-    states = {}
+    states = 0
     for log_time, payload in received['/state']:
         msg = deserialize_message(payload, Odometry)
         k = round(log_time / 1e6)
         assert log_time == k * 1_000_000
-        q = msg.pose.pose.orientation
-        states[k] = (q.x, q.y, q.z, q.w)
         w = msg.twist.twist.angular
         assert (w.x, w.y, w.z) == tuple(offline.w[k]), k
-    assert len(states) > 1000, f'{len(states)} states received'
+        states += 1
+    # The server drops the oldest of a slow client's backlog: most, not all, arrive.
+    assert states > 1000, f'{states} states received'
     torques = 0
     for log_time, payload in received['/torque']:
         msg = deserialize_message(payload, WrenchStamped)
@@ -117,14 +123,15 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
     assert times and times == sorted(times) and all(t % 10_000_000 == 0 for t in times)
 
     shown = 0
-    for (log_time, payload), (_, body) in zip(received['/viz/markers'], received['/viz/body']):
+    for (_, payload), (log_time, body) in zip(received['/viz/markers'], received['/viz/body']):
         k = round(log_time / 1e6)
         rod = deserialize_message(payload, MarkerArray).markers[1]
         transform = deserialize_message(body, TransformStamped)
+        assert rod.header.stamp == transform.header.stamp    # the same scene
+        attitude = Rotation.from_mrp(offline.p[k])
         r = transform.transform.rotation
-        assert (r.x, r.y, r.z, r.w) == pytest.approx(states[k], abs=1e-12)
-        cm = Rotation.from_quat(states[k]).apply(R_CM)
+        assert abs(float(np.dot((r.x, r.y, r.z, r.w), attitude.as_quat()))) == pytest.approx(1)
         end = rod.points[1]
-        assert (end.x, end.y, end.z) == pytest.approx(tuple(cm), abs=1e-12)
+        assert (end.x, end.y, end.z) == pytest.approx(tuple(attitude.apply(R_CM)), abs=1e-12)
         shown += 1
     assert shown >= 0.5 * DURATION * 50, f'{shown} marker arrays'

@@ -66,8 +66,8 @@ from pendulum3d_ros.bag import DEFAULT_FLUSH_PERIOD
 from pendulum3d_ros.bag import dump_qos_profiles
 from pendulum3d_ros.bag import has_leading_stamp
 from pendulum3d_ros.bag import leading_stamp_ns
-from pendulum3d_ros.bag.layout import write_layout
 from pendulum3d_ros.bag import qos_profile_dict
+from pendulum3d_ros.bag.layout import write_layout
 from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.exceptions import Pendulum3dError

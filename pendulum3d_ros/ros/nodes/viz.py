@@ -1,23 +1,25 @@
 """
 The `viz` node: the pendulum as markers and a transform, for Foxglove's (or RViz's) 3D view.
 
-From state, command and torque it publishes, `rate` times per second of sim time (stamps
-crossing a multiple of 1/rate), `viz/markers` (visualization_msgs/MarkerArray in `world`: the
-pivot, the rod to the centre of mass r_cm, the body and its axes, a translucent ghost of the
-commanded attitude, the torque as an arrow at the centre of mass, gravity pointing down, the
-sim time) and `viz/body` (geometry_msgs/TransformStamped world → body). A TransformStamped
-topic rather than /tf: Foxglove's 3D panel reads transforms from either, and tf2_msgs has no
-wheel on the pip path.
+From the attitude, the command (attitude_mrp, command_mrp: the plot rate) and the torque it
+publishes, `rate` times per second of sim time (stamps crossing a multiple of 1/rate),
+`viz/markers` (visualization_msgs/MarkerArray in `world`: the pivot, the rod to the centre of
+mass r_cm, the body and its axes, a translucent ghost of the commanded attitude, the torque as
+an arrow at the centre of mass, gravity pointing down, the sim time) and `viz/body`
+(geometry_msgs/TransformStamped world → body). A TransformStamped topic rather than /tf:
+Foxglove's 3D panel reads transforms from either, and tf2_msgs has no wheel on the pip path.
 
-Off the critical path: its readers are newest-only and best effort (`qos.VIEWER`: no
-acknowledgements owed to the loop's writers), and no executor dispatches them. The node
-polls them instead, `poll_rate` times per wall second, taking the newest sample of each
+Off the critical path: every reader a writer has costs its `publish`, so the attitude and the
+command come from the plot-rate topics (one step in `plot_period`; the rate shown is at most
+theirs), only the torque per step. The readers are newest-only and best effort (`qos.VIEWER`:
+no acknowledgements owed to the writers), and no executor dispatches them: the node polls them,
+`poll_rate` times per wall second, taking the newest sample of each
 (`Subscription.handle.take_message`, what rclpy's executors call), so its Python work does not
-grow with the loop's rate: a callback per message on three per-step topics took a quarter of
-the loop's speed on the loaded 2-core machine. The torque shown is the newest received, in
-lockstep the one held over the step that led to the state shown; the command's is the newest
-(one step ahead). It keeps no sim-time clock of its own (`use_sim_time` off: the stamps are
-the states'), and its parameters are read at start (no parameter services while it polls).
+grow with the loop's rate (a callback per message on state, command and torque: 0.72-0.74 of
+the loop's steps per second without it, two pairs of runs at a load of 13-17). The torque shown
+is the newest received, in lockstep the one held over the step that led to the attitude shown.
+It keeps no sim-time clock of its own (`use_sim_time` off: the stamps are the messages'), and
+its parameters are read at start (no parameter services while it polls).
 """
 
 import time
@@ -72,7 +74,7 @@ class Viz(Node, DoneMixin):
         self.body = topics.create_publisher(self, 'viz/body')
         self.readers = [topics.create_subscription(
             self, name, lambda data, name=name: self.newest.__setitem__(name, data),
-            qos.VIEWER, raw=True) for name in ('torque', 'command', 'state')]
+            qos.VIEWER, raw=True) for name in ('torque', 'command_mrp', 'attitude_mrp')]
 
     def spin(self, executor) -> None:
         """Poll the readers until shut down (the node leaves the executor: nothing to run)."""
@@ -84,20 +86,20 @@ class Viz(Node, DoneMixin):
                     taken = reader.handle.take_message(reader.msg_type, True)
                 if taken is not None:
                     reader.callback(taken[0])
-            if 'state' in self.newest:
-                self.show(self.newest.pop('state'))
+            if 'attitude_mrp' in self.newest:
+                self.show(self.newest.pop('attitude_mrp'))
 
     def show(self, data: bytes) -> None:
-        """Publish the scene of the state `data` if its stamp reached the next one due."""
+        """Publish the scene of the attitude `data` if its stamp reached the next one due."""
         ns = leading_stamp_ns(data)
         if ns < self.next_ns:
             return
         self.next_ns = ns - ns % self.period_ns + self.period_ns
         try:
-            _, p, _ = convert.state_from_bytes(data)
-            torque, command = self.newest.get('torque'), self.newest.get('command')
+            p = convert.vector_from_bytes(data)[1]
+            torque, command = self.newest.get('torque'), self.newest.get('command_mrp')
             u = convert.torque_from_bytes(torque)[1] if torque else (0.0, 0.0, 0.0)
-            p_c = convert.command_from_bytes(command)[1].p if command else None
+            p_c = convert.vector_from_bytes(command)[1] if command else None
         except ValueError as error:
             self.get_logger().warning(f'not shown: {error}')
             return
