@@ -17,3 +17,9 @@ _DOMAINS = itertools.count(10 + (os.getpid() % 20) * 10)
 def domain_id():
     """Return a ROS_DOMAIN_ID no other test of this session uses."""
     return next(_DOMAINS)
+
+
+@pytest.fixture(scope='module')
+def module_domain_id():
+    """Return a ROS_DOMAIN_ID for the nodes a whole test module shares."""
+    return next(_DOMAINS)

@@ -90,7 +90,7 @@ def animate(bags, out, speed: float = 1.0, fps: int = 20, at=None, note=None) ->
     end = max(run.t[-1] for run in runs)
     n = len(runs)
     single = n == 1
-    figure = plt.figure(figsize=(4.2 * (n + single), 4.6 if single else 7.0), dpi=80)
+    figure = plt.figure(figsize=(3.4 * (n + single), 3.6 if single else 5.6), dpi=72)
     grid = figure.add_gridspec(1 if single else 2, n + single,
                                height_ratios=None if single else (2.2, 1))
     views, trace_lines = [], []
@@ -111,7 +111,7 @@ def animate(bags, out, speed: float = 1.0, fps: int = 20, at=None, note=None) ->
             setter(-reach, reach)
         ax.set_box_aspect((1, 1, 1))
         ax.view_init(elev=20, azim=35)
-        ax.set_title(run.label, color=colour, fontsize=10)
+        ax.set_title(run.label, color=colour, fontsize=9)
         ax.plot([0], [0], [0], 'ko', ms=5)
         ax.quiver(-reach, -reach, 0.6 * reach, 0, 0, -0.4 * reach, color='0.4')
         ax.set_xticklabels([])
@@ -156,4 +156,6 @@ def _writer(suffix: str, fps: int):
         return animation.PillowWriter(fps=fps)
     import imageio_ffmpeg
     plt.rcParams['animation.ffmpeg_path'] = imageio_ffmpeg.get_ffmpeg_exe()
-    return animation.FFMpegWriter(fps=fps, codec='libx264', extra_args=['-pix_fmt', 'yuv420p'])
+    # yuv420p (what players expect) needs even sizes: pad by a pixel where odd.
+    return animation.FFMpegWriter(fps=fps, codec='libx264', extra_args=[
+        '-vf', 'pad=ceil(iw/2)*2:ceil(ih/2)*2', '-pix_fmt', 'yuv420p'])

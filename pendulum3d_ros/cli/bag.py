@@ -10,6 +10,8 @@
   ``pendulum3d simulate --json`` (same keys), from the recording alone.
 - ``pendulum3d bag plot DIR... --out OUT [--format png]``: the paper's Fig. 2-5 (upright) or
   6-9 (tracking), the bags of one scenario overlaid.
+- ``pendulum3d bag animate DIR... --out FILE.gif|.mp4|.png [--speed X] [--fps N]``: the
+  pendulum in 3D with the command's ghost beside a running ||x1|| trace, bags side by side.
 
 Every command reads any rosbag2 MCAP bag: split ones (metadata.yaml listing several files,
 as ``ros2 bag record --max-bag-size`` leaves them) as one bag in log time order, bags of other
@@ -24,7 +26,7 @@ import argparse
 import sys
 
 from pendulum3d_ros import bag
-from pendulum3d_ros.analysis import figures
+from pendulum3d_ros.analysis import animate, figures
 from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.cli.simulate import write_json
 from pendulum3d_ros.core.exceptions import BagError
@@ -88,6 +90,23 @@ def register(subparsers) -> argparse.ArgumentParser:
     plot.add_argument('--format', default='png', choices=figures.FORMATS,
                       help='image format (default png)')
     plot.set_defaults(func=run_plot)
+
+    clip = commands.add_parser(
+        'animate', help='a clip of the pendulum in 3D beside ||x1||, from recordings',
+        description='Render the pendulum in 3D (rod, body, body axes; the command as a '
+                    'translucent ghost) beside a running ||x1|| trace (log scale), one 3D view '
+                    'per bag side by side over one shared trace, from the bags alone. The '
+                    'format is the extension of --out: .gif (pillow), .mp4 (the ffmpeg of '
+                    'imageio-ffmpeg), .png (one frame, at --at).')
+    clip.add_argument('bags', nargs='+', metavar='DIR', help='bag folders (or .mcap files)')
+    clip.add_argument('--out', required=True, metavar='FILE', help='FILE.gif, .mp4 or .png')
+    clip.add_argument('--speed', type=float, default=1.0,
+                      help='sim seconds per second of the clip (default %(default)s)')
+    clip.add_argument('--fps', type=int, default=20,
+                      help='frames per second (default %(default)s)')
+    clip.add_argument('--at', type=float, metavar='T',
+                      help='.png: the sim time of the frame [s] (default: the end)')
+    clip.set_defaults(func=run_animate)
     return parser
 
 
@@ -136,4 +155,10 @@ def run_plot(args) -> int:
     """Draw the figures of ``args.bags`` into ``args.out``; print each file written."""
     for path in figures.plot_bags(args.bags, args.out, args.format):
         print(path)
+    return 0
+
+
+def run_animate(args) -> int:
+    """Render ``args.bags`` into ``args.out``; print its path."""
+    print(animate.animate(args.bags, args.out, speed=args.speed, fps=args.fps, at=args.at))
     return 0

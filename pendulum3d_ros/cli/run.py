@@ -6,6 +6,7 @@ from pathlib import Path
 import sys
 import time
 
+from pendulum3d_ros.analysis.animate import animate
 from pendulum3d_ros.analysis.figures import plot_bags
 from pendulum3d_ros.cli.simulate import (add_scenario_arguments, format_summary, format_table,
                                          parse_assignments, write_json)
@@ -14,6 +15,7 @@ from pendulum3d_ros.core.controllers import ControllerKind
 from pendulum3d_ros.ros.launch import run_closed_loop
 
 DEMO_ROOT = Path('runs/demo')
+RACE_CLIP = 'upright_race.gif'      # the three laws on upright, side by side (README)
 
 
 def run_command(args) -> int:
@@ -70,6 +72,8 @@ def demo_command(args) -> int:
     (out / 'summary.json').write_text(json.dumps(summaries, indent=2) + '\n')
     paths = plot_bags([p for group in bags.values() for p in group], out / 'figures')
     print(f'{len(paths)} figures in {out / "figures"}', file=sys.stderr)
+    clip = animate(bags['upright'], out / RACE_CLIP, speed=2.0, fps=8)
+    print(f'clip of the upright race in {clip}', file=sys.stderr)
     if args.out is None:
         latest = DEMO_ROOT / 'latest'
         if latest.is_symlink():
