@@ -2,7 +2,8 @@
 Launch the node set on a Jazzy install: `ros2 launch pendulum3d_ros pendulum3d.launch.py`.
 
 Arguments: scenario (upright | tracking, the params file in share/pendulum3d_ros/config),
-controller (gptsmc | gsmc | gfntsmc), record (a bag folder; empty: no recorder).
+controller (gptsmc | gsmc | gfntsmc), record (a bag folder; empty: no recorder), viz (true:
+the viz node, markers and transform for a 3D view).
 Every node reads the same params file, as `pendulum3d run` does on the pip path.
 """
 
@@ -36,9 +37,12 @@ def generate_launch_description():
                               description='gptsmc | gsmc | gfntsmc'),
         DeclareLaunchArgument('record', default_value='',
                               description='bag folder to record to (empty: no recording)'),
+        DeclareLaunchArgument('viz', default_value='true',
+                              description='start the viz node (true | false)'),
         SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
         node('controller', {'controller': controller}),
         node('reference'),
+        node('viz', condition=IfCondition(LaunchConfiguration('viz'))),
         node('recorder', {'output': record}, condition=IfCondition(recording)),
         node('plant', {'wait_for_recorders': recorders}),
     ])

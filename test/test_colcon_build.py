@@ -16,13 +16,14 @@ import shutil
 import subprocess
 import sys
 
+from pendulum3d_ros.bag.layout import LAYOUT_NAME, layout_text
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.simulation import simulate
 import pytest
 
 PACKAGE = 'pendulum3d_ros'
 REPO = Path(__file__).resolve().parents[1]
-EXECUTABLES = ('plant', 'controller', 'reference', 'recorder', 'composed', 'pendulum3d')
+EXECUTABLES = ('plant', 'controller', 'reference', 'recorder', 'composed', 'viz', 'pendulum3d')
 COPY_IGNORE = shutil.ignore_patterns(
     '.venv', '.git', 'build', 'install', 'log', 'runs', '*.egg-info', '__pycache__',
     '.pytest_cache', '.mypy_cache')
@@ -123,6 +124,8 @@ def test_ament_index_marker_and_share_files(prefix):
         assert (share / 'config' / name).read_text() == (REPO / 'config' / name).read_text()
     source_launch = sorted(p.name for p in (REPO / 'launch').glob('*.launch.py'))
     assert sorted(p.name for p in (share / 'launch').glob('*.launch.py')) == source_launch
+    # The Foxglove layout (the recorder writes the same text next to every bag).
+    assert (share / 'foxglove' / LAYOUT_NAME).read_text() == layout_text()
 
 
 def test_hooks_put_the_installed_package_first(prefix, installed_environment):
