@@ -22,7 +22,7 @@ from test_run_cli import finish, node_pid, pendulum3d, wait_for_log
 
 pytestmark = pytest.mark.dds
 
-NODES = ('plant', 'controller', 'reference', 'recorder')
+NODES = ('plant', 'controller', 'reference', 'recorder', 'viz')
 
 # The rmw's own LOCALHOST mode, as any ROS tool has it: hears one state of the set.
 STOCK_LISTENER = """

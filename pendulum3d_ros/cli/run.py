@@ -6,6 +6,7 @@ from pathlib import Path
 import sys
 import time
 
+from pendulum3d_ros.analysis.animate import animate
 from pendulum3d_ros.analysis.figures import plot_bags
 from pendulum3d_ros.cli.simulate import (add_scenario_arguments, format_summary, format_table,
                                          parse_assignments, write_json)
@@ -14,6 +15,7 @@ from pendulum3d_ros.core.controllers import ControllerKind
 from pendulum3d_ros.ros.launch import run_closed_loop
 
 DEMO_ROOT = Path('runs/demo')
+RACE_CLIP = 'upright_race.gif'      # the three laws on upright, side by side (README)
 
 
 def run_command(args) -> int:
@@ -22,7 +24,8 @@ def run_command(args) -> int:
         integrator=args.integrator, dt=args.dt, parameters=parse_assignments(args.parameters),
         record=args.record, domain_id=args.domain_id, log_dir=args.logs,
         settle_tol=args.settle_tol, compression=args.compression, composed=args.composed,
-        max_bag_size=args.max_bag_size, max_bag_duration=args.max_bag_duration)
+        max_bag_size=args.max_bag_size, max_bag_duration=args.max_bag_duration,
+        viz=not args.no_viz, foxglove_port=args.foxglove_port if args.foxglove else None)
     print(format_summary(outcome.summary))
     for message in outcome.messages:
         print(f'pendulum3d run: {message}', file=sys.stderr)
@@ -57,7 +60,7 @@ def demo_command(args) -> int:
                   f'{out / "bags" / name})', file=sys.stderr)
             outcome = run_closed_loop(scenario, controller=kind.value, duration=args.duration,
                                       record=str(out / 'bags' / name),
-                                      log_dir=str(out / 'logs' / name))
+                                      log_dir=str(out / 'logs' / name), viz=True)
             summaries.append(outcome.summary)
             bags.setdefault(scenario, []).append(out / 'bags' / name)
             failures += bool(outcome.messages)
@@ -69,6 +72,8 @@ def demo_command(args) -> int:
     (out / 'summary.json').write_text(json.dumps(summaries, indent=2) + '\n')
     paths = plot_bags([p for group in bags.values() for p in group], out / 'figures')
     print(f'{len(paths)} figures in {out / "figures"}', file=sys.stderr)
+    clip = animate(bags['upright'], out / RACE_CLIP, speed=2.0, fps=8)
+    print(f'clip of the upright race in {clip}', file=sys.stderr)
     if args.out is None:
         latest = DEMO_ROOT / 'latest'
         if latest.is_symlink():
@@ -105,6 +110,12 @@ def register(subparsers) -> None:
     parser.add_argument('--max-bag-duration', type=_non_negative(float), default=0.0,
                         metavar='S', help='split the recording every S seconds of log time, '
                         'as ros2 bag record --max-bag-duration (default 0: one file)')
+    parser.add_argument('--no-viz', action='store_true',
+                        help='do not start the viz node (markers and transform for a 3D view)')
+    parser.add_argument('--foxglove', action='store_true',
+                        help='serve the topics live to Foxglove (WebSocket on 127.0.0.1)')
+    parser.add_argument('--foxglove-port', type=int, default=8765, metavar='P',
+                        help='port of --foxglove (default %(default)s; 0: a free one)')
     parser.add_argument('--domain-id', type=int,
                         help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else 0, as ros2 does)')
     parser.add_argument('--logs', metavar='DIR', help='node logs (default: a temp folder)')
