@@ -90,9 +90,9 @@ def animate(bags, out, speed: float = 1.0, fps: int = 20, at=None, note=None) ->
     end = max(run.t[-1] for run in runs)
     n = len(runs)
     single = n == 1
-    figure = plt.figure(figsize=(3.4 * (n + single), 3.6 if single else 5.6), dpi=72)
+    figure = plt.figure(figsize=(3.4 * (n + single), 3.6 if single else 6.0), dpi=72)
     grid = figure.add_gridspec(1 if single else 2, n + single,
-                               height_ratios=None if single else (2.2, 1))
+                               height_ratios=None if single else (2.8, 1))
     views, trace_lines = [], []
     trace = figure.add_subplot(grid[0, 1] if single else grid[1, :])
     trace.set_yscale('log')
@@ -106,17 +106,17 @@ def animate(bags, out, speed: float = 1.0, fps: int = 20, at=None, note=None) ->
     for i, run in enumerate(runs):
         colour = _COLOURS[i % len(_COLOURS)]
         ax = figure.add_subplot(grid[0, i], projection='3d')
-        reach = 1.3 * math.sqrt(sum(c * c for c in run.r_cm))
+        reach = 1.05 * math.sqrt(sum(c * c for c in run.r_cm))
         for setter in (ax.set_xlim, ax.set_ylim, ax.set_zlim):
             setter(-reach, reach)
         ax.set_box_aspect((1, 1, 1))
         ax.view_init(elev=20, azim=35)
         ax.set_title(run.label, color=colour, fontsize=9)
         ax.plot([0], [0], [0], 'ko', ms=5)
-        ax.quiver(-reach, -reach, 0.6 * reach, 0, 0, -0.4 * reach, color='0.4')
-        ax.set_xticklabels([])
-        ax.set_yticklabels([])
-        ax.set_zticklabels([])
+        ax.quiver(-reach, -reach, 0.6 * reach, 0, 0, -0.4 * reach, color='0.4')   # gravity
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+            axis.set_ticklabels([])
+            axis.set_pane_color((0.96, 0.96, 0.96, 1.0))
         views.append((_body_lines(ax, run.r_cm, 1.0), _body_lines(ax, run.r_cm, 0.25)))
         trace_lines.append(trace.plot([], [], color=colour, lw=1.5, label=run.label)[0])
     trace.legend(loc='upper right', fontsize=8)

@@ -5,7 +5,7 @@ From the attitude, the command (attitude_mrp, command_mrp: the plot rate) and th
 publishes, `rate` times per second of sim time (stamps crossing a multiple of 1/rate),
 `viz/markers` (visualization_msgs/MarkerArray in `world`: the pivot, the rod to the centre of
 mass r_cm, the body and its axes, a translucent ghost of the commanded attitude, the torque as
-an arrow at the centre of mass, gravity pointing down, the sim time) and `viz/body`
+an arrow at the centre of mass, gravity pointing down) and `viz/body`
 (geometry_msgs/TransformStamped world → body). A TransformStamped topic rather than /tf:
 Foxglove's 3D panel reads transforms from either, and tf2_msgs has no wheel on the pip path.
 
@@ -23,6 +23,7 @@ its parameters are read at start (no parameter services while it polls).
 """
 
 import time
+from typing import NamedTuple
 
 from geometry_msgs.msg import Point, TransformStamped
 from pendulum3d_ros.bag.schema import leading_stamp_ns
@@ -33,6 +34,7 @@ from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
 from pendulum3d_ros.core.vec3 import add, norm, scale
 from pendulum3d_ros.ros import convert, params, qos, topics
 from pendulum3d_ros.ros.node_main import DoneMixin, run
+from pendulum3d_ros.ros.wire import Template
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import ColorRGBA
@@ -44,6 +46,8 @@ SPECS = params.model_specs() + [
 ]
 _AXIS_COLOURS = ((0.9, 0.2, 0.2), (0.2, 0.8, 0.2), (0.2, 0.4, 0.95))
 _GHOST = 0.3        # alpha of the commanded attitude
+_XYZ = 'xyz'
+_STAMP = ['header.stamp.sec', 'header.stamp.nanosec']
 
 
 def _colour(rgb, alpha: float = 1.0) -> ColorRGBA:
@@ -70,6 +74,12 @@ class Viz(Node, DoneMixin):
         self.poll_s = 1.0 / values['poll_rate']
         self.next_ns = 0
         self.newest = {}
+        # Messages as bytes from templates (wire.py): building a MarkerArray each time took
+        # more of the node's time than anything else.
+        self.scene = scene_template(self.r_cm)
+        transform = TransformStamped(child_frame_id=BODY_FRAME)
+        transform.header.frame_id = WORLD_FRAME
+        self.transform = Template(transform, _STAMP + [f'transform.rotation.{c}' for c in 'wxyz'])
         self.markers = topics.create_publisher(self, 'viz/markers')
         self.body = topics.create_publisher(self, 'viz/body')
         self.readers = [topics.create_subscription(
@@ -92,6 +102,8 @@ class Viz(Node, DoneMixin):
     def show(self, data: bytes) -> None:
         """Publish the scene of the attitude `data` if its stamp reached the next one due."""
         ns = leading_stamp_ns(data)
+        if ns < self.next_ns - self.period_ns:       # sim time went back: a new run
+            self.next_ns = 0
         if ns < self.next_ns:
             return
         self.next_ns = ns - ns % self.period_ns + self.period_ns
@@ -103,61 +115,85 @@ class Viz(Node, DoneMixin):
         except ValueError as error:
             self.get_logger().warning(f'not shown: {error}')
             return
-        stamp = convert.ns_to_stamp(ns)
-        self.markers.publish(MarkerArray(markers=scene_markers(stamp, p, p_c, u, self.r_cm)))
-        transform = TransformStamped()
-        transform.header.stamp = stamp
-        transform.header.frame_id = WORLD_FRAME
-        transform.child_frame_id = BODY_FRAME
-        q = transform.transform.rotation
-        q.w, q.x, q.y, q.z = mrp_to_quat(p)
-        self.body.publish(transform)
+        stamp = (ns // 1_000_000_000, ns % 1_000_000_000)
+        self.markers.publish(self.scene.write(tuple(
+            v for shape in scene(p, p_c or p, u, self.r_cm) for v in stamp + _numbers(shape))))
+        self.body.publish(self.transform.write(stamp + mrp_to_quat(p)))
 
 
-def scene_markers(stamp, p, p_c, u, r_cm) -> list:
-    """Return the markers of attitude `p`, command `p_c` (None: none yet) and torque `u`."""
+class Shape(NamedTuple):
+    """One marker of the scene, in plain numbers (`marker` makes the message)."""
+
+    kind: int
+    points: tuple = ()
+    colour: tuple = (0.6, 0.6, 0.6)
+    alpha: float = 1.0
+    size: tuple = (0.01, 0.0, 0.0)
+    position: tuple = (0.0, 0.0, 0.0)
+    colours: tuple = ()
+
+
+def scene(p, p_c, u, r_cm) -> list:
+    """Return the shapes of attitude `p`, command `p_c` and torque `u` (body frame)."""
     length = norm(r_cm) or 1.0
-    markers = []
-
-    def add_marker(kind, points=(), colour=(0.6, 0.6, 0.6), alpha=1.0, size=(0.01, 0, 0),
-                   position=(0.0, 0.0, 0.0), colours=None, text=''):
-        marker = Marker(ns='pendulum', id=len(markers), type=kind, action=Marker.ADD,
-                        frame_locked=False, text=text)
-        marker.header.stamp = stamp
-        marker.header.frame_id = WORLD_FRAME
-        marker.pose.position = _point(position)
-        marker.pose.orientation.w = 1.0
-        marker.scale.x, marker.scale.y, marker.scale.z = (float(s) for s in size)
-        marker.color = _colour(colour, alpha)
-        marker.points = [_point(v) for v in points]
-        marker.colors = [_colour(c, alpha) for c in colours or ()]
-        markers.append(marker)
+    shapes = [Shape(Marker.SPHERE, colour=(0.2, 0.2, 0.2), size=(0.12 * length,) * 3)]
 
     def body(attitude, alpha):
         cm, axes = pose(attitude, r_cm)
-        add_marker(Marker.LINE_LIST, ((0.0, 0.0, 0.0), cm), (0.55, 0.6, 0.7), alpha,
-                   (0.06 * length, 0, 0))
-        add_marker(Marker.SPHERE, colour=(0.95, 0.55, 0.15), alpha=alpha,
-                   size=(0.35 * length,) * 3, position=cm)
-        ends = [v for axis in axes for v in (cm, add(cm, scale(0.5 * length, axis)))]
-        add_marker(Marker.LINE_LIST, ends, alpha=alpha, size=(0.03 * length, 0, 0),
-                   colours=[c for c in _AXIS_COLOURS for _ in (0, 1)])
+        ends = tuple(v for axis in axes for v in (cm, add(cm, scale(0.5 * length, axis))))
+        shapes.extend((
+            Shape(Marker.LINE_LIST, ((0.0, 0.0, 0.0), cm), (0.55, 0.6, 0.7), alpha,
+                  (0.06 * length, 0.0, 0.0)),
+            Shape(Marker.SPHERE, colour=(0.95, 0.55, 0.15), alpha=alpha,
+                  size=(0.35 * length,) * 3, position=cm),
+            Shape(Marker.LINE_LIST, ends, alpha=alpha, size=(0.03 * length, 0.0, 0.0),
+                  colours=tuple(c for c in _AXIS_COLOURS for _ in (0, 1)))))
         return cm
 
-    add_marker(Marker.SPHERE, colour=(0.2, 0.2, 0.2), size=(0.12 * length,) * 3)
     cm = body(p, 1.0)
-    if p_c is not None:
-        body(p_c, _GHOST)
+    body(p_c, _GHOST)
     tip = add(cm, scale(TORQUE_SCALE * length, to_world(p, u)))
-    add_marker(Marker.ARROW, (cm, tip), (0.85, 0.1, 0.6),
-               size=(0.04 * length, 0.08 * length, 0.1 * length))
     g0 = (-1.2 * length, 0.0, 0.5 * length)
-    add_marker(Marker.ARROW, (g0, add(g0, (0.0, 0.0, -0.5 * length))), (0.3, 0.3, 0.3),
-               size=(0.03 * length, 0.06 * length, 0.08 * length))
-    add_marker(Marker.TEXT_VIEW_FACING, colour=(0.1, 0.1, 0.1), size=(0, 0, 0.15 * length),
-               position=(0.0, 0.0, 1.6 * length),
-               text=f't = {stamp.sec + stamp.nanosec * 1e-9:.2f} s')
-    return markers
+    shapes.extend((
+        Shape(Marker.ARROW, (cm, tip), (0.85, 0.1, 0.6),
+              size=(0.04 * length, 0.08 * length, 0.1 * length)),
+        Shape(Marker.ARROW, (g0, add(g0, (0.0, 0.0, -0.5 * length))), (0.3, 0.3, 0.3),
+              size=(0.03 * length, 0.06 * length, 0.08 * length))))
+    return shapes
+
+
+def marker(index: int, shape: Shape, stamp) -> Marker:
+    """Return `shape` as marker `index` of namespace `pendulum` in `world`."""
+    msg = Marker(ns='pendulum', id=index, type=shape.kind, action=Marker.ADD)
+    msg.header.stamp = stamp
+    msg.header.frame_id = WORLD_FRAME
+    msg.pose.position = _point(shape.position)
+    msg.pose.orientation.w = 1.0
+    msg.scale.x, msg.scale.y, msg.scale.z = (float(s) for s in shape.size)
+    msg.color = _colour(shape.colour, shape.alpha)
+    msg.points = [_point(v) for v in shape.points]
+    msg.colors = [_colour(c, shape.alpha) for c in shape.colours]
+    return msg
+
+
+def _numbers(shape: Shape) -> tuple:
+    """Return what moves in a shape: its position, then its points, x y z each."""
+    return tuple(shape.position) + tuple(c for v in shape.points for c in v)
+
+
+def _paths(index: int, shape: Shape) -> list:
+    """Return the field paths of `_numbers` in marker `index`."""
+    points = [f'points[{j}].{c}' for j in range(len(shape.points)) for c in _XYZ]
+    return [f'markers[{index}].{path}' for path in
+            _STAMP + [f'pose.position.{c}' for c in _XYZ] + points]
+
+
+def scene_template(r_cm) -> Template:
+    """Return the MarkerArray template of `scene`: stamps, positions and points replaceable."""
+    shapes = scene((0.1, 0.2, 0.3), (0.3, 0.2, 0.1), (1.0, 2.0, 3.0), r_cm)
+    prototype = MarkerArray(markers=[marker(i, s, convert.ns_to_stamp(1)) for i, s in
+                                     enumerate(shapes)])
+    return Template(prototype, [path for i, s in enumerate(shapes) for path in _paths(i, s)])
 
 
 def main(args=None) -> int:
