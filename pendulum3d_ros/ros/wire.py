@@ -81,9 +81,15 @@ def _quiet():
 
 
 class Template:
-    """The CDR bytes of `prototype` with the numbers at `fields` (dotted paths) replaceable."""
+    """
+    The CDR bytes of `prototype` with the numbers at `fields` (dotted paths) replaceable.
 
-    def __init__(self, prototype, fields: Sequence[str]):
+    `find_padding` False skips the padding search (one decode per byte: 2.8 s for the viz
+    node's 2.8 kB MarkerArray): the padding keeps the bytes rclpy left there, so `read`
+    matches only bytes this template wrote (others are decoded by rclpy instead).
+    """
+
+    def __init__(self, prototype, fields: Sequence[str], find_padding: bool = True):
         self.type = type(prototype)
         self.fields = tuple(fields)
         self.base = bytes(serialize_message(prototype))
@@ -97,7 +103,7 @@ class Template:
                                 struct.Struct(self._order + code)))
         # rclpy leaves alignment padding as it finds it in memory: zero it, and let `read`
         # ignore it, so that the same message always has the same bytes.
-        padding = self._padding(prototype)
+        padding = self._padding(prototype) if find_padding else set()
         self.base = bytes(0 if i in padding else b for i, b in enumerate(self.base))
         self._fixed = self._fixed_ranges(padding)
 
