@@ -19,11 +19,20 @@ import time
 from pendulum3d_ros.ros.environment import executable, ros_environment
 
 
-def rss_mib(pid: int) -> int:
-    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+def rss_kib(pid: int) -> int:
+    """Return the resident set of process `pid` [KiB], 0 once it is gone."""
+    try:
+        status = Path(f'/proc/{pid}/status').read_text()
+    except OSError:
+        return 0
+    for line in status.splitlines():
         if line.startswith('VmRSS:'):
-            return int(line.split()[1]) // 1024
+            return int(line.split()[1])
     return 0
+
+
+def rss_mib(pid: int) -> int:
+    return rss_kib(pid) // 1024
 
 
 def processes(launcher: int, logs: str) -> dict:

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import json
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -40,6 +41,10 @@ READY_TIMEOUT = 60.0         # [s] for the set to discover each other
 # the loaded 2-core machine) before the plant starts.
 DISCOVERY_WINDOW = 3.0
 _PR_SET_PDEATHSIG = 1
+_FINAL_REPORT = re.compile(r'\[([\w.]+)\]: final report: (\{.*\})')
+#: The plant's real-time figures, `RunOutcome.summary['realtime']`.
+REALTIME_KEYS = ('steps', 'on_time', 'late', 'missing', 'latency_p50_ms', 'latency_p99_ms',
+                 'steps_per_s_wall')
 # What controller and reference publish: the recorder must have subscribed before the plant
 # starts, or the first samples would be missing from the bag.
 _CONTROLLER_TOPICS = tuple(t.name for t in published_by('controller') + published_by('reference'))
@@ -287,7 +292,8 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     wall = last - first if first is not None and last > first else wall_end - wall_start
     result = summary.summary(**describe(scenario), wall_time_s=wall)
     if mode == 'realtime':
-        result['realtime'] = _realtime_report(logs / f'{driver}.log')
+        plant = final_reports(logs / f'{driver}.log').get('plant')
+        result['realtime'] = plant and {key: plant[key] for key in REALTIME_KEYS}
     return RunOutcome(summary=result,
                       samples=monitor.samples, active_controllers=list(monitor.active),
                       exit_codes=exit_codes, log_dir=logs, interrupted=interrupted,
@@ -311,12 +317,18 @@ def _stop_all(processes: Dict[str, subprocess.Popen], order) -> Dict[str, int]:
     return codes
 
 
-def _realtime_report(plant_log: Path) -> Optional[dict]:
-    """Return the plant's final real-time report (its `final report: {...}` log line)."""
-    found = None
-    for line in plant_log.read_text(errors='replace').splitlines():
-        if 'final report: ' in line:
-            found = json.loads(line.split('final report: ', 1)[1])
+def final_reports(log: Path) -> Dict[str, dict]:
+    """Return {node: figures} of the `[node]: final report: {...}` lines of a node's log."""
+    found = {}
+    try:
+        text = log.read_text(errors='replace')
+    except OSError:
+        return found
+    for match in _FINAL_REPORT.finditer(text):
+        try:
+            found[match.group(1)] = json.loads(match.group(2))
+        except ValueError:
+            pass                         # a line cut off by a kill
     return found
 
 

@@ -1,5 +1,6 @@
 """What every node of the set shares: the Jazzy main() shape and a completion future."""
 
+import json
 import sys
 import time
 
@@ -94,5 +95,12 @@ class DoneMixin:
         """Run callbacks until done; a node with a loop of its own (real time) overrides it."""
         spin_until_done(executor, self.done)
 
+    def figures(self) -> dict:
+        """Return what the node counted (rejections, ...): its final report."""
+        return {}
+
     def close(self) -> None:
-        """Release what the node holds; subclasses extend it."""
+        """Log the final report once (`final report: {JSON}`, read by `pendulum3d run`)."""
+        if not getattr(self, '_reported', False):
+            self._reported = True
+            self.get_logger().info('final report: ' + json.dumps(self.figures()))

@@ -18,7 +18,6 @@ it; the garbage collector's start-up objects are frozen (gc.freeze) before the l
 
 import enum
 import gc
-import json
 import math
 import os
 import time
@@ -294,6 +293,19 @@ class Plant(Node, DoneMixin):
                 'latency_p99_ms': None if p99 is None else p99 * 1e3,
                 'steps_per_s_wall': s['steps'] / wall}
 
+    def figures(self) -> dict:
+        """Return the final report: every count, and the real-time figures in real time."""
+        figures = {'t': self.stamp() * 1e-9, **self.stats}
+        if self.started and self.mode is Mode.REALTIME:
+            figures.update(self.realtime_report())
+        return figures
+
+    def close(self) -> None:
+        """Say what ran, also when stopped by a signal before the end (then the report)."""
+        if not self.done.done():
+            self.report(final=True)
+        super().close()
+
     def report(self, final: bool = False) -> None:
         if not self.started:
             if not final:
@@ -315,8 +327,6 @@ class Plant(Node, DoneMixin):
             counts = f'timeouts {s["timeouts"]}, stale {s["stale"]}'
         self.get_logger().info(f'{"final: " if final else ""}t = {self.stamp() * 1e-9:.3f} s, '
                                f'{s["steps"]} steps, {counts}, bad {s["bad"]}{latency}')
-        if final and self.mode is Mode.REALTIME:
-            self.get_logger().info('final report: ' + json.dumps(self.realtime_report()))
         if (self.mode is Mode.REALTIME and s['steps'] > 100
                 and s['on_time'] < REALTIME_ON_TIME * s['steps']):
             self.get_logger().warning(
