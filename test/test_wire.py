@@ -71,11 +71,16 @@ def test_reading_rclpys_bytes_gives_the_values_back(trial):
     assert (read_ns, read) == convert.command_from_msg(convert.command_to_msg(ns, command))
 
 
-def test_another_layout_is_decoded_by_rclpy():
+def test_another_layout_is_decoded_by_rclpy_and_a_wrong_frame_refused():
     msg = convert.vector_msg(5 * NS + 7, (1.0, 2.0, 3.0))
     msg.header.frame_id = 'a_much_longer_frame_name'            # another length
-    assert convert.vector_from_bytes(bytes(serialize_message(msg))) == (
-        5 * NS + 7, (1.0, 2.0, 3.0))
+    with pytest.raises(ValueError, match="frame_id is 'a_much_longer_frame_name'") as error:
+        convert.vector_from_bytes(bytes(serialize_message(msg)))
+    assert convert.reason(error.value) == 'wrong frame'
+    torque = convert.torque_msg(NS, (1.0, 2.0, 3.0))
+    torque.header.frame_id = 'world'
+    with pytest.raises(ValueError, match="expected 'body'"):
+        convert.torque_from_bytes(bytes(serialize_message(torque)))
     odometry = convert.state_to_msg(NS, (0.1, 0.2, 0.3), (1.0, 2.0, 3.0))
     odometry.pose.covariance[0] = 1.0                           # same length, other bytes
     data = bytes(serialize_message(odometry))
@@ -92,11 +97,13 @@ def test_bad_values_are_refused_as_from_messages(bad, match):
         convert.state_from_bytes(bytes(serialize_message(bad)))
 
 
-def test_zero_quaternion_refused():
+@pytest.mark.parametrize('w', [0.0, 0.999, 2.0])
+def test_zero_and_non_unit_quaternions_refused(w):
     msg = convert.state_to_msg(NS, (0, 0, 0), (0, 0, 0))
-    msg.pose.pose.orientation.w = 0.0
-    with pytest.raises(ValueError, match='zero quaternion'):
+    msg.pose.pose.orientation.w = w
+    with pytest.raises(ValueError, match='not a unit quaternion') as error:
         convert.state_from_bytes(bytes(serialize_message(msg)))
+    assert convert.reason(error.value) == 'not a rotation'
 
 
 def test_garbage_bytes_are_a_value_error():

@@ -201,8 +201,10 @@ def leading_stamp_ns(data: bytes) -> int:
     Return, in ns, the stamp a CDR message begins with (see `has_leading_stamp`).
 
     The encapsulation header's second byte gives the byte order (1: little endian). A stamp
-    before the epoch reads as 0, since MCAP times are unsigned.
+    before the epoch reads as 0, since MCAP times are unsigned; BagError for too few bytes.
     """
+    if len(data) < 12:
+        raise BagError(f'a message of {len(data)} bytes holds no stamp (12 bytes at least)')
     order = '<' if data[1] & 1 else '>'
     sec, nanosec = struct.unpack_from(order + 'iI', data, 4)
     return max(0, sec * 1_000_000_000 + nanosec)

@@ -1,6 +1,8 @@
 """Writing a rosbag2-layout MCAP bag (`BagWriter`), chunked, refusing to overwrite."""
 
+import contextlib
 from dataclasses import dataclass
+import errno
 import os
 from pathlib import Path
 import threading
@@ -185,6 +187,18 @@ class BagWriter:
         self._stream = None
         self._last_flush = 0.0
         self._metadata = None
+        self.failure = None       # the BagError that stopped the bag, if one did
+
+    @contextlib.contextmanager
+    def _io(self):
+        """Turn an OSError (disk full, folder removed) into a BagError; the bag is failed."""
+        try:
+            yield
+        except OSError as error:
+            self.failure = BagError(
+                f'cannot write bag {self._path}: {error}; the files hold every message up to '
+                'their last complete chunk (`pendulum3d bag reindex` finishes them)')
+            raise self.failure from None
 
     @property
     def path(self) -> Path:
@@ -322,7 +336,7 @@ class BagWriter:
         :param log_time_ns: receive time, ns.
         :param publish_time_ns: the message's stamp, ns; default the log time.
         """
-        with self._lock:
+        with self._lock, self._io():
             self._require_open()
             entry = self._topics.by_name.get(topic)
             if entry is None:
@@ -345,16 +359,19 @@ class BagWriter:
         if now - self._last_flush >= self._flush_period:
             self._bag.flush()
             self._last_flush = now
+            if os.fstat(self._stream.fileno()).st_nlink == 0:
+                raise OSError(errno.ENOENT, 'the file was removed while it was written',
+                              str(self._file_path(len(self._files))))
 
     def maybe_flush(self) -> None:
         """Close and write out the open chunk if the flush period has passed."""
-        with self._lock:
+        with self._lock, self._io():
             if self._bag is not None:
                 self._flush_if_due()
 
     def flush(self) -> None:
         """Close and write out the open chunk now."""
-        with self._lock:
+        with self._lock, self._io():
             self._require_open().flush()
             self._last_flush = self._clock()
 
@@ -362,11 +379,18 @@ class BagWriter:
         """
         Finish the bag: summary, rosbag2 metadata record, metadata.yaml (idempotent).
 
-        :returns: the ``rosbag2_bagfile_information`` mapping written.
+        :returns: the ``rosbag2_bagfile_information`` mapping written; None after a failure
+            (`failure`), when the file is left as it was (readable up to its last chunk).
         """
         with self._lock:
             if self._bag is None:
                 return self._metadata
+            if self.failure is not None:
+                self._bag = None
+                with contextlib.suppress(OSError):
+                    self._stream.close()
+                return None
+        with self._lock, self._io():
             self._metadata = self._finish_file()
             _write_metadata_yaml(self._path, self._metadata)
             return self._metadata

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 
+from pendulum3d_ros.core.exceptions import BadMessage
 from pendulum3d_ros.core.vec3 import (dot, IDENTITY, Mat, mat_add, mat_scale, matmul, outer, scale,
                                       trace, transpose, Vec)
 
@@ -129,6 +130,22 @@ def mrp_to_quat(p: Vec) -> tuple:
     pp = dot(p, p)
     k = 1.0 / (1.0 + pp)
     return ((1.0 - pp) * k, 2.0 * k * p[0], 2.0 * k * p[1], 2.0 * k * p[2])
+
+
+#: How far |q| of a quaternion read from a message may be from 1 (the plant writes |q| = 1 to
+#: the last bits).
+UNIT_TOLERANCE = 1e-6
+
+
+def checked_quat_to_mrp(q, what: str) -> Vec:
+    """Return the MRP of the unit quaternion q; BadMessage if q is not finite or not unit."""
+    if not all(math.isfinite(v) for v in q):
+        raise BadMessage('not finite', f'{what} orientation is not finite: {tuple(q)}')
+    norm2 = sum(v * v for v in q)
+    if abs(norm2 - 1.0) > UNIT_TOLERANCE:
+        raise BadMessage('not a rotation', f'{what} orientation is not a unit quaternion: '
+                         f'|q|^2 = {norm2:g}, allowed 1 +- {UNIT_TOLERANCE:g}')
+    return quat_to_mrp(q)
 
 
 def quat_to_mrp(q) -> Vec:

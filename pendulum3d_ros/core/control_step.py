@@ -5,8 +5,11 @@ One control step as the controller node and the offline simulator both take it.
 t_k: it matches states with commands that may arrive in any order, applies a requested law or
 gain change at the next step (a fresh law, re-anchored there so that its s starts at exactly
 zero), and when a state's command was lost (a reference falling behind in real time) takes the
-next command rather than wait for ever, counting it. What is waiting is bounded: a state that
-has waited longer than `max_waiting` newer states is dropped and counted. The attitude error
+next command rather than wait for ever, counting it. What is waiting is bounded: when more than
+`max_waiting` states (or commands) wait, the one farthest in time from the newest is dropped and
+counted (the oldest, or a far-future stamp a foreign publisher sent). A state or command stamped
+before the last state answered is refused (stale), and so is an answer whose torque, x1 or s is
+not finite (a state or command with huge numbers): no torque for it. The attitude error
 stays continuous through 180 degrees (`error_dynamics.lift_mrp`): each step's x1 is lifted
 next to the previous one, and the law is re-anchored where the lift falls back.
 
@@ -16,6 +19,7 @@ Stamps are integer nanoseconds (t_k = k dt_ns), as ROS stamps are.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Dict, List, Optional
 
 from pendulum3d_ros.core.controllers import ControllerConfig, ControlOutput
@@ -54,6 +58,9 @@ class ControlStep:
         self.lost_commands = 0       # states answered with a later command
         self.dropped_states = 0      # states dropped after waiting too long
         self.dropped_commands = 0    # commands never asked for, dropped
+        self.stale = 0               # states and commands stamped before the last answer
+        self.nonfinite = 0           # answers not given: the law's output was not finite
+        self.answered = -1           # stamp of the last state answered
 
     def request(self, config: ControllerConfig) -> None:
         """Make `config` the law from the next step on (re-anchored there)."""
@@ -71,29 +78,39 @@ class ControlStep:
             self.law = self.config.make_law()           # unanchored: anchors at this step
             switched = self.config
         e = error_state(p, w, command, self.model, self.previous_x1, self.lift_limit)
-        self.previous_x1 = e.x1
-        self.crossings += e.crossed
         if e.reanchor and switched is None:
             self.law.anchor(ns * 1e-9, e)               # the lift fell back: s := 0 here
-            self.reanchors += 1
         out = self.law.output(ns * 1e-9, e, self.model)
+        if not all(map(math.isfinite, out.u + out.x1 + out.s)):
+            self.nonfinite += 1
+            return None
+        self.previous_x1 = e.x1
+        self.crossings += e.crossed
+        self.reanchors += e.reanchor and switched is None
         return Answer(ns, out, switched)
 
     def add_state(self, ns: int, p: Vec, w: Vec) -> List[Answer]:
         """Take a state; return the answers now possible, oldest first."""
-        self.states[ns] = (p, w)
-        if len(self.states) > self.max_waiting:
-            del self.states[min(self.states)]
+        if self._admit(self.states, ns, (p, w)):
             self.dropped_states += 1
         return self._answer_ready()
 
     def add_command(self, ns: int, command: Command) -> List[Answer]:
         """Take a command; return the answers now possible, oldest first."""
-        self.commands[ns] = command
-        if len(self.commands) > self.max_waiting:
-            del self.commands[min(self.commands)]
+        if self._admit(self.commands, ns, command):
             self.dropped_commands += 1
         return self._answer_ready()
+
+    def _admit(self, table: dict, ns: int, value) -> bool:
+        """Put a fresh entry in `table`; return True if one was dropped to bound it."""
+        if ns < self.answered:
+            self.stale += 1
+            return False
+        table[ns] = value
+        if len(table) <= self.max_waiting:
+            return False
+        del table[max(table, key=lambda k: abs(k - ns))]
+        return True
 
     def _answer_ready(self) -> List[Answer]:
         answers = []
@@ -106,7 +123,10 @@ class ControlStep:
                     break                        # its command is on the way
                 self.lost_commands += 1
                 command = self.commands[min(later)]
-            answers.append(self.answer(ns, *self.states.pop(ns), command))
+            answer = self.answer(ns, *self.states.pop(ns), command)
+            if answer is not None:
+                answers.append(answer)
+                self.answered = ns
             for old in [k for k in self.commands if k < ns]:
                 del self.commands[old]
         return answers

@@ -15,3 +15,11 @@ class ConfigError(Pendulum3dError, ValueError):
 
 class BagError(Pendulum3dError, RuntimeError):
     """A recording cannot be written or read as asked."""
+
+
+class BadMessage(Pendulum3dError, ValueError):
+    """A message a node refuses; `reason` is the short name its report counts it under."""
+
+    def __init__(self, reason: str, text: str):
+        super().__init__(text)
+        self.reason = reason

@@ -15,9 +15,9 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Transform, Twist, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from pendulum3d_ros.bag.schema import split_type_name
-from pendulum3d_ros.core.attitude import mrp_to_quat, quat_to_mrp
+from pendulum3d_ros.core.attitude import checked_quat_to_mrp, mrp_to_quat
 from pendulum3d_ros.core.error_dynamics import Command
-from pendulum3d_ros.core.exceptions import BagError
+from pendulum3d_ros.core.exceptions import BadMessage, BagError
 from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
 from pendulum3d_ros.ros.wire import Template
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -47,26 +47,36 @@ def state_to_msg(ns: int, p, w) -> Odometry:
 
 def _mrp_of(q, what: str):
     """Return the MRP of a Quaternion message; ValueError if it is not a rotation."""
-    return _mrp_of_values((q.w, q.x, q.y, q.z), what)
+    return checked_quat_to_mrp((q.w, q.x, q.y, q.z), what)
 
 
 def _mrp_of_values(values, what: str):
-    """Return the MRP of a quaternion (w, x, y, z); ValueError if it is not a rotation."""
-    if not all(math.isfinite(v) for v in values):
-        raise ValueError(f'{what} orientation is not finite: {values}')
-    if sum(v * v for v in values) < 1e-12:
-        raise ValueError(f'{what} orientation is a zero quaternion')
-    return quat_to_mrp(values)
+    """Return the MRP of a unit quaternion (w, x, y, z); ValueError if it is not one."""
+    return checked_quat_to_mrp(values, what)
+
+
+def reason(error: ValueError) -> str:
+    """Return the short name a node counts a refused message under."""
+    return getattr(error, 'reason', 'malformed')
+
+
+def _frame(msg, expected: str, what: str, field: str = 'header.frame_id') -> None:
+    """Refuse a message whose frame id is not the one the topic table gives (ValueError)."""
+    frame = _get(msg, field)
+    if frame != expected:
+        raise BadMessage('wrong frame', f'{what} {field} is {frame!r}, expected {expected!r}')
 
 
 def _finite(v, what: str):
     if not all(math.isfinite(x) for x in v):
-        raise ValueError(f'{what} is not finite: {tuple(v)}')
+        raise BadMessage('not finite', f'{what} is not finite: {tuple(v)}')
     return v
 
 
 def state_from_msg(msg: Odometry):
     """Return (ns, p, w) from an Odometry state; ValueError for a malformed one."""
+    _frame(msg, WORLD_FRAME, 'state')
+    _frame(msg, BODY_FRAME, 'state', 'child_frame_id')
     a = msg.twist.twist.angular
     return (stamp_to_ns(msg.header.stamp), _mrp_of(msg.pose.pose.orientation, 'state'),
             _finite((a.x, a.y, a.z), 'state angular velocity'))
@@ -81,7 +91,9 @@ def vector_msg(ns: int, v, frame: str = BODY_FRAME) -> Vector3Stamped:
 
 
 def vector_from_msg(msg: Vector3Stamped):
-    """Return (ns, (x, y, z)); ValueError for a non-finite vector."""
+    """Return (ns, (x, y, z)); ValueError for a non-finite vector or another frame."""
+    if msg.header.frame_id not in (BODY_FRAME, WORLD_FRAME):
+        _frame(msg, BODY_FRAME, 'vector')
     v = msg.vector
     return stamp_to_ns(msg.header.stamp), _finite((v.x, v.y, v.z), 'vector')
 
@@ -95,7 +107,8 @@ def torque_msg(ns: int, u) -> WrenchStamped:
 
 
 def torque_from_msg(msg: WrenchStamped):
-    """Return (ns, u); ValueError for a non-finite torque."""
+    """Return (ns, u); ValueError for a non-finite torque or another frame."""
+    _frame(msg, BODY_FRAME, 'torque')
     t = msg.wrench.torque
     return stamp_to_ns(msg.header.stamp), _finite((t.x, t.y, t.z), 'torque')
 
@@ -119,12 +132,13 @@ def command_to_msg(ns: int, command: Command) -> MultiDOFJointTrajectory:
 
 def command_from_msg(msg: MultiDOFJointTrajectory):
     """Return (ns, Command); raises ValueError if the message is not a one-point command."""
+    _frame(msg, WORLD_FRAME, 'command')
     if len(msg.points) != 1 or not msg.points[0].transforms:
-        raise ValueError(f'command must hold one point with a transform, got '
+        raise BadMessage('malformed', f'command must hold one point with a transform, got '
                          f'{len(msg.points)} points')
     point = msg.points[0]
     if not point.velocities or not point.accelerations:
-        raise ValueError('command point must carry a velocity and an acceleration')
+        raise BadMessage('malformed', 'command point must carry a velocity and an acceleration')
     w, w_dot = point.velocities[0].angular, point.accelerations[0].angular
     return stamp_to_ns(msg.header.stamp), Command(
         p=_mrp_of(point.transforms[0].rotation, 'command'),
@@ -183,7 +197,8 @@ def _values(template: Template, data: bytes):
     try:
         return template.read_or_decode(data)
     except Exception as error:       # rclpy's deserializer raises bare RuntimeErrors
-        raise ValueError(f'cannot decode {template.type.__name__}: {error}') from None
+        raise BadMessage('undecodable',
+                         f'cannot decode {template.type.__name__}: {error}') from None
 
 
 def state_bytes(ns: int, p, w) -> bytes:

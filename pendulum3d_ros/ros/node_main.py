@@ -1,8 +1,8 @@
 """What every node of the set shares: the Jazzy main() shape and a completion future."""
 
 import json
+import signal
 import sys
-import time
 
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 import rclpy
@@ -35,14 +35,13 @@ def spin_until_done(executor, done: Future) -> None:
         executor.spin_once(timeout_sec=SPIN_PERIOD)
 
 
-def _shutting_down(grace: float = 1.0) -> bool:
-    """Return True if the default context is, or within `grace` seconds becomes, shut down."""
-    deadline = time.monotonic() + grace
-    while rclpy.ok():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
+# The signals this process received. rclpy's handlers (installed by rclpy.init) shut the
+# context down and then call the handler that was there before: this one, which notes it.
+_signals = []
+
+
+def _note_signal(number, _frame) -> None:
+    _signals.append(number)
 
 
 def run(*node_types, args=None) -> int:
@@ -52,10 +51,13 @@ def run(*node_types, args=None) -> int:
     One executor runs them all; the last node drives the spin (its `spin`) and its `done`
     ends the run (the plant, when several run composed). rclpy's signal handlers turn SIGINT
     and SIGTERM into a context shutdown, which ends the spin with ExternalShutdownException
-    (or KeyboardInterrupt); either way each node's `close()` runs before it is destroyed, and
-    the exit code is 0. A node whose parameters are refused at start-up exits with 2 and the
-    reason.
+    (or KeyboardInterrupt, or a bare RuntimeError from rclpy, taken for the signal only if
+    one came); either way each node's `close()` runs before it is destroyed, and the exit code
+    is 0. A node that meets one of the package's errors (parameters refused at start-up, a bag
+    it cannot write) exits with 2 and the reason, without a traceback.
     """
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, _note_signal)
     rclpy.init(args=args)
     nodes = []
     try:
@@ -67,17 +69,17 @@ def run(*node_types, args=None) -> int:
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
-    except (_rclpy.RCLError, RuntimeError):
-        # A signal shuts the context down while a callback is publishing, or while the
-        # EventsExecutor waits: it then raises a bare pybind11 RuntimeError, sometimes a
-        # moment before the context reports the shutdown. Anything else is re-raised.
-        if not _shutting_down():
-            raise
-        return 0
     except Pendulum3dError as error:
         name = node_types[len(nodes)] if len(nodes) < len(node_types) else node_types[-1]
         print(f'[{getattr(name, "NODE_NAME", name.__name__)}] error: {error}', file=sys.stderr)
         return 2
+    except (_rclpy.RCLError, RuntimeError):
+        # A signal shuts the context down while a callback is publishing, or while the
+        # EventsExecutor waits: it then raises a bare pybind11 RuntimeError. Without a signal
+        # the error is the node's own, and is re-raised.
+        if not _signals:
+            raise
+        return 0
     finally:
         for node in reversed(nodes):
             node.close()

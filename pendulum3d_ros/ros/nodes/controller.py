@@ -9,6 +9,8 @@ law is re-anchored so that its s starts at zero. The active law's name is latche
 `active_controller`.
 """
 
+from collections import Counter
+
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.control_step import ControlStep
 from pendulum3d_ros.core.controllers import ControllerConfig, flat_values
@@ -81,7 +83,8 @@ class Controller(Node, DoneMixin):
         self.plot_period = values['plot_period']
         self.step = ControlStep(config.controller_from_values(values), self.model)
         self.last_answer = None     # (stamp, torque message) for a re-sent state
-        self.bad_messages = 0
+        self.rejected = Counter()     # refused states and commands by reason
+        self.max_torque = 0.0         # the largest |u| published [N m]
         self.lost_commands = 0
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
@@ -127,9 +130,19 @@ class Controller(Node, DoneMixin):
         self.publish(self.step.add_command(ns, command))
 
     def reject(self, error) -> None:
-        self.bad_messages += 1
-        self.get_logger().warning(f'ignoring message ({self.bad_messages} so far): {error}',
-                                  throttle_duration_sec=1.0)
+        self.rejected[convert.reason(error)] += 1
+        self.get_logger().warning(
+            f'ignoring message ({sum(self.rejected.values())} so far): {error}',
+            throttle_duration_sec=1.0)
+
+    def figures(self) -> dict:
+        """Return the final report: refused messages by reason, dropped, lost, peak torque."""
+        step = self.step
+        return {'rejected': {**self.rejected, 'stale': step.stale, 'not finite output':
+                             step.nonfinite},
+                'lost_commands': step.lost_commands, 'dropped_states': step.dropped_states,
+                'dropped_commands': step.dropped_commands, 'waiting_states': len(step.states),
+                'max_torque': self.max_torque}
 
     def publish(self, answers) -> None:
         """Publish each answer's torque and diagnostics; say what changed."""
@@ -137,6 +150,7 @@ class Controller(Node, DoneMixin):
             if answer.switched_to is not None:
                 self.switched(answer)
             ns, out = answer.ns, answer.output
+            self.max_torque = max(self.max_torque, norm(out.u))
             torque = convert.torque_bytes(ns, out.u)
             self.torque_pub.publish(torque)
             self.last_answer = (ns, torque)

@@ -16,6 +16,7 @@ run` reads. With `realtime_priority` > 0 the plant asks for SCHED_FIFO and says 
 it; the garbage collector's start-up objects are frozen (gc.freeze) before the loop.
 """
 
+from collections import Counter
 import enum
 import gc
 import math
@@ -24,10 +25,12 @@ import time
 
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.controllers import parse_enum
+from pendulum3d_ros.core.exceptions import BadMessage
 from pendulum3d_ros.core.plant import step
 from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
 from pendulum3d_ros.core.summary import LatencyHistogram
 from pendulum3d_ros.core.topics import WORLD_FRAME
+from pendulum3d_ros.core.vec3 import norm
 from pendulum3d_ros.ros import convert, params, topics
 from pendulum3d_ros.ros.node_main import DoneMixin, run
 from rclpy.clock import Clock, ClockType
@@ -73,6 +76,9 @@ SPECS = params.model_specs() + params.timing_specs() + [
     params.Spec('torque_max_age', 0.05,
                 'real time: a newest torque older than this [s of sim time] is not applied',
                 1e-6, 3600.0, True),
+    params.Spec('torque_limit', 1e5,
+                'a torque larger than this in norm [N m] is refused (counted, not applied)',
+                1e-3, 1e12, True),
     params.Spec('realtime_priority', 0,
                 'real time: SCHED_FIFO priority to ask for (0: none)', 0, 99, True),
 ]
@@ -107,6 +113,9 @@ class Plant(Node, DoneMixin):
         self.published_at = {}             # stamp -> wall time, for latency
         self.stats = {'steps': 0, 'timeouts': 0, 'stale': 0, 'bad': 0, 'on_time': 0, 'late': 0,
                       'missing': 0}
+        self.rejected = Counter()          # refused torques by reason
+        self.max_torque = 0.0              # the largest |u| applied [N m]
+        self.torque_limit = values['torque_limit']
         self.latency = LatencyHistogram(bin_s=1e-5, limit_s=1.0)
         self.torque_max_age_ns = int(values['torque_max_age'] * 1e9)
         self.priority = values['realtime_priority']
@@ -148,6 +157,7 @@ class Plant(Node, DoneMixin):
 
     def advance(self, u) -> None:
         """Step over [t_k, t_k + dt] with u held; finish or publish the next state."""
+        self.max_torque = max(self.max_torque, norm(u))
         forgotten = self.stamp() - LATENCY_WINDOW * self.dt_ns
         if self.published_at.pop(forgotten, None) is not None:
             self.latency.add(math.inf)     # its torque never came within the window
@@ -189,8 +199,17 @@ class Plant(Node, DoneMixin):
     def on_torque(self, msg) -> None:
         try:
             ns, u = convert.torque_from_bytes(msg)
+            if not norm(u) <= self.torque_limit:
+                raise BadMessage('too large', f'torque |u| = {norm(u):g} N m exceeds '
+                                 f'torque_limit = {self.torque_limit:g} N m')
+            if self.mode is Mode.REALTIME and ns > self.stamp():
+                raise BadMessage('future', f'torque stamped {ns} ns, after the state at '
+                                 f'{self.stamp()} ns')
+            if self.mode is Mode.REALTIME and self.newest_torque and ns <= self.newest_torque[0]:
+                raise BadMessage('stale', f'torque stamped {ns} ns, not newer than the one held')
         except ValueError as error:
-            self.stats['bad'] += 1
+            self.rejected[convert.reason(error)] += 1
+            self.stats['stale' if convert.reason(error) == 'stale' else 'bad'] += 1
             self.get_logger().warning(f'ignoring torque: {error}', throttle_duration_sec=1.0)
             return
         sent = self.published_at.pop(ns, None)
@@ -203,6 +222,7 @@ class Plant(Node, DoneMixin):
             self.advance(u)
         else:
             self.stats['stale'] += 1
+            self.rejected['stale'] += 1
 
     def watchdog(self) -> None:
         """Start when subscribers are there; in lockstep, resend at start-up or time out."""
@@ -295,7 +315,9 @@ class Plant(Node, DoneMixin):
 
     def figures(self) -> dict:
         """Return the final report: every count, and the real-time figures in real time."""
-        figures = {'t': self.stamp() * 1e-9, **self.stats}
+        figures = {'t': self.stamp() * 1e-9, **self.stats, 'rejected': dict(self.rejected),
+                   'state_finite': all(math.isfinite(v) for part in self.x for v in part),
+                   'max_torque': self.max_torque}
         if self.started and self.mode is Mode.REALTIME:
             figures.update(self.realtime_report())
         return figures

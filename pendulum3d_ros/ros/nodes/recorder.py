@@ -24,7 +24,10 @@ rosbag2 (keep last 10) the history keeps all by default (``queue_depth`` 0): mes
 reliable publishers queue up in a lagging recorder's reader instead of being replaced (a burst
 of 15 000 at 5 000 per second was recorded whole; with keep last 1000 about a tenth was lost);
 ``queue_depth`` N keeps the last N.
-The offers and the publishers' type hash go into the channel metadata.
+The offers and the publishers' type hash go into the channel metadata. A publisher that
+appears later and could not match the subscription (best effort, or volatile, beside a
+reliable or transient local one) is found at the next look: the topic is subscribed again with
+the weaker QoS, said in the log and counted in the final report.
 
 Run description: ``custom_data`` (``-p 'custom_data:=[scenario=upright, T_c=4.0]'``) is a list of
 ``key=value`` strings, written as string pairs into metadata.yaml's ``custom_data`` map and into
@@ -48,8 +51,14 @@ came for ``DRAIN_QUIET`` seconds, then closes the bag: the open chunk, the summa
 the rosbag2 metadata record and metadata.yaml, holding every message received. It spins
 the nodes' executor (`node_main.make_executor`). After a SIGKILL the file is
 readable up to its last written chunk (a chunk is closed every ``flush_period`` or when it
-reaches ``chunk_size``) and ``pendulum3d bag reindex DIR`` finishes it.
+reaches ``chunk_size``) and ``pendulum3d bag reindex DIR`` finishes it. A bag that cannot be
+written (disk full, its folder removed: checked at every flush) ends the recorder with exit
+code 2 and an error saying so; its file is left readable up to its last complete chunk. A
+message too short to hold its stamp is recorded with the log time as publish time, and
+counted. At the end the recorder logs ``final report: {JSON}``.
 """
+
+import json
 
 import re
 import signal
@@ -188,6 +197,7 @@ class Recorder(Node):
         # [last /clock stamp] under use_sim_time (0 until the first), [None] on wall time.
         self._sim_ns = [0 if self.get_parameter('use_sim_time').value else None]
         self._refused = set()
+        self.counts = {'unparsable stamps': 0, 'resubscribed': 0}
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._bag = BagWriter(
             settings['output'], compression=settings['compression'],
@@ -310,7 +320,10 @@ class Recorder(Node):
 
     def _discover_topics(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic in self._subscriptions_by_topic or topic in self._refused:
+            if topic in self._subscriptions_by_topic:
+                self._adapt(topic, types)
+                continue
+            if topic in self._refused:
                 continue
             if not self._selected(topic):
                 continue
@@ -319,7 +332,26 @@ class Recorder(Node):
                 continue  # only subscribers so far; look again later
             self._subscribe(topic, types, publishers)
 
-    def _subscribe(self, topic, types, publishers) -> None:
+    def _adapt(self, topic, types) -> None:
+        """Subscribe again, with weaker QoS, if a publisher cannot match the subscription."""
+        current = self._subscriptions_by_topic[topic].qos_profile
+        offered = [e.qos_profile for e in self.get_publishers_info_by_topic(topic)
+                   if e.topic_type == types[0]]
+        needed = subscription_qos(offered, self._queue_depth)
+        if not offered or (needed.reliability, needed.durability) == (
+                current.reliability, current.durability) or (
+                current.reliability == ReliabilityPolicy.BEST_EFFORT
+                and current.durability == DurabilityPolicy.VOLATILE):
+            return
+        self.get_logger().warning(
+            f'a publisher of {topic} offers {_policy_name(needed.reliability)}, '
+            f'{_policy_name(needed.durability)}: subscribing again with that QoS (what was in '
+            'flight at that instant may be missing)')
+        self.destroy_subscription(self._subscriptions_by_topic.pop(topic))
+        self.counts['resubscribed'] += 1
+        self._subscribe(topic, types, self.get_publishers_info_by_topic(topic), adding=False)
+
+    def _subscribe(self, topic, types, publishers, adding: bool = True) -> None:
         type_name = types[0]
         if len(types) > 1:
             self.get_logger().warning(
@@ -333,9 +365,10 @@ class Recorder(Node):
         offered = [endpoint.qos_profile for endpoint in publishers
                    if endpoint.topic_type == type_name]
         qos = subscription_qos(offered, self._queue_depth)
-        self._bag.add_topic(topic, type_name,
-                            dump_qos_profiles(offered_qos_dict(p) for p in offered),
-                            _type_hash_string(publishers))
+        if adding:
+            self._bag.add_topic(topic, type_name,
+                                dump_qos_profiles(offered_qos_dict(p) for p in offered),
+                                _type_hash_string(publishers))
         self._subscriptions_by_topic[topic] = self.create_subscription(
             msg_type, topic, self._writer_for(topic, has_leading_stamp(type_name)), qos,
             raw=True)
@@ -349,9 +382,18 @@ class Recorder(Node):
         sim = self._sim_ns
         wall_ns = time.time_ns
 
+        def stamp(data: bytes, log_time: int) -> int:
+            try:
+                return leading_stamp_ns(data)
+            except BagError as error:
+                self.counts['unparsable stamps'] += 1
+                self.get_logger().warning(f'{topic}: {error}: recorded with its log time',
+                                          throttle_duration_sec=1.0)
+                return log_time
+
         if topic == '/clock' and stamped and sim[0] is not None:
             def on_clock(data: bytes) -> None:
-                sim[0] = leading_stamp_ns(data)      # the sim time every log time takes
+                sim[0] = stamp(data, sim[0])         # the sim time every log time takes
                 write(topic, data, sim[0], sim[0])
             return on_clock
 
@@ -359,7 +401,7 @@ class Recorder(Node):
             # use_sim_time: the last /clock received (0 before the first), as the node's
             # clock would give it, without a Time object per message.
             log_time = sim[0] if sim[0] is not None else wall_ns()
-            write(topic, data, log_time, leading_stamp_ns(data) if stamped else log_time)
+            write(topic, data, log_time, stamp(data, log_time) if stamped else log_time)
 
         return on_message
 
@@ -385,11 +427,25 @@ class Recorder(Node):
     def close(self) -> None:
         """Finish the bag (idempotent); see `BagWriter.close`."""
         first = not self._bag.closed
-        metadata = self._bag.close()
-        if first and metadata is not None:
-            get_logger(NODE_NAME).info(
-                f'wrote {metadata["message_count"]} messages on '
-                f'{len(metadata["topics_with_message_count"])} topics to {self._bag.path}')
+        try:
+            metadata = self._bag.close()
+        except BagError as error:
+            metadata = None
+            get_logger(NODE_NAME).error(str(error))
+        if not first:
+            return
+        logger = get_logger(NODE_NAME)
+        if metadata is not None:
+            logger.info(f'wrote {metadata["message_count"]} messages on '
+                        f'{len(metadata["topics_with_message_count"])} topics to '
+                        f'{self._bag.path}')
+        else:
+            logger.error(f'the bag {self._bag.path} is not finished (no summary, no '
+                         'metadata.yaml): readable up to its last complete chunk; '
+                         f'`pendulum3d bag reindex {self._bag.path}` finishes it')
+        logger.info('final report: ' + json.dumps(
+            {'messages': self._bag.message_count, 'finished': metadata is not None,
+             **self.counts}))
 
 
 def main(args=None) -> int:

@@ -4,11 +4,14 @@ The `reference` node: streams the attitude command with its commanded rate and a
 On each state stamped t_k it publishes the commands for t_k and t_k + dt, so the controller
 already holds the command when the state for t_k + dt reaches it (the reference is off the
 critical path of the lockstep loop; only the first step waits for it). It reads the state's
-stamp alone, from its bytes. The shape (constant or eq. 44) and its values are parameters; a
+stamp (a state it cannot read, or that is not finite or not a rotation, is refused and counted)
+and publishes each stamp once (it remembers the last few: a stale, duplicate or far-future
+stamp does not stop it). The shape (constant or eq. 44) and its values are parameters; a
 change is validated and applies from the next step.
 """
 
-from pendulum3d_ros.bag.schema import leading_stamp_ns
+from collections import Counter, deque
+
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.simulation import dt_nanoseconds
@@ -17,6 +20,8 @@ from pendulum3d_ros.ros import convert, params, topics
 from pendulum3d_ros.ros.node_main import DoneMixin, run
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+
+RECENT = 8                # stamps remembered as published
 
 SPECS = params.timing_specs() + [
     params.Spec('shape', 'constant', 'constant | sinusoid'),
@@ -45,7 +50,8 @@ class Reference(Node, DoneMixin):
         self.command_pub = topics.create_publisher(self, 'command')
         self.mrp_pub = topics.create_publisher(self, 'command_mrp')
         topics.create_subscription(self, 'state', self.on_state, raw=True)
-        self.latest_published = -1
+        self.recent = deque(maxlen=RECENT)      # the stamps published last
+        self.rejected = Counter()
 
     def on_set_parameters(self, changed) -> SetParametersResult:
         names = {s.name for s in SPECS}
@@ -60,14 +66,23 @@ class Reference(Node, DoneMixin):
         return SetParametersResult(successful=True)
 
     def on_state(self, data: bytes) -> None:
-        ns = leading_stamp_ns(data)
+        try:
+            ns = convert.state_from_bytes(data)[0]
+        except ValueError as error:
+            self.rejected[convert.reason(error)] += 1
+            self.get_logger().warning(f'ignoring state: {error}', throttle_duration_sec=1.0)
+            return
         for stamp in (ns, ns + self.dt_ns):
-            if stamp > self.latest_published:
+            if stamp not in self.recent:
                 command = self.reference.at(stamp * 1e-9)
                 self.command_pub.publish(convert.command_bytes(stamp, command))
                 if params.plot_step(stamp, self.dt_ns, self.plot_period):
                     self.mrp_pub.publish(convert.vector_bytes(stamp, command.p, WORLD_FRAME))
-                self.latest_published = stamp
+                self.recent.append(stamp)
+
+    def figures(self) -> dict:
+        """Return the final report: the states refused, by reason."""
+        return {'rejected': dict(self.rejected)}
 
 
 def main(args=None) -> int:
