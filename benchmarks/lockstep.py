@@ -90,7 +90,7 @@ def _offline(sim_seconds: float) -> dict:
     return simulate(load_scenario(SCENARIO, duration=sim_seconds)).summary
 
 
-def _summary_problems(summary: dict, offline: dict) -> list:
+def summary_problems(summary: dict, offline: dict) -> list:
     """Return the metrics in which a run over DDS differs from the offline simulator."""
     return [f'{key}: {summary[key]!r} over DDS, {offline[key]!r} offline' for key in offline
             if key not in ('wall_time_s', 'realtime') and summary[key] != offline[key]]
@@ -129,7 +129,7 @@ def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool 
         summary = outcome.summary
         problems = list(outcome.messages)
         if mode == 'lockstep':
-            problems += _summary_problems(summary, offline) + _timeouts(
+            problems += summary_problems(summary, offline) + _timeouts(
                 logs / ('composed.log' if composed else 'plant.log'))
             if record and not problems:
                 problems += _bag_problems(bag, summary)

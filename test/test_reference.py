@@ -40,7 +40,10 @@ def test_constant_reference_has_no_rate():
 
 
 def test_bad_reference_refused():
-    with pytest.raises(ParameterError, match=r'reference.frequency must have 3 elements'):
+    with pytest.raises(ParameterError, match=r'sinusoid.frequency must have 3 elements'):
         SinusoidReference(frequency=(1.0, 2.0))
-    with pytest.raises(ParameterError, match=r'reference.p\[2\] must be finite'):
+    with pytest.raises(ParameterError, match=r'constant.p\[2\] must be finite'):
         ConstantReference(p=(0.0, 0.0, float('nan')))
+    with pytest.raises(ParameterError, match=r'sinusoid.frequency\[0\] = 1e\+308 with '
+                       r'sinusoid.amplitude\[0\] = 0.1 commands .* must be <= 1e\+06'):
+        SinusoidReference(frequency=(1e308, 0.5, 0.5))

@@ -359,9 +359,18 @@ class BagWriter:
         if now - self._last_flush >= self._flush_period:
             self._bag.flush()
             self._last_flush = now
-            if os.fstat(self._stream.fileno()).st_nlink == 0:
-                raise OSError(errno.ENOENT, 'the file was removed while it was written',
-                              str(self._file_path(len(self._files))))
+            self._check_in_place()
+
+    def _check_in_place(self) -> None:
+        """Raise OSError if the file being written is no longer at its path (removed, moved)."""
+        path = self._file_path(len(self._files))
+        try:
+            moved = os.stat(path).st_ino != os.fstat(self._stream.fileno()).st_ino
+        except FileNotFoundError:
+            moved = True
+        if moved:
+            raise OSError(errno.ENOENT, 'the file was removed or moved while it was written',
+                          str(path))
 
     def maybe_flush(self) -> None:
         """Close and write out the open chunk if the flush period has passed."""

@@ -123,12 +123,13 @@ def initial_state_from_values(values: Values) -> State:
 def reference_from_values(values: Values) -> Reference:
     """Return the reference generator of ``shape`` (constant | sinusoid)."""
     shape = parse_enum(ReferenceKind, 'shape', _get(values, 'shape'))
-    if shape is ReferenceKind.CONSTANT:
-        return ConstantReference(p=_get(values, 'constant.p', (0.0, 0.0, 0.0)))
     defaults = SinusoidReference()
-    return SinusoidReference(**{
+    # Both shapes' values are checked, so that the unused one cannot hold a bad value.
+    sinusoid = SinusoidReference(**{
         name: _get(values, f'sinusoid.{name}', getattr(defaults, name))
         for name in ('amplitude', 'frequency', 'phase', 'offset')})
+    constant = ConstantReference(p=_get(values, 'constant.p', (0.0, 0.0, 0.0)))
+    return constant if shape is ReferenceKind.CONSTANT else sinusoid
 
 
 def controller_from_values(values: Values) -> ControllerConfig:

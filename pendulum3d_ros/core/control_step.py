@@ -7,9 +7,9 @@ gain change at the next step (a fresh law, re-anchored there so that its s start
 zero), and when a state's command was lost (a reference falling behind in real time) takes the
 next command rather than wait for ever, counting it. What is waiting is bounded: when more than
 `max_waiting` states (or commands) wait, the one farthest in time from the newest is dropped and
-counted (the oldest, or a far-future stamp a foreign publisher sent). A state or command stamped
-before the last state answered is refused (stale), and so is an answer whose torque, x1 or s is
-not finite (a state or command with huge numbers): no torque for it. The attitude error
+counted (the oldest, or a far-future stamp a foreign publisher sent). An answer whose torque, x1
+or s is not finite (a state or command with huge numbers) is not given, and counted. The
+attitude error
 stays continuous through 180 degrees (`error_dynamics.lift_mrp`): each step's x1 is lifted
 next to the previous one, and the law is re-anchored where the lift falls back.
 
@@ -58,9 +58,7 @@ class ControlStep:
         self.lost_commands = 0       # states answered with a later command
         self.dropped_states = 0      # states dropped after waiting too long
         self.dropped_commands = 0    # commands never asked for, dropped
-        self.stale = 0               # states and commands stamped before the last answer
         self.nonfinite = 0           # answers not given: the law's output was not finite
-        self.answered = -1           # stamp of the last state answered
 
     def request(self, config: ControllerConfig) -> None:
         """Make `config` the law from the next step on (re-anchored there)."""
@@ -102,10 +100,7 @@ class ControlStep:
         return self._answer_ready()
 
     def _admit(self, table: dict, ns: int, value) -> bool:
-        """Put a fresh entry in `table`; return True if one was dropped to bound it."""
-        if ns < self.answered:
-            self.stale += 1
-            return False
+        """Put an entry in `table`; return True if one was dropped to bound it."""
         table[ns] = value
         if len(table) <= self.max_waiting:
             return False
@@ -126,7 +121,6 @@ class ControlStep:
             answer = self.answer(ns, *self.states.pop(ns), command)
             if answer is not None:
                 answers.append(answer)
-                self.answered = ns
             for old in [k for k in self.commands if k < ns]:
                 del self.commands[old]
         return answers

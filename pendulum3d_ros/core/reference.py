@@ -19,6 +19,7 @@ import math
 from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import sigma, skew
 from pendulum3d_ros.core.error_dynamics import Command
+from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.vec3 import (add, dot, IDENTITY, mat_add, mat_scale, matvec, outer, scale,
                                       transpose, Vec, ZERO)
 
@@ -37,10 +38,14 @@ class ConstantReference:
     p: Vec = ZERO
 
     def __post_init__(self):
-        object.__setattr__(self, 'p', checks.finite_vector('reference.p', self.p))
+        object.__setattr__(self, 'p', checks.finite_vector('constant.p', self.p))
 
     def at(self, t: float) -> Command:
         return Command(p=self.p)
+
+
+#: The largest |amplitude| frequency^2 of a sinusoid command [1/s^2].
+MAX_ACCELERATION = 1e6
 
 
 @dataclass(frozen=True)
@@ -60,7 +65,14 @@ class SinusoidReference:
     def __post_init__(self):
         for name in ('amplitude', 'frequency', 'phase', 'offset'):
             object.__setattr__(self, name,
-                               checks.finite_vector(f'reference.{name}', getattr(self, name)))
+                               checks.finite_vector(f'sinusoid.{name}', getattr(self, name)))
+        for i, (a, f) in enumerate(zip(self.amplitude, self.frequency)):
+            # The commanded acceleration is amplitude frequency^2: keep it a number.
+            if not abs(a) * f * f <= MAX_ACCELERATION:
+                raise ParameterError(
+                    f'sinusoid.frequency[{i}] = {f:g} with sinusoid.amplitude[{i}] = {a:g} '
+                    f'commands an MRP acceleration of {abs(a) * f * f:g}, must be <= '
+                    f'{MAX_ACCELERATION:g}')
 
     def mrp_and_derivatives(self, t: float) -> tuple:
         """Return p_c, p_c', p_c'' at t."""

@@ -3,11 +3,13 @@ Declaring a node's parameters from one table, with descriptors, ranges and read-
 
 Each node lists its parameters once as `Spec`s; `declare` declares them all (rclpy enforces
 the ranges), `values` reads them back as a flat dict for the core's `*_from_values`.
+`ExplainedRefusals` makes rclpy's own refusals name the parameter and the value too.
 """
 
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
+from pendulum3d_ros.core.exceptions import BadMessage
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 
@@ -35,6 +37,46 @@ def descriptor(spec: Spec) -> ParameterDescriptor:
         d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
                                         step=1)]
     return d
+
+
+def value_texts(value) -> tuple:
+    """Return the ways a refusal may write `value` (repr, str, %g)."""
+    texts = {repr(value), str(value)}
+    if isinstance(value, float):
+        texts.add(f'{value:g}')
+    return tuple(texts)
+
+
+class ExplainedRefusals:
+    """
+    Node mixin: a refused parameter's reason names the parameter, the value and the rule.
+
+    rclpy's type and read-only refusals ("Wrong parameter type, expected 'Type.DOUBLE' got
+    'Type.STRING'") name neither the parameter nor the value: they are prefixed with both. The
+    parameter service sets one parameter at a time, so the refusal is that parameter's.
+    """
+
+    def _set_parameters_atomically_common(self, parameter_list, *args, **kwargs):
+        result = super()._set_parameters_atomically_common(parameter_list, *args, **kwargs)
+        if not result.successful and len(parameter_list) == 1:
+            name, value = parameter_list[0].name, parameter_list[0].value
+            if name not in result.reason or not any(
+                    t in result.reason for t in value_texts(value)):
+                result.reason = f'{name} = {value!r} refused: {result.reason}'
+        return result
+
+
+#: How far a state or command may be stamped ahead of a node's sim time (/clock) [ns]: the
+#: plant publishes /clock every clock_period steps, and topics arrive in any order.
+MAX_LEAD_NS = 1_000_000_000
+
+
+def check_lead(node, ns: int, what: str) -> None:
+    """Refuse (BadMessage 'future') a stamp more than MAX_LEAD_NS after the node's clock."""
+    now = node.get_clock().now().nanoseconds
+    if ns > now + MAX_LEAD_NS:
+        raise BadMessage('future', f'{what} stamped {ns * 1e-9:.3f} s, more than '
+                         f'{MAX_LEAD_NS * 1e-9:g} s after the sim time {now * 1e-9:.3f} s')
 
 
 def declare(node, specs: Sequence[Spec]) -> None:

@@ -68,7 +68,7 @@ SPECS = params.model_specs() + params.timing_specs() + LAW_SPECS + [
 ]
 
 
-class Controller(Node, DoneMixin):
+class Controller(params.ExplainedRefusals, Node, DoneMixin):
     """Answers each state with a torque (see module docstring)."""
 
     NODE_NAME = 'controller'
@@ -82,7 +82,8 @@ class Controller(Node, DoneMixin):
         self.dt_ns = dt_nanoseconds(config.time_step(values))
         self.plot_period = values['plot_period']
         self.step = ControlStep(config.controller_from_values(values), self.model)
-        self.last_answer = None     # (stamp, torque message) for a re-sent state
+        self.last_answer = None     # (state bytes, torque bytes), for a re-sent state
+        self.last_state = None
         self.rejected = Counter()     # refused states and commands by reason
         self.max_torque = 0.0         # the largest |u| published [N m]
         self.lost_commands = 0
@@ -113,17 +114,20 @@ class Controller(Node, DoneMixin):
     def on_state(self, msg) -> None:
         try:
             ns, p, w = convert.state_from_bytes(msg)
+            params.check_lead(self, ns, 'state')
         except ValueError as error:
             self.reject(error)
             return
-        if self.last_answer is not None and ns == self.last_answer[0]:
+        if self.last_answer is not None and msg == self.last_answer[0]:
             self.torque_pub.publish(self.last_answer[1])     # the plant re-sent its state
             return
+        self.last_state = msg
         self.publish(self.step.add_state(ns, p, w))
 
     def on_command(self, msg) -> None:
         try:
             ns, command = convert.command_from_bytes(msg)
+            params.check_lead(self, ns, 'command')
         except ValueError as error:
             self.reject(error)
             return
@@ -138,8 +142,7 @@ class Controller(Node, DoneMixin):
     def figures(self) -> dict:
         """Return the final report: refused messages by reason, dropped, lost, peak torque."""
         step = self.step
-        return {'rejected': {**self.rejected, 'stale': step.stale, 'not finite output':
-                             step.nonfinite},
+        return {'rejected': {**self.rejected, 'not finite output': step.nonfinite},
                 'lost_commands': step.lost_commands, 'dropped_states': step.dropped_states,
                 'dropped_commands': step.dropped_commands, 'waiting_states': len(step.states),
                 'max_torque': self.max_torque}
@@ -153,7 +156,7 @@ class Controller(Node, DoneMixin):
             self.max_torque = max(self.max_torque, norm(out.u))
             torque = convert.torque_bytes(ns, out.u)
             self.torque_pub.publish(torque)
-            self.last_answer = (ns, torque)
+            self.last_answer = (self.last_state, torque)
             pubs = self.diagnostic_pubs
             pubs['x1'].publish(convert.vector_bytes(ns, out.x1))
             pubs['s'].publish(convert.vector_bytes(ns, out.s))

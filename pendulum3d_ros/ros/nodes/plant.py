@@ -88,7 +88,7 @@ SPECS = params.model_specs() + params.timing_specs() + [
 LATENCY_WINDOW = 1000
 
 
-class Plant(Node, DoneMixin):
+class Plant(params.ExplainedRefusals, Node, DoneMixin):
     """Publishes clock and state; applies torques (see module docstring)."""
 
     NODE_NAME = 'plant'

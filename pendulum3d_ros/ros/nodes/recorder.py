@@ -84,6 +84,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock
 from rclpy.clock import ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidHandle
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.exceptions import ParameterUninitializedException
@@ -198,6 +199,7 @@ class Recorder(Node):
         self._sim_ns = [0 if self.get_parameter('use_sim_time').value else None]
         self._refused = set()
         self.counts = {'unparsable stamps': 0, 'resubscribed': 0}
+        self.lost = {}           # topic -> messages DDS reported lost on the way to us
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._bag = BagWriter(
             settings['output'], compression=settings['compression'],
@@ -371,10 +373,20 @@ class Recorder(Node):
                                 _type_hash_string(publishers))
         self._subscriptions_by_topic[topic] = self.create_subscription(
             msg_type, topic, self._writer_for(topic, has_leading_stamp(type_name)), qos,
-            raw=True)
+            raw=True, event_callbacks=SubscriptionEventCallbacks(
+                message_lost=lambda info, topic=topic: self._on_lost(topic, info)))
         self.get_logger().info(
             f'recording {topic} [{type_name}] '
             f'{_policy_name(qos.reliability)}, {_policy_name(qos.durability)}')
+
+    def _on_lost(self, topic: str, info) -> None:
+        """DDS says messages of `topic` were lost before they reached us (a stalled recorder)."""
+        if not info.total_count_change:
+            return
+        self.lost[topic] = self.lost.get(topic, 0) + info.total_count_change
+        self.get_logger().error(f'{topic}: {self.lost[topic]} messages lost before they reached '
+                                'the recorder (they are not in the bag)',
+                                throttle_duration_sec=1.0)
 
     def _writer_for(self, topic: str, stamped: bool):
         """Return the subscription callback of ``topic``: CDR bytes straight into the bag."""
@@ -445,7 +457,7 @@ class Recorder(Node):
                          f'`pendulum3d bag reindex {self._bag.path}` finishes it')
         logger.info('final report: ' + json.dumps(
             {'messages': self._bag.message_count, 'finished': metadata is not None,
-             **self.counts}))
+             **self.counts, 'lost': self.lost}))
 
 
 def main(args=None) -> int:

@@ -4,10 +4,10 @@ The `reference` node: streams the attitude command with its commanded rate and a
 On each state stamped t_k it publishes the commands for t_k and t_k + dt, so the controller
 already holds the command when the state for t_k + dt reaches it (the reference is off the
 critical path of the lockstep loop; only the first step waits for it). It reads the state's
-stamp (a state it cannot read, or that is not finite or not a rotation, is refused and counted)
-and publishes each stamp once (it remembers the last few: a stale, duplicate or far-future
-stamp does not stop it). The shape (constant or eq. 44) and its values are parameters; a
-change is validated and applies from the next step.
+stamp (a state it cannot read, not finite, not a rotation or stamped far after its sim time is
+refused and counted) and publishes each stamp once (it remembers the last few: a stale,
+duplicate or far-future stamp does not stop it). The shape (constant or eq. 44) and its values
+are parameters; a change is validated and applies from the next step.
 """
 
 from collections import Counter, deque
@@ -33,7 +33,7 @@ SPECS = params.timing_specs() + [
 ]
 
 
-class Reference(Node, DoneMixin):
+class Reference(params.ExplainedRefusals, Node, DoneMixin):
     """Publishes `command` and `command_mrp` ahead of the plant's clock."""
 
     NODE_NAME = 'reference'
@@ -68,6 +68,7 @@ class Reference(Node, DoneMixin):
     def on_state(self, data: bytes) -> None:
         try:
             ns = convert.state_from_bytes(data)[0]
+            params.check_lead(self, ns, 'state')
         except ValueError as error:
             self.rejected[convert.reason(error)] += 1
             self.get_logger().warning(f'ignoring state: {error}', throttle_duration_sec=1.0)
