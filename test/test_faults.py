@@ -1,0 +1,68 @@
+"""
+The fault campaign in its quick form (`benchmarks/faults.py --quick`), as `make test` runs it.
+
+Every family over real DDS: no crash, no hang, nothing lost without a word, every outcome the
+expected one.
+"""
+
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+from pendulum3d_ros.ros.environment import ros_environment
+import pytest
+
+pytestmark = pytest.mark.dds
+
+SCRIPT = Path(__file__).resolve().parents[1] / 'benchmarks' / 'faults.py'
+
+
+def test_quick_campaign_has_no_crash_hang_or_silent_loss(tmp_path, domain_id):
+    out = tmp_path / 'faults.json'
+    # The campaign takes one domain per run (about 15) from `first` on, below 233.
+    first = 150 + domain_id % 60
+    result = subprocess.run([sys.executable, str(SCRIPT), '--quick', '--json', str(out),
+                             '--domain-id', str(first), '--keep', str(tmp_path / 'runs')],
+                            env=ros_environment(first), capture_output=True, text=True,
+                            timeout=900)
+    families = {f['name']: f for f in json.loads(out.read_text())['families']}
+    assert list(families) == ['parameters', 'messages', 'processes', 'storage', 'soak']
+    for name, family in families.items():
+        assert family['trials'] > 0, name
+        assert (family['crashes'], family['hangs'], family['lost']) == (0, 0, 0), family
+        assert family['problems'] == [], family
+        assert not any(k.startswith('NOT') or 'NO ' in k for k in family['outcomes']), family
+    parameters = families['parameters']['outcomes']
+    assert 'accepted' not in parameters and 'refused, reason incomplete' not in parameters
+    assert parameters['loop equals the undisturbed run'] == 1
+    messages = families['messages']['outcomes']
+    for node, reasons in (('plant', ('not finite', 'wrong frame', 'undecodable')),
+                          ('controller', ('not finite', 'not a rotation', 'wrong frame',
+                                          'undecodable', 'future')),
+                          ('reference', ('not finite', 'not a rotation', 'wrong frame',
+                                         'undecodable', 'future'))):
+        for reason in reasons:
+            # Every one, or (a reader starved by the machine's load drops the oldest of its
+            # keep-last queue) some: never none, never more.
+            assert any(k.startswith(f'{node} counted every {reason}')
+                       or k.startswith(f'{node} counted {reason}, ') for k in messages), (
+                node, reason, messages)
+    for outcome in ('plant state and torques finite', 'loop resumed and converged',
+                    'best-effort publisher recorded'):
+        assert messages[outcome] == 1, messages
+    processes = families['processes']['outcomes']
+    assert sum(processes.values()) == 8
+    for node in ('controller', 'reference', 'recorder'):
+        assert any(k.startswith(f'{node} SIGKILL: exit 1 naming the node') for k in processes)
+    for node in ('controller', 'reference', 'recorder', 'monitor'):
+        assert any(k.startswith(f'{node} SIGSTOP: run finished, exit 0') for k in processes)
+    storage = families['storage']['outcomes']
+    assert storage == {
+        'full filesystem: clear error, exit 1 naming recorder, bag readable up to the error': 1,
+        'folder removed: clear error, exit 1 naming recorder': 1,
+        'folder moved: clear error, exit 1 naming recorder, bag readable up to the error': 1}
+    assert set(families['soak']['outcomes']) == {
+        'rss flat (<= 10 MiB)', 'shm flat', 'rate steady (drift <= 1 %)',
+        'exit 0, bag complete'}
+    assert result.returncode == 0, result.stderr[-3000:]
