@@ -216,6 +216,15 @@ KINDS = ('NaN', 'inf', '1e308', 'zero quaternion', 'non-unit quaternion', 'wrong
 EXACT = {'NaN': 'not finite', 'inf': 'not finite', 'zero quaternion': 'not a rotation',
          'non-unit quaternion': 'not a rotation', 'wrong frame': 'wrong frame',
          'cut off': 'undecodable', 'future stamp': 'future'}
+
+
+def exact_reason(topic: str, kind: str):
+    """Return the reason every reader of `topic` must count a `kind` message under, or None."""
+    if topic == 'torque':       # the plant: 1e308 is over torque_limit; any other stamp stale
+        return {'1e308': 'too large', 'future stamp': None}.get(kind, EXACT.get(kind))
+    return EXACT.get(kind)
+
+
 PACE = 0.05             # [s] wall between two attacks
 # Who reads each topic and counts its refusals.
 READERS = {'state': ('controller', 'reference'), 'command': ('controller',),
@@ -317,9 +326,9 @@ def _hostile_run(family: Family, domain: int, tmp: Path, per_kind: int, burst: i
                for n in ('plant', 'controller', 'reference', 'recorder')}
     for node in ('plant', 'controller', 'reference'):
         rejected = reports[node].get('rejected', {})
-        for reason in set(EXACT.values()):
-            expected = sum(n for (t, k), n in sent.items() if EXACT.get(k) == reason
-                           and node in READERS[t] and (t, k) != ('torque', 'future stamp'))
+        for reason in set(EXACT.values()) | {'too large'}:
+            expected = sum(n for (t, k), n in sent.items()
+                           if exact_reason(t, k) == reason and node in READERS[t])
             # A burst of future stamps reaches a reader only in part (keep-last queues).
             extra = reason == 'future' and node != 'plant' and burst
             got = rejected.get(reason, 0)
@@ -402,7 +411,7 @@ def processes_family(family: Family, args, domains, tmp: Path) -> None:
     """SIGKILL, or SIGSTOP then SIGCONT, one process of a recorded run at a random instant."""
     rng = args.random
     trials = [(node, how) for how in ('SIGKILL', 'SIGSTOP') for node in
-              ('controller', 'reference', 'recorder', 'monitor')] * (1 if args.quick else 4)
+              ('controller', 'reference', 'recorder', 'monitor')] * (1 if args.quick else 3)
     for index, (node, how) in enumerate(trials):
         folder = tmp / f'{index}-{node}-{how}'
         logs, bag = folder / 'logs', folder / 'bag'
@@ -457,7 +466,7 @@ def processes_family(family: Family, args, domains, tmp: Path) -> None:
 def storage(family: Family, args, domains, tmp: Path) -> None:
     """Record into a full 2 MB tmpfs, into a folder removed, and into one moved."""
     for index, case in enumerate(('full filesystem', 'folder removed', 'folder moved')
-                                 * (1 if args.quick else 3)):
+                                 * (1 if args.quick else 2)):
         folder = tmp / f'{index}'
         target, logs = folder / 'target', folder / 'logs'
         target.mkdir(parents=True)

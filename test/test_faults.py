@@ -37,7 +37,7 @@ def test_quick_campaign_has_no_crash_hang_or_silent_loss(tmp_path, domain_id):
     assert 'accepted' not in parameters and 'refused, reason incomplete' not in parameters
     assert parameters['loop equals the undisturbed run'] == 1
     messages = families['messages']['outcomes']
-    for node, reasons in (('plant', ('not finite', 'wrong frame', 'undecodable')),
+    for node, reasons in (('plant', ('not finite', 'too large', 'wrong frame', 'undecodable')),
                           ('controller', ('not finite', 'not a rotation', 'wrong frame',
                                           'undecodable', 'future')),
                           ('reference', ('not finite', 'not a rotation', 'wrong frame',
