@@ -366,23 +366,26 @@ def _hostile_run(family: Family, domain: int, tmp: Path, per_kind: int, burst: i
                     else 'best-effort publisher NOT recorded'] += 1
     if x2 != best_effort_n:
         family.problem(f'x2 from a best-effort publisher: {x2} of {best_effort_n} in the bag')
-    family.lost += missing_states(bag, steps + 1, reports['recorder'])
+    missing_states(family, bag, steps + 1, reports['recorder'])
 
 
-def missing_states(bag: Path, expected=None, recorder=None) -> int:
+def missing_states(family: Family, bag: Path, expected=None, recorder=None) -> int:
     """
-    Return the states missing from the bag that nobody reported lost.
+    Count the states missing from the bag: lost if the recorder did not say it stalled.
 
-    `expected` states (else every stamp up to the newest recorded one: a bag cut off by a kill
-    holds everything up to its last complete chunk) minus those the recorder said DDS lost.
+    `expected` states, else every stamp up to the newest recorded one (a bag cut off by a kill
+    holds everything up to its last complete chunk). Return the number missing.
     """
     stamps = {m.publish_time for m in read_messages(bag, topics=['/state'])
               if m.publish_time % DT_NS == 0}
     if expected is None:
         expected = max(stamps, default=-DT_NS) // DT_NS + 1
-    present = sum(1 for ns in stamps if ns < expected * DT_NS)
-    reported = (recorder or {}).get('lost', {}).get('/state', 0)
-    return max(0, expected - present - reported)
+    missing = expected - sum(1 for ns in stamps if ns < expected * DT_NS)
+    if missing and (recorder or {}).get('stalls'):
+        family.outcomes['states missing after a stall the recorder reported'] += missing
+    else:
+        family.lost += missing
+    return missing
 
 
 # --- processes ---------------------------------------------------------------------------
@@ -452,12 +455,11 @@ def processes_family(family: Family, args, domains, tmp: Path) -> None:
             reindex(bag)
             state = 'bag recovered by reindex'
         recorder = final_reports(logs / 'recorder.log').get('recorder')
-        missing = missing_states(bag, recorder=recorder)
-        family.lost += missing
-        reported = (recorder or {}).get('lost', {}).get('/state', 0)
+        missing = missing_states(family, bag, recorder=recorder)
+        stalled = (recorder or {}).get('stalls')
         family.outcomes[f'{node} {how}: {label}, {state}'
-                        + (f', {reported} states reported lost' if reported else '')] += 1
-        if missing:
+                        + (', the recorder said it stalled' if stalled else '')] += 1
+        if missing and not stalled:
             family.problem(f'{node} {how}: {missing} states missing from the bag, unreported')
 
 
@@ -497,8 +499,7 @@ def storage(family: Family, args, domains, tmp: Path) -> None:
                 copy = folder / 'copy'
                 shutil.copytree(bag, copy)
                 reindex(copy)
-                missing = missing_states(copy)
-                family.lost += missing
+                missing = missing_states(family, copy)
                 readable = (', bag readable up to the error' if topic_count(copy, '/state')
                             and not missing else ', bag NOT readable')
             family.outcomes[f'{case}: ' + ('clear error, exit 1 naming recorder' if clear
@@ -574,7 +575,7 @@ def soak(family: Family, args, domains, tmp: Path) -> None:
     states = topic_count(bag, '/state')
     recorder = final_reports(logs / 'recorder.log').get('recorder', {})
     # The plant publishes the state at t_0 and after every step.
-    family.lost += missing_states(bag, plant.get('steps', 0) + 1, recorder)
+    missing_states(family, bag, plant.get('steps', 0) + 1, recorder)
     shm_growth = (len(end_shm) - len(early[1]), (sum(end_shm.values()) - sum(early[1].values()))
                   / 2 ** 20)
     drift = (rates[-1] - rates[0]) if len(rates) >= 2 else float('nan')
@@ -592,7 +593,8 @@ def soak(family: Family, args, domains, tmp: Path) -> None:
         'steps_per_s_min_max': [min(rates), max(rates)] if rates else None,
         'plant': {k: plant.get(k) for k in ('steps', 'on_time', 'late', 'missing',
                                             'latency_p50_ms', 'latency_p99_ms')},
-        'bag_states': states, 'recorder_reported_lost': recorder.get('lost')}
+        'bag_states': states, 'recorder_stalls': [recorder.get('stalls'),
+                                                  recorder.get('stalled_s')]}
     checks = {'rss flat (<= 10 MiB)': max(growth.values()) <= 10.0,
               'shm flat': shm_growth[0] <= 0 and shm_growth[1] <= 0.0,
               'rate steady (drift <= 1 %)': abs(drift) <= 0.01 * 1000.0,

@@ -24,7 +24,11 @@ rosbag2 (keep last 10) the history keeps all by default (``queue_depth`` 0): mes
 reliable publishers queue up in a lagging recorder's reader instead of being replaced (a burst
 of 15 000 at 5 000 per second was recorded whole; with keep last 1000 about a tenth was lost);
 ``queue_depth`` N keeps the last N.
-The offers and the publishers' type hash go into the channel metadata. A publisher that
+The offers and the publishers' type hash go into the channel metadata. A recorder that did not
+run for longer than ``STALL`` (stopped, or starved by the machine's load) says so and counts
+it: the publishers keep only the last 100 messages of a topic for a reader that does not take
+them, so what is older is missing from the bag. (DDS's message-lost event would count them
+exactly, but rclpy's EventsExecutor deadlocks taking it.) A publisher that
 appears later and could not match the subscription (best effort, or volatile, beside a
 reliable or transient local one) is found at the next look: the topic is subscribed again with
 the weaker QoS, said in the log and counted in the final report.
@@ -84,7 +88,6 @@ from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock
 from rclpy.clock import ClockType
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidHandle
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.exceptions import ParameterUninitializedException
@@ -107,6 +110,8 @@ DEFAULT_QUEUE_DEPTH = 0
 # After SIGINT/SIGTERM: record on until nothing arrived for DRAIN_QUIET s, DRAIN_LIMIT s at most.
 DRAIN_QUIET = 0.5
 DRAIN_LIMIT = 30.0
+#: [s] wall between two turns of the spin loop (each waits 0.1 s at most) that is a stall.
+STALL = 0.3
 
 
 def _policy_name(policy) -> str:
@@ -198,8 +203,7 @@ class Recorder(Node):
         # [last /clock stamp] under use_sim_time (0 until the first), [None] on wall time.
         self._sim_ns = [0 if self.get_parameter('use_sim_time').value else None]
         self._refused = set()
-        self.counts = {'unparsable stamps': 0, 'resubscribed': 0}
-        self.lost = {}           # topic -> messages DDS reported lost on the way to us
+        self.counts = {'unparsable stamps': 0, 'resubscribed': 0, 'stalls': 0, 'stalled_s': 0.0}
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._bag = BagWriter(
             settings['output'], compression=settings['compression'],
@@ -373,20 +377,10 @@ class Recorder(Node):
                                 _type_hash_string(publishers))
         self._subscriptions_by_topic[topic] = self.create_subscription(
             msg_type, topic, self._writer_for(topic, has_leading_stamp(type_name)), qos,
-            raw=True, event_callbacks=SubscriptionEventCallbacks(
-                message_lost=lambda info, topic=topic: self._on_lost(topic, info)))
+            raw=True)
         self.get_logger().info(
             f'recording {topic} [{type_name}] '
             f'{_policy_name(qos.reliability)}, {_policy_name(qos.durability)}')
-
-    def _on_lost(self, topic: str, info) -> None:
-        """DDS says messages of `topic` were lost before they reached us (a stalled recorder)."""
-        if not info.total_count_change:
-            return
-        self.lost[topic] = self.lost.get(topic, 0) + info.total_count_change
-        self.get_logger().error(f'{topic}: {self.lost[topic]} messages lost before they reached '
-                                'the recorder (they are not in the bag)',
-                                throttle_duration_sec=1.0)
 
     def _writer_for(self, topic: str, stamped: bool):
         """Return the subscription callback of ``topic``: CDR bytes straight into the bag."""
@@ -436,6 +430,18 @@ class Recorder(Node):
             elif time.monotonic() - quiet_since > DRAIN_QUIET:
                 return
 
+    def spun(self, since: float) -> float:
+        """Note a turn of the spin loop begun at `since`; say so if it took a stall."""
+        now = time.monotonic()
+        if now - since > STALL:
+            self.counts['stalls'] += 1
+            self.counts['stalled_s'] = round(self.counts['stalled_s'] + now - since, 3)
+            self.get_logger().error(
+                f'the recorder did not run for {now - since:.2f} s (stopped, or starved by '
+                'the load): messages older than the last 100 the publishers keep per topic are '
+                'missing from the bag')
+        return now
+
     def close(self) -> None:
         """Finish the bag (idempotent); see `BagWriter.close`."""
         first = not self._bag.closed
@@ -457,7 +463,7 @@ class Recorder(Node):
                          f'`pendulum3d bag reindex {self._bag.path}` finishes it')
         logger.info('final report: ' + json.dumps(
             {'messages': self._bag.message_count, 'finished': metadata is not None,
-             **self.counts, 'lost': self.lost}))
+             **self.counts}))
 
 
 def main(args=None) -> int:
@@ -474,8 +480,10 @@ def main(args=None) -> int:
         node = Recorder()
         executor = make_executor()
         executor.add_node(node)
+        turn = time.monotonic()
         while not stop:
             executor.spin_once(timeout_sec=0.1)
+            turn = node.spun(turn)
         node.drain(executor)
     except Pendulum3dError as error:
         get_logger(NODE_NAME).error(str(error))
