@@ -20,6 +20,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from typing import Dict, List, Optional
 
@@ -169,6 +170,10 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     if progress:
         print(f'pendulum3d run: ROS_DOMAIN_ID={domain}, node logs in {logs}', file=sys.stderr)
 
+    if threading.current_thread() is threading.main_thread():
+        # Ctrl-C ends the run even when started as a background job, which inherits SIGINT
+        # ignored (and Python then installs no KeyboardInterrupt for it).
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain,
                signal_handler_options=SignalHandlerOptions.NO)
