@@ -302,15 +302,16 @@ def _hostile_run(family: Family, domain: int, tmp: Path, per_kind: int, burst: i
                 pubs[topic].publish(hostile(topic, kind, now))
             sent[(topic, kind)] += per_kind
         elif index == len(plan):
+            # Best effort, before the bursts: a reader swamped by them drops best-effort data.
+            for i in range(best_effort_n):
+                state['x2'].publish(convert.vector_bytes(5000 * 10 ** 9 + i * DT_NS,
+                                                         (0.0, 0.0, 0.0)))
+        else:
             for topic in pubs:                     # bursts of future stamps
                 data = hostile(topic, 'future stamp', now)
                 for _ in range(burst):
                     pubs[topic].publish(data)
                 sent[(topic, 'burst')] += burst
-        else:
-            for i in range(best_effort_n):
-                state['x2'].publish(convert.vector_bytes(5000 * 10 ** 9 + i * DT_NS,
-                                                         (0.0, 0.0, 0.0)))
 
     duration = 8.0
     bag = tmp / 'bag'
