@@ -333,7 +333,9 @@ def _hostile_run(family: Family, domain: int, tmp: Path, per_kind: int, burst: i
             # A burst of future stamps reaches a reader only in part (keep-last queues).
             extra = reason == 'future' and node != 'plant' and burst
             got = rejected.get(reason, 0)
-            if expected <= got <= expected + extra and (expected or node != 'plant'):
+            if not (expected or extra or got):
+                continue
+            if expected <= got <= expected + extra:
                 family.outcomes[f'{node} counted every {reason}'] += 1
             elif 0 < got < expected:
                 # A reader starved by the load loses the oldest of its keep-last queue.
@@ -367,7 +369,8 @@ def _hostile_run(family: Family, domain: int, tmp: Path, per_kind: int, burst: i
                     else 'best-effort publisher NOT recorded'] += 1
     if x2 != best_effort_n:
         family.problem(f'x2 from a best-effort publisher: {x2} of {best_effort_n} in the bag')
-    missing_states(family, bag, steps + 1, reports['recorder'])
+    # A run of N steps publishes the states of t_0 ... t_(N-1) (none after the last step).
+    missing_states(family, bag, steps, reports['recorder'])
 
 
 def missing_states(family: Family, bag: Path, expected=None, recorder=None) -> int:
@@ -575,7 +578,7 @@ def soak(family: Family, args, domains, tmp: Path) -> None:
     plant = final_reports(logs / 'plant.log').get('plant', {})
     states = topic_count(bag, '/state')
     recorder = final_reports(logs / 'recorder.log').get('recorder', {})
-    # The plant publishes the state at t_0 and after every step.
+    # Stopped by a signal, the plant has published the state at t_0 and after every step.
     missing_states(family, bag, plant.get('steps', 0) + 1, recorder)
     shm_growth = (len(end_shm) - len(early[1]), (sum(end_shm.values()) - sum(early[1].values()))
                   / 2 ** 20)
