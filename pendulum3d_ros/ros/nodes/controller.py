@@ -6,8 +6,13 @@ computes the torque, and publishes it stamped t_k with x1, x2, s and their norms
 every gain are parameters: a change is checked in the on-set callback (a refusal names the
 parameter, the value and the bound) and takes effect at the next control step, where the new
 law is re-anchored so that its s starts at zero. The active law's name is latched on
-`active_controller`.
+`active_controller`. A state or command that is not finite, not a rotation, in another frame,
+undecodable or stamped more than 1 s after the node's sim time is refused and counted; so is
+an answer whose output is not finite (no torque is published for it). The counts go into the
+`final report: {JSON}` line logged at the end.
 """
+
+from collections import Counter
 
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.control_step import ControlStep
@@ -66,7 +71,7 @@ SPECS = params.model_specs() + params.timing_specs() + LAW_SPECS + [
 ]
 
 
-class Controller(Node, DoneMixin):
+class Controller(params.ExplainedRefusals, Node, DoneMixin):
     """Answers each state with a torque (see module docstring)."""
 
     NODE_NAME = 'controller'
@@ -80,8 +85,10 @@ class Controller(Node, DoneMixin):
         self.dt_ns = dt_nanoseconds(config.time_step(values))
         self.plot_period = values['plot_period']
         self.step = ControlStep(config.controller_from_values(values), self.model)
-        self.last_answer = None     # (stamp, torque message) for a re-sent state
-        self.bad_messages = 0
+        self.last_answer = None     # (state bytes, torque bytes), for a re-sent state
+        self.last_state = None
+        self.rejected = Counter()     # refused states and commands by reason
+        self.max_torque = 0.0         # the largest |u| published [N m]
         self.lost_commands = 0
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
@@ -110,26 +117,38 @@ class Controller(Node, DoneMixin):
     def on_state(self, msg) -> None:
         try:
             ns, p, w = convert.state_from_bytes(msg)
+            params.check_lead(self, ns, 'state')
         except ValueError as error:
             self.reject(error)
             return
-        if self.last_answer is not None and ns == self.last_answer[0]:
+        if self.last_answer is not None and msg == self.last_answer[0]:
             self.torque_pub.publish(self.last_answer[1])     # the plant re-sent its state
             return
+        self.last_state = msg
         self.publish(self.step.add_state(ns, p, w))
 
     def on_command(self, msg) -> None:
         try:
             ns, command = convert.command_from_bytes(msg)
+            params.check_lead(self, ns, 'command')
         except ValueError as error:
             self.reject(error)
             return
         self.publish(self.step.add_command(ns, command))
 
     def reject(self, error) -> None:
-        self.bad_messages += 1
-        self.get_logger().warning(f'ignoring message ({self.bad_messages} so far): {error}',
-                                  throttle_duration_sec=1.0)
+        self.rejected[convert.reason(error)] += 1
+        self.get_logger().warning(
+            f'ignoring message ({sum(self.rejected.values())} so far): {error}',
+            throttle_duration_sec=1.0)
+
+    def figures(self) -> dict:
+        """Return the final report: refused messages by reason, dropped, lost, peak torque."""
+        step = self.step
+        return {'rejected': {**self.rejected, 'not finite output': step.nonfinite},
+                'lost_commands': step.lost_commands, 'dropped_states': step.dropped_states,
+                'dropped_commands': step.dropped_commands, 'waiting_states': len(step.states),
+                'max_torque': self.max_torque}
 
     def publish(self, answers) -> None:
         """Publish each answer's torque and diagnostics; say what changed."""
@@ -137,9 +156,10 @@ class Controller(Node, DoneMixin):
             if answer.switched_to is not None:
                 self.switched(answer)
             ns, out = answer.ns, answer.output
+            self.max_torque = max(self.max_torque, norm(out.u))
             torque = convert.torque_bytes(ns, out.u)
             self.torque_pub.publish(torque)
-            self.last_answer = (ns, torque)
+            self.last_answer = (self.last_state, torque)
             pubs = self.diagnostic_pubs
             pubs['x1'].publish(convert.vector_bytes(ns, out.x1))
             pubs['s'].publish(convert.vector_bytes(ns, out.s))
