@@ -104,7 +104,10 @@ class ControlStep:
         table[ns] = value
         if len(table) <= self.max_waiting:
             return False
-        del table[max(table, key=lambda k: abs(k - ns))]
+        # The entry farthest in time from ns is the oldest or the newest: two scans at C speed
+        # (a key function over the table made a full one cost ~0.2 ms per message).
+        oldest, newest = min(table), max(table)
+        del table[oldest if ns - oldest >= newest - ns else newest]
         return True
 
     def _answer_ready(self) -> List[Answer]:
