@@ -578,8 +578,9 @@ def soak(family: Family, args, domains, tmp: Path) -> None:
     plant = final_reports(logs / 'plant.log').get('plant', {})
     states = topic_count(bag, '/state')
     recorder = final_reports(logs / 'recorder.log').get('recorder', {})
-    # Stopped by a signal, the plant has published the state at t_0 and after every step.
-    missing_states(family, bag, plant.get('steps', 0) + 1, recorder)
+    # Every state up to the newest the plant published (a signal may come between a step
+    # and the state after it).
+    missing_states(family, bag, plant.get('last_state_ns', -DT_NS) // DT_NS + 1, recorder)
     shm_growth = (len(end_shm) - len(early[1]), (sum(end_shm.values()) - sum(early[1].values()))
                   / 2 ** 20)
     drift = (rates[-1] - rates[0]) if len(rates) >= 2 else float('nan')

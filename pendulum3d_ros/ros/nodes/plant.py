@@ -114,6 +114,7 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         self.stats = {'steps': 0, 'timeouts': 0, 'stale': 0, 'bad': 0, 'on_time': 0, 'late': 0,
                       'missing': 0}
         self.rejected = Counter()          # refused torques by reason
+        self.last_state_ns = -1            # the stamp of the newest state published
         self.max_torque = 0.0              # the largest |u| applied [N m]
         self.torque_limit = values['torque_limit']
         self.latency = LatencyHistogram(bin_s=1e-5, limit_s=1.0)
@@ -145,6 +146,7 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
     def publish_state(self) -> None:
         ns = self.stamp()
         self.state_pub.publish(convert.state_bytes(ns, *self.x))      # the critical path first
+        self.last_state_ns = ns
         if self.k % self.clock_period == 0:
             self.clock_pub.publish(convert.clock_bytes(ns))
         if params.plot_step(ns, self.dt_ns, self.plot_period):
@@ -317,7 +319,7 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         """Return the final report: every count, and the real-time figures in real time."""
         figures = {'t': self.stamp() * 1e-9, **self.stats, 'rejected': dict(self.rejected),
                    'state_finite': all(math.isfinite(v) for part in self.x for v in part),
-                   'max_torque': self.max_torque}
+                   'max_torque': self.max_torque, 'last_state_ns': self.last_state_ns}
         if self.started and self.mode is Mode.REALTIME:
             figures.update(self.realtime_report())
         return figures
