@@ -17,6 +17,7 @@ import tempfile
 import time
 
 from pendulum3d_ros.ros.environment import executable, ros_environment
+from pendulum3d_ros.ros.launch import node_pids
 
 
 def rss_kib(pid: int) -> int:
@@ -36,18 +37,8 @@ def rss_mib(pid: int) -> int:
 
 
 def processes(launcher: int, logs: str) -> dict:
-    """Return {name: pid} of the launcher and the nodes it started (their params file)."""
-    found = {'run + monitor': launcher}
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            argv = (entry / 'cmdline').read_bytes().split(b'\0')
-        except OSError:
-            continue
-        if any(logs.encode() in a for a in argv) and int(entry.name) != launcher:
-            found[argv[1].decode().rsplit('/', 1)[-1]] = int(entry.name)
-    return found
+    """Return {name: pid} of the launcher and the nodes it started (`launch.node_pids`)."""
+    return {'run + monitor': launcher, **node_pids(logs)}
 
 
 def main(argv=None) -> int:

@@ -14,6 +14,7 @@ import subprocess
 import time
 
 from pendulum3d_ros.ros.environment import executable, ros_environment
+from pendulum3d_ros.ros.launch import node_pids
 import pytest
 
 pytestmark = pytest.mark.dds
@@ -36,17 +37,9 @@ def wait_for_log(path: Path, text: str, timeout: float = 60.0) -> str:
 
 def node_pid(logs: Path, node: str) -> int:
     """Return the pid of `node` started by the run whose logs are in `logs`."""
-    overrides = str(logs / 'overrides.yaml')
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            argv = (entry / 'cmdline').read_bytes().split(b'\0')
-        except OSError:
-            continue
-        if overrides.encode() in argv and any(a.endswith(f'/{node}'.encode()) for a in argv[:2]):
-            return int(entry.name)
-    raise AssertionError(f'no {node} process of the run in {logs}')
+    pids = node_pids(logs)
+    assert node in pids, f'no {node} process of the run in {logs}: {pids}'
+    return pids[node]
 
 
 def finish(proc, timeout=120):

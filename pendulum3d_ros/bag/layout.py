@@ -7,7 +7,7 @@ plots: log10 ‖x1‖ (Fig. 3; Foxglove's Plot panel has no log axis, the `@log1
 the message path takes its place), s (Fig. 4), u (Fig. 5), the attitude MRP against the
 command (Fig. 2). The recorder writes it next to every bag (`LAYOUT_NAME`); the package
 installs the same file under share/pendulum3d_ros/foxglove/ (`foxglove/` in the source tree;
-`test_layout.py` checks the two are equal).
+`test_viz.py` checks the two are equal).
 """
 
 import json

@@ -6,12 +6,12 @@ t_k: it matches states with commands that may arrive in any order, applies a req
 gain change at the next step (a fresh law, re-anchored there so that its s starts at exactly
 zero), and when a state's command was lost (a reference falling behind in real time) takes the
 next command rather than wait for ever, counting it. What is waiting is bounded: when more than
-`max_waiting` states (or commands) wait, the one farthest in time from the newest is dropped and
-counted (the oldest, or a far-future stamp a foreign publisher sent). An answer whose torque, x1
-or s is not finite (a state or command with huge numbers) is not given, and counted. The
-attitude error
-stays continuous through 180 degrees (`error_dynamics.lift_mrp`): each step's x1 is lifted
-next to the previous one, and the law is re-anchored where the lift falls back.
+`max_waiting` states (or commands) wait, the one farthest in time from the one just added is
+dropped and counted (the oldest, or a far-future stamp a foreign publisher sent). An answer whose
+torque, x1 or s is not finite (a state or command with huge numbers) is not given, and counted.
+The attitude error stays continuous through 180 degrees (`error_dynamics.lift_mrp`): each
+step's x1 is lifted next to the previous one, and the law is re-anchored where the lift falls
+back.
 
 Stamps are integer nanoseconds (t_k = k dt_ns), as ROS stamps are.
 """

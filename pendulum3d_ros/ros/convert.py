@@ -50,11 +50,6 @@ def _mrp_of(q, what: str):
     return checked_quat_to_mrp((q.w, q.x, q.y, q.z), what)
 
 
-def _mrp_of_values(values, what: str):
-    """Return the MRP of a unit quaternion (w, x, y, z); ValueError if it is not one."""
-    return checked_quat_to_mrp(values, what)
-
-
 def reason(error: ValueError) -> str:
     """Return the short name a node counts a refused message under."""
     return getattr(error, 'reason', 'malformed')
@@ -212,7 +207,7 @@ def state_from_bytes(data: bytes):
     if msg is not None:
         return state_from_msg(msg)
     sec, nanosec, qw, qx, qy, qz, wx, wy, wz = values
-    return (sec * _NS + nanosec, _mrp_of_values((qw, qx, qy, qz), 'state'),
+    return (sec * _NS + nanosec, checked_quat_to_mrp((qw, qx, qy, qz), 'state'),
             _finite((wx, wy, wz), 'state angular velocity'))
 
 
@@ -265,6 +260,6 @@ def command_from_bytes(data: bytes):
     if msg is not None:
         return command_from_msg(msg)
     return values[0] * _NS + values[1], Command(
-        p=_mrp_of_values(values[2:6], 'command'),
+        p=checked_quat_to_mrp(values[2:6], 'command'),
         w=_finite(values[6:9], 'command rate'),
         w_dot=_finite(values[9:12], 'command acceleration'))

@@ -42,6 +42,7 @@ READY_TIMEOUT = 60.0         # [s] for the set to discover each other
 # the loaded 2-core machine) before the plant starts.
 DISCOVERY_WINDOW = 3.0
 _PR_SET_PDEATHSIG = 1
+OVERRIDES = 'overrides.yaml'     # in the log folder: the run's own parameter values
 _FINAL_REPORT = re.compile(r'\[([\w.]+)\]: final report: (\{.*\})')
 #: The plant's real-time figures, `RunOutcome.summary['realtime']`.
 REALTIME_KEYS = ('steps', 'on_time', 'late', 'missing', 'latency_p50_ms', 'latency_p99_ms',
@@ -171,7 +172,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                            'custom_data': [f'{k}={v}' for k, v in custom.items()],
                            'max_bag_size': int(max_bag_size),
                            'max_bag_duration': float(max_bag_duration)}
-    overrides = logs / 'overrides.yaml'
+    overrides = logs / OVERRIDES
     _write_overrides(overrides, scenario, mode, recorders, keep_samples, controller_values,
                      recorder_values,
                      plant_parameters or {})
@@ -350,6 +351,27 @@ def _stop_all(processes: Dict[str, subprocess.Popen], order) -> Dict[str, int]:
             proc.kill()
             codes[node] = proc.wait()
     return codes
+
+
+def node_pids(log_dir) -> Dict[str, int]:
+    """
+    Return {node: pid} of the live nodes a run with its logs in `log_dir` started.
+
+    Read from /proc: a node's command line names the run's OVERRIDES file, and its executable
+    (``lib/pendulum3d_ros/NODE``) is the interpreter's first argument.
+    """
+    overrides = str(Path(log_dir) / OVERRIDES).encode()
+    found = {}
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / 'cmdline').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        if overrides in argv:
+            found[argv[1].decode().rsplit('/', 1)[-1]] = int(entry.name)
+    return found
 
 
 def final_reports(log: Path) -> Dict[str, dict]:

@@ -66,7 +66,6 @@ counted. At the end the recorder logs ``final report: {JSON}``.
 """
 
 import json
-
 import re
 import signal
 import sys
