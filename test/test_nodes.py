@@ -2,11 +2,13 @@
 The node set over real DDS.
 
 Lockstep equals the offline simulator; run-time switching; refusals and bad messages leave the
-loop untouched; signals end every node with 0; the timeout fallback; real-time mode.
+loop untouched; signals end every node with 0; the timeout fallback; real-time mode and its
+SCHED_FIFO priority (granted and refused).
 """
 
 from dataclasses import replace
 import os
+from pathlib import Path
 import signal
 import subprocess
 import threading
@@ -21,7 +23,7 @@ from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros import qos
 from pendulum3d_ros.ros.environment import executable
-from pendulum3d_ros.ros.launch import run_closed_loop
+from pendulum3d_ros.ros.launch import final_reports, node_pids, REALTIME_PRIORITY, run_closed_loop
 from pendulum3d_ros.ros.param_client import set_parameters
 import pytest
 
@@ -230,11 +232,40 @@ def test_missing_torque_falls_back_to_zero_and_never_hangs(domain_id, tmp_path):
     controller.wait()
 
 
+def fifo_permitted() -> bool:
+    """Return True if this machine lets a process take SCHED_FIFO (asked of chrt(1))."""
+    return subprocess.run(['chrt', '-f', '10', 'true'], capture_output=True).returncode == 0
+
+
+def thread_policies(pid: int) -> set:
+    """Return {(policy, rt_priority)} over the threads of `pid`, from /proc (proc(5) stat)."""
+    found = set()
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        fields = (task / 'stat').read_text().rsplit(')', 1)[1].split()
+        found.add((int(fields[38]), int(fields[37])))     # fields 41 and 40 of proc(5)
+    return found
+
+
 def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
+    policies = {}
+
+    def look(monitor, elapsed):
+        if elapsed > 1.0 and not policies:
+            pids = node_pids(tmp_path)
+            policies.update({node: thread_policies(pid) for node, pid in pids.items()})
+
     outcome = run_closed_loop('upright', mode='realtime', duration=3.0, domain_id=domain_id,
-                              progress=False, log_dir=str(tmp_path))
+                              progress=False, log_dir=str(tmp_path), during=look)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
+    # Plant and controller run every thread (theirs and Fast DDS's) under SCHED_FIFO where the
+    # machine allows it (else normal scheduling, said in the log); the reference stays normal.
+    granted = (os.SCHED_FIFO, REALTIME_PRIORITY) if fifo_permitted() else (os.SCHED_OTHER, 0)
+    assert policies['plant'] == policies['controller'] == {granted}
+    assert policies['reference'] == {(os.SCHED_OTHER, 0)}
     report = outcome.summary['realtime']
+    assert report['scheduling'] == ('SCHED_FIFO' if granted[0] else 'SCHED_OTHER') + \
+        f' {granted[1]}'
+
     # How many torques come in time depends on the machine (the benchmark measures it); the
     # report's arithmetic does not: every step is on time, late or missing.
     assert report['steps'] == 3000
@@ -249,6 +280,26 @@ def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
     # by orders of magnitude in 3 s (lockstep: 1e-8; late torques cost accuracy, not that).
     assert outcome.summary['final_attitude_error'] < 1e-2
     print(final)
+
+
+def test_refused_realtime_priority_is_said_and_reported(domain_id, tmp_path):
+    """Without CAP_SYS_NICE (setpriv drops it) the plant runs on, says so and reports it."""
+    env = environment.ros_environment(domain_id)
+    asked = tmp_path / 'asked.yaml'
+    asked.write_text('plant:\n  ros__parameters:\n    mode: realtime\n'
+                     '    realtime_priority: 20\n')
+    log = tmp_path / 'plant.log'
+    command = ['setpriv', '--inh-caps=-sys_nice', '--bounding-set=-sys_nice',
+               str(executable('plant')), '--ros-args', '--params-file',
+               str(scenario_path('upright')), '--params-file', str(asked)]
+    plant = subprocess.Popen(command, env=env, stdout=open(log, 'w'), stderr=subprocess.STDOUT)
+    wait_for_text(log, 'waiting for controller')
+    wait_for_text(log, 'SCHED_FIFO priority 20 refused')
+    assert thread_policies(plant.pid) == {(os.SCHED_OTHER, 0)}
+    plant.send_signal(signal.SIGINT)
+    assert plant.wait(timeout=20) == 0
+    assert final_reports(log)['plant']['scheduling'] == 'SCHED_OTHER 0'
+    assert 'Operation not permitted' in log.read_text()
 
 
 def test_composed_set_equals_the_offline_simulator(domain_id, tmp_path):

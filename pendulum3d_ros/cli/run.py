@@ -12,7 +12,7 @@ from pendulum3d_ros.cli.simulate import (add_scenario_arguments, format_summary,
                                          parse_assignments, write_json)
 from pendulum3d_ros.core.config import SCENARIOS
 from pendulum3d_ros.core.controllers import ControllerKind
-from pendulum3d_ros.ros.launch import run_closed_loop
+from pendulum3d_ros.ros.launch import REALTIME_PRIORITY, run_closed_loop
 
 DEMO_ROOT = Path('runs/demo')
 RACE_CLIP = 'upright_race.gif'      # the three laws on upright, side by side (README)
@@ -25,7 +25,8 @@ def run_command(args) -> int:
         record=args.record, domain_id=args.domain_id, log_dir=args.logs,
         settle_tol=args.settle_tol, compression=args.compression, composed=args.composed,
         max_bag_size=args.max_bag_size, max_bag_duration=args.max_bag_duration,
-        viz=not args.no_viz, foxglove_port=args.foxglove_port if args.foxglove else None)
+        viz=not args.no_viz, foxglove_port=args.foxglove_port if args.foxglove else None,
+        realtime_priority=args.realtime_priority)
     print(format_summary(outcome.summary))
     for message in outcome.messages:
         print(f'pendulum3d run: {message}', file=sys.stderr)
@@ -100,6 +101,10 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser('run', help='run a scenario through the nodes over DDS')
     add_scenario_arguments(parser)
     parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    parser.add_argument('--realtime-priority', type=int, choices=range(100), metavar='0-99',
+                        help='SCHED_FIFO priority of plant and controller (default: '
+                        f'{REALTIME_PRIORITY} in real time, 0 in lockstep; 0: normal '
+                        'scheduling)')
     parser.add_argument('--record', metavar='DIR', help='record every topic to this bag')
     parser.add_argument('--compression', choices=('none', 'zstd'), default='none')
     parser.add_argument('--composed', action='store_true',

@@ -70,7 +70,7 @@ def format_summary(summary: dict) -> str:
         lines.append(f'  real time        {realtime["steps_per_s_wall"]:.0f} steps/s wall; on '
                      f'time {realtime["on_time"] / steps:.2%}, late {realtime["late"]}, missing '
                      f'{realtime["missing"]}; latency p50 {realtime["latency_p50_ms"]:.3f} ms, '
-                     f'p99 {realtime["latency_p99_ms"]:.3f} ms')
+                     f'p99 {realtime["latency_p99_ms"]:.3f} ms; {realtime["scheduling"]}')
     return '\n'.join(lines)
 
 

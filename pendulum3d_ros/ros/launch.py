@@ -43,10 +43,14 @@ READY_TIMEOUT = 60.0         # [s] for the set to discover each other
 DISCOVERY_WINDOW = 3.0
 _PR_SET_PDEATHSIG = 1
 OVERRIDES = 'overrides.yaml'     # in the log folder: the run's own parameter values
+# SCHED_FIFO priority of plant and controller in real time (README, Speed: measured with and
+# without); below the kernel's own threads (50) and low in the 1-99 range.
+REALTIME_PRIORITY = 10
 _FINAL_REPORT = re.compile(r'\[([\w.]+)\]: final report: (\{.*\})')
-#: The plant's real-time figures, `RunOutcome.summary['realtime']`.
+#: The plant's real-time figures, `RunOutcome.summary['realtime']` (with the scheduling the
+#: plant's process ran under, e.g. 'SCHED_FIFO 10').
 REALTIME_KEYS = ('steps', 'on_time', 'late', 'missing', 'latency_p50_ms', 'latency_p99_ms',
-                 'steps_per_s_wall')
+                 'steps_per_s_wall', 'scheduling')
 # What controller and reference publish: the recorder must have subscribed before the plant
 # starts, or the first samples would be missing from the bag.
 _CONTROLLER_TOPICS = tuple(t.name for t in published_by('controller') + published_by('reference'))
@@ -78,18 +82,17 @@ def _node_command(node: str, params_files: List[str]) -> List[str]:
 
 
 def _write_overrides(path: Path, scenario: config.Scenario, mode: str, recorders: int,
-                     keep_samples: bool,
-                     controller_values: dict, recorder: Optional[dict],
-                     plant_values: dict) -> None:
+                     keep_samples: bool, controller_values: dict, recorder: Optional[dict],
+                     plant_values: dict, priority: int) -> None:
     blocks = {
         'plant': {'duration': scenario.duration, 'integrator': scenario.integrator.value,
                   # A monitor keeping every sample reads every plant topic, as a recorder does.
                   'mode': mode, 'wait_for_recorders': recorders + keep_samples,
-                  'wait_for_monitors': 1 - keep_samples,
+                  'wait_for_monitors': 1 - keep_samples, 'realtime_priority': priority,
                   **plant_values},
         '/**': {'dt': scenario.dt},
         # Real time: answer the newest state (see qos.newest).
-        'controller': {**controller_values,
+        'controller': {**controller_values, 'realtime_priority': priority,
                        **({'state_queue_depth': 1} if mode == 'realtime' else {})},
     }
     if recorder is not None:
@@ -137,7 +140,8 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                     keep_samples: bool = False, composed: bool = False,
                     during=None, max_bag_size: int = 0,
                     max_bag_duration: float = 0.0, viz: bool = False,
-                    foxglove_port: Optional[int] = None) -> RunOutcome:
+                    foxglove_port: Optional[int] = None,
+                    realtime_priority: Optional[int] = None) -> RunOutcome:
     """
     Run one scenario through the real nodes over DDS and return its summary.
 
@@ -150,7 +154,8 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     `max_bag_duration` (s) split the recording as ``ros2 bag record`` does (0: never).
     `viz` starts the viz node (markers and transform for a 3D view, recorded like the rest);
     `foxglove_port` serves the set's topics live to Foxglove on 127.0.0.1 (`ros/foxglove.py`,
-    0: a free port).
+    0: a free port). `realtime_priority` is the SCHED_FIFO priority of plant and controller
+    (default REALTIME_PRIORITY in real time, 0 in lockstep; 0: normal scheduling).
     """
     scenario = config.load_scenario(scenario_name, controller=controller, integrator=integrator,
                                     dt=dt, duration=duration, parameters=parameters)
@@ -173,9 +178,10 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                            'max_bag_size': int(max_bag_size),
                            'max_bag_duration': float(max_bag_duration)}
     overrides = logs / OVERRIDES
+    if realtime_priority is None:
+        realtime_priority = REALTIME_PRIORITY if mode == 'realtime' else 0
     _write_overrides(overrides, scenario, mode, recorders, keep_samples, controller_values,
-                     recorder_values,
-                     plant_parameters or {})
+                     recorder_values, plant_parameters or {}, realtime_priority)
     params_files = [str(config.scenario_path(scenario_name)), str(overrides)]
     stale = environment.remove_stale_shared_memory()      # left by killed nodes
     if progress:

@@ -1,6 +1,7 @@
 """What every node of the set shares: the Jazzy main() shape and a completion future."""
 
 import json
+import os
 import signal
 import sys
 
@@ -45,17 +46,46 @@ def _note_signal(number, _frame) -> None:
     _signals.append(number)
 
 
+def run_at_realtime_priority(priority: int, logger) -> None:
+    """
+    Put every thread of this process under SCHED_FIFO at `priority`; say if it was refused.
+
+    Every thread, not only the caller: Fast DDS receives on threads of its own, started with
+    the participant, which wake the executor. With the main thread alone under SCHED_FIFO the
+    real-time loop still lost its core to the recorder (measured: docs/bench.json).
+    """
+    threads = os.listdir('/proc/self/task')
+    try:
+        for tid in threads:
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as error:
+        logger.warning(f'SCHED_FIFO priority {priority} refused ({error}): running at normal '
+                       'priority, other work on this machine can delay the loop')
+        return
+    logger.info(f'running SCHED_FIFO at priority {priority} ({len(threads)} threads)')
+
+
+def scheduling() -> str:
+    """Return this thread's scheduling policy and priority, e.g. 'SCHED_FIFO 10'."""
+    policy = os.sched_getscheduler(0)
+    names = {getattr(os, n): n for n in ('SCHED_OTHER', 'SCHED_FIFO', 'SCHED_RR', 'SCHED_BATCH',
+                                         'SCHED_IDLE') if hasattr(os, n)}
+    return f'{names.get(policy, policy)} {os.sched_getparam(0).sched_priority}'
+
+
 def run(*node_types, args=None) -> int:
     """
     Start the nodes of `node_types` in this process, spin them until done, and clean up.
 
     One executor runs them all; the last node drives the spin (its `spin`) and its `done`
-    ends the run (the plant, when several run composed). rclpy's signal handlers turn SIGINT
-    and SIGTERM into a context shutdown, which ends the spin with ExternalShutdownException
-    (or KeyboardInterrupt, or a bare RuntimeError from rclpy, taken for the signal only if
-    one came); either way each node's `close()` runs before it is destroyed, and the exit code
-    is 0. A node that meets one of the package's errors (parameters refused at start-up, a bag
-    it cannot write) exits with 2 and the reason, without a traceback.
+    ends the run (the plant, when several run composed). If a node asks for a real-time
+    priority (`realtime_priority`), the process runs under SCHED_FIFO at the highest asked.
+    rclpy's signal handlers turn SIGINT and SIGTERM into a context shutdown, which ends the
+    spin with ExternalShutdownException (or KeyboardInterrupt, or a bare RuntimeError from
+    rclpy, taken for the signal only if one came); either way each node's `close()` runs
+    before it is destroyed, and the exit code is 0. A node that meets one of the package's
+    errors (parameters refused at start-up, a bag it cannot write) exits with 2 and the
+    reason, without a traceback.
     """
     environment.apply_to_this_process()     # loopback DDS before the participant exists
     for signum in (signal.SIGINT, signal.SIGTERM):
@@ -67,6 +97,9 @@ def run(*node_types, args=None) -> int:
         for node_type in node_types:
             nodes.append(node_type())
             executor.add_node(nodes[-1])
+        priority = max(node.realtime_priority for node in nodes)
+        if priority:
+            run_at_realtime_priority(priority, nodes[-1].get_logger())
         nodes[-1].spin(executor)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -91,6 +124,8 @@ def run(*node_types, args=None) -> int:
 
 class DoneMixin:
     """A `done` future the node sets when its work is finished (the plant at the run's end)."""
+
+    realtime_priority = 0       # SCHED_FIFO priority the node asks for its process (0: none)
 
     def init_done(self) -> None:
         self.done = Future()

@@ -104,6 +104,13 @@ def timing_specs():
     ]
 
 
+def priority_spec() -> Spec:
+    """Return the real-time priority of the nodes on the critical path (plant, controller)."""
+    return Spec('realtime_priority', 0, 'SCHED_FIFO priority for every thread of the process '
+                '(0: normal scheduling); `pendulum3d run --mode realtime` sets 10', 0, 99,
+                True)
+
+
 def plot_step(ns: int, dt_ns: int, period: int) -> bool:
     """Return True if the step stamped `ns` publishes the plot-only topics."""
     return (ns // dt_ns) % period == 0

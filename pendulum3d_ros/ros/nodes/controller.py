@@ -68,6 +68,7 @@ LAW_SPECS = law_specs()
 SPECS = params.model_specs() + params.timing_specs() + LAW_SPECS + [
     params.Spec('state_queue_depth', 100, 'states kept for the law: 1 in real time (answer the '
                 'newest), the loop depth in lockstep', 1, 1000, True),
+    params.priority_spec(),
 ]
 
 
@@ -84,6 +85,7 @@ class Controller(params.ExplainedRefusals, Node, DoneMixin):
         self.model = config.plant_from_values(values)
         self.dt_ns = dt_nanoseconds(config.time_step(values))
         self.plot_period = values['plot_period']
+        self.realtime_priority = values['realtime_priority']
         self.step = ControlStep(config.controller_from_values(values), self.model)
         self.last_answer = None     # (state bytes, torque bytes), for a re-sent state
         self.last_state = None

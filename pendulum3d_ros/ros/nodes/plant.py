@@ -7,20 +7,22 @@ it over [t_k, t_k + dt], step. A torque that does not come within `torque_timeou
 torque arrives the first state is re-sent, which covers any discovery race at start-up.
 
 Real time: step at absolute wall-clock deadlines t0 + k dt (callbacks run in between, so a
-late step does not push the following ones back) with the newest torque. The torque that
-answers the state of step k counts as on time when it is there for step k + 1; an older one
-is late; none, or one older than `torque_max_age`, is missing (zero torque). Those counts and
-the state-to-torque latency (a histogram: percentiles in constant memory) are reported every
-`report_period` and, at the end, as one JSON line (`final report: {...}`) that `pendulum3d
-run` reads. With `realtime_priority` > 0 the plant asks for SCHED_FIFO and says whether it got
-it; the garbage collector's start-up objects are frozen (gc.freeze) before the loop.
+late step does not push the following ones back) with the newest torque. The clock starts
+(t0) when the first torque has come, as the lockstep loop does (the first state is re-sent
+until then), so the first exchange's discovery and warm-up are not a late step. The torque
+that answers the state of step k counts as on time when it is there for step k + 1; an older
+one is late; none, or one older than `torque_max_age`, is missing (zero torque). Those counts
+and the state-to-torque latency (a histogram: percentiles in constant memory) are reported
+every `report_period` and, at the end, as one JSON line (`final report: {...}`) that
+`pendulum3d run` reads, with the scheduling the process got (`realtime_priority` > 0 asks for
+SCHED_FIFO: node_main). The garbage collector's start-up objects are frozen (gc.freeze) before
+the loop.
 """
 
 from collections import Counter
 import enum
 import gc
 import math
-import os
 import time
 
 from pendulum3d_ros.core import config
@@ -32,7 +34,7 @@ from pendulum3d_ros.core.summary import LatencyHistogram
 from pendulum3d_ros.core.topics import WORLD_FRAME
 from pendulum3d_ros.core.vec3 import norm
 from pendulum3d_ros.ros import convert, params, topics
-from pendulum3d_ros.ros.node_main import DoneMixin, run
+from pendulum3d_ros.ros.node_main import DoneMixin, run, scheduling
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
@@ -79,8 +81,7 @@ SPECS = params.model_specs() + params.timing_specs() + [
     params.Spec('torque_limit', 1e5,
                 'a torque larger than this in norm [N m] is refused (counted, not applied)',
                 1e-3, 1e12, True),
-    params.Spec('realtime_priority', 0,
-                'real time: SCHED_FIFO priority to ask for (0: none)', 0, 99, True),
+    params.priority_spec(),
 ]
 
 # Latencies of torques more than this many steps after their state are not measured (their
@@ -119,7 +120,7 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         self.torque_limit = values['torque_limit']
         self.latency = LatencyHistogram(bin_s=1e-5, limit_s=1.0)
         self.torque_max_age_ns = int(values['torque_max_age'] * 1e9)
-        self.priority = values['realtime_priority']
+        self.realtime_priority = values['realtime_priority']
 
         self.clock_pub = topics.create_publisher(self, '/clock')
         self.state_pub = topics.create_publisher(self, 'state')
@@ -220,6 +221,8 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         self.torque_seen = True
         if self.mode is Mode.REALTIME:
             self.newest_torque = (ns, u)
+            if self.deadline is None and not self.done.done():
+                self.start_clock()
         elif self.waiting_since is not None and ns == self.stamp():
             self.advance(u)
         else:
@@ -227,7 +230,7 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
             self.rejected['stale'] += 1
 
     def watchdog(self) -> None:
-        """Start when subscribers are there; in lockstep, resend at start-up or time out."""
+        """Start when subscribers are there; re-send the first state until its torque; time out."""
         if not self.started:
             # The graph lists a reader a moment before every writer of it has matched it (seen
             # with a composed set): start once the readers have been there MATCH_GRACE.
@@ -240,10 +243,8 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
                 self.started_at = time.monotonic()
                 self.get_logger().info('subscribers matched: starting')
                 self.publish_state()
-                if self.mode is Mode.REALTIME:
-                    self.deadline = time.monotonic() + self.dt_ns * 1e-9
             return
-        if self.mode is not Mode.LOCKSTEP or self.waiting_since is None:
+        if self.waiting_since is None or self.deadline is not None:     # real time: running
             return
         waited = time.monotonic() - self.waiting_since
         timeout = self.get_parameter('torque_timeout').value
@@ -254,7 +255,11 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
             if waited > STARTUP_RESEND_PERIOD:
                 self.publish_state()
             return
-        if waited > timeout:
+        if self.mode is Mode.REALTIME:
+            self.get_logger().warning(f'no torque within {grace:g} s: starting the real-time '
+                                      'clock without one (missing torques count)')
+            self.start_clock()
+        elif waited > timeout:
             self.stats['timeouts'] += 1
             self.get_logger().warning(
                 f'no torque for t = {self.stamp() * 1e-9:.3f} s within {waited:.2f} s: '
@@ -279,17 +284,13 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
                 self.realtime_step()
 
     def prepare_realtime(self) -> None:
-        """Freeze start-up garbage out of the collector; ask for SCHED_FIFO if configured."""
+        """Freeze the start-up objects out of the garbage collector's work."""
         gc.collect()
         gc.freeze()
-        if not self.priority:
-            return
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
-            self.get_logger().info(f'running SCHED_FIFO at priority {self.priority}')
-        except (OSError, AttributeError) as error:
-            self.get_logger().warning(f'SCHED_FIFO priority {self.priority} refused: {error}; '
-                                      'running at normal priority')
+
+    def start_clock(self) -> None:
+        """Real time: the step of the state published last is due one dt from now."""
+        self.deadline = time.monotonic() + self.dt_ns * 1e-9
 
     def realtime_step(self) -> None:
         """Apply the newest torque to the state at t_k, step, publish t_k+1."""
@@ -319,7 +320,8 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         """Return the final report: every count, and the real-time figures in real time."""
         figures = {'t': self.stamp() * 1e-9, **self.stats, 'rejected': dict(self.rejected),
                    'state_finite': all(math.isfinite(v) for part in self.x for v in part),
-                   'max_torque': self.max_torque, 'last_state_ns': self.last_state_ns}
+                   'max_torque': self.max_torque, 'last_state_ns': self.last_state_ns,
+                   'scheduling': scheduling()}
         if self.started and self.mode is Mode.REALTIME:
             figures.update(self.realtime_report())
         return figures
@@ -356,7 +358,8 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
             self.get_logger().warning(
                 f'only {s["on_time"] / s["steps"]:.1%} of the steps had their torque on time: '
                 'this machine is not keeping the loop in real time (load from other work, or '
-                'too few cores for the node set)', throttle_duration_sec=10.0)
+                f'too few cores for the node set; the plant runs {scheduling()})',
+                throttle_duration_sec=10.0)
 
 
 def main(args=None) -> int:
