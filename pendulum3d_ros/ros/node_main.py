@@ -1,5 +1,6 @@
 """What every node of the set shares: the Jazzy main() shape and a completion future."""
 
+import gc
 import json
 import os
 import signal
@@ -97,6 +98,10 @@ def run(*node_types, args=None) -> int:
         for node_type in node_types:
             nodes.append(node_type())
             executor.add_node(nodes[-1])
+        # The start-up objects (rclpy, numpy, the nodes) live as long as the process: frozen out
+        # of the collector, they no longer make each full collection a pause of the loop.
+        gc.collect()
+        gc.freeze()
         priority = max(node.realtime_priority for node in nodes)
         if priority:
             run_at_realtime_priority(priority, nodes[-1].get_logger())

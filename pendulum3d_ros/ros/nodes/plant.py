@@ -15,13 +15,11 @@ one is late; none, or one older than `torque_max_age`, is missing (zero torque).
 and the state-to-torque latency (a histogram: percentiles in constant memory) are reported
 every `report_period` and, at the end, as one JSON line (`final report: {...}`) that
 `pendulum3d run` reads, with the scheduling the process got (`realtime_priority` > 0 asks for
-SCHED_FIFO: node_main). The garbage collector's start-up objects are frozen (gc.freeze) before
-the loop.
+SCHED_FIFO: node_main).
 """
 
 from collections import Counter
 import enum
-import gc
 import math
 import time
 
@@ -270,8 +268,6 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
 
     def spin(self, executor) -> None:
         """Run callbacks until done; in real time, step at each absolute deadline."""
-        if self.mode is Mode.REALTIME:
-            self.prepare_realtime()
         while not self.done.done():
             if self.deadline is None:
                 executor.spin_once(timeout_sec=0.01)
@@ -282,11 +278,6 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
             else:
                 self.deadline += self.dt_ns * 1e-9
                 self.realtime_step()
-
-    def prepare_realtime(self) -> None:
-        """Freeze the start-up objects out of the garbage collector's work."""
-        gc.collect()
-        gc.freeze()
 
     def start_clock(self) -> None:
         """Real time: the step of the state published last is due one dt from now."""
