@@ -18,7 +18,9 @@ noisy: every round measures everything back to back, and the ratios are taken wi
     per second with and without it; likewise the viz node's cost (with / without it, no
     recorder, the two runs back to back in each round);
 (e) real time at 1 kHz with the recorder on for `--realtime-seconds`: the fraction of steps
-    whose torque was on time, late and missing counts, the state -> torque latency p99;
+    whose torque was on time, late and missing counts, the state -> torque latency p99; with
+    plant and controller under SCHED_FIFO (as `pendulum3d run --mode realtime`), composed, and
+    at normal scheduling (`--realtime-priority 0`: what the priority buys);
 (f) the offline simulator (`simulate`, same scenario) for scale.
 
 A run only counts if it did what it is for: its summary equals the offline simulator's
@@ -27,7 +29,7 @@ holds every step of the per-step topics and its `bag metrics` equal the run's su
 check is printed and makes the exit code 1. `--json FILE` writes the keys the README quotes.
 
     .venv/bin/python benchmarks/lockstep.py [--sim-seconds 5] [--repeat 3]
-        [--realtime-seconds 20] [--json FILE]
+        [--realtime-seconds 60] [--json FILE]
 """
 
 import argparse
@@ -130,7 +132,7 @@ def _stock_dds(tmp: str) -> dict:
 
 def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool = False,
                 composed: bool = False, mode: str = 'lockstep', stock_dds: bool = False,
-                viz: bool = False) -> dict:
+                viz: bool = False, realtime_priority=None) -> dict:
     """Run the loop once as `pendulum3d run` does; return its rates and what went wrong."""
     with tempfile.TemporaryDirectory(prefix='lockstep-bench-') as tmp:
         logs = Path(tmp, 'logs')
@@ -139,7 +141,8 @@ def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool 
             outcome = run_closed_loop(SCENARIO, duration=sim_seconds, domain_id=domain_id,
                                       progress=False, log_dir=str(logs), mode=mode,
                                       record=str(bag) if record else None, composed=composed,
-                                      plant_parameters=PATIENT, viz=viz)
+                                      plant_parameters=PATIENT, viz=viz,
+                                      realtime_priority=realtime_priority)
         summary = outcome.summary
         problems = list(outcome.messages)
         if mode == 'lockstep':
@@ -161,7 +164,7 @@ def realtime_line(run: dict) -> str:
     return (f"on time {rt['on_time'] / max(rt['steps'], 1):.2%} ({rt['on_time']} of "
             f"{rt['steps']}), late {rt['late']}, missing {rt['missing']}; latency p50 "
             f"{rt['latency_p50_ms']:.3f} ms, p99 {rt['latency_p99_ms']:.3f} ms; "
-            f"{rt['steps_per_s_wall']:.0f} steps/s wall; settle "
+            f"{rt['steps_per_s_wall']:.0f} steps/s wall, {rt['scheduling']}; settle "
             f"{run['summary']['settling_time_s']} s, max |s| "
             f"{run['summary']['max_sliding_norm']:.2e}")
 
@@ -178,7 +181,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--sim-seconds', type=float, default=5.0,
                         help='sim time of each lockstep run [s] (default %(default)s)')
-    parser.add_argument('--realtime-seconds', type=float, default=20.0,
+    parser.add_argument('--realtime-seconds', type=float, default=60.0,
                         help='sim (= wall) time of the real-time run [s] (default %(default)s)')
     parser.add_argument('--repeat', type=int, default=3,
                         help='rounds; medians and spreads over them (default %(default)s)')
@@ -234,12 +237,16 @@ def main(argv=None) -> int:
     composed_realtime = closed_loop(args.realtime_seconds, domain, offline, record=True,
                                     mode='realtime', composed=True)
     crt = composed_realtime['realtime'] or {}
+    normal_realtime = closed_loop(args.realtime_seconds, domain, offline, record=True,
+                                  mode='realtime', realtime_priority=0)
+    nrt = normal_realtime['realtime'] or {}
     problems = [f'{what}: {p}' for r in rounds
                 for what in ('loop', 'loop_stock_dds', 'viz', 'composed', 'recorded',
                              'composed_recorded')
                 for p in r[what]['problems']]
     problems += [f'realtime: {p}' for p in realtime_run['problems']]
     problems += [f'composed realtime: {p}' for p in composed_realtime['problems']]
+    problems += [f'normal-scheduling realtime: {p}' for p in normal_realtime['problems']]
     if not rt:
         problems.append('realtime: the plant wrote no final report')
 
@@ -280,7 +287,8 @@ def main(argv=None) -> int:
           f'{spread(composed_rec_over, 2)}; with / without the viz node {spread(viz_over, 3)}')
     print(f'(e) real time at {1 / dt:.0f} Hz, recorder on, {args.realtime_seconds:g} s '
           f'(lockstep settles at {offline["settling_time_s"]} s):')
-    for label, run in (('three processes', realtime_run), ('composed', composed_realtime)):
+    for label, run in (('three processes', realtime_run), ('composed', composed_realtime),
+                       ('three processes, normal scheduling', normal_realtime)):
         print(f'    {label}: {realtime_line(run)}')
     print(f'(f) offline simulator: {spread(column("offline_steps_per_s"))} steps/s')
     print(f'load average at the end {os.getloadavg()[0]:.1f}')
@@ -312,6 +320,9 @@ def main(argv=None) -> int:
             'composed_realtime_on_time_fraction': (crt['on_time'] / max(crt['steps'], 1)
                                                    if crt else None),
             'composed_realtime': crt,
+            'normal_scheduling_realtime_on_time_fraction': (nrt['on_time'] / max(nrt['steps'], 1)
+                                                            if nrt else None),
+            'normal_scheduling_realtime': nrt,
             'offline_steps_per_s': med(column('offline_steps_per_s')),
             'load_average': med(column('load_average')),
             'machine': host, 'problems': problems,

@@ -237,12 +237,19 @@ def fifo_permitted() -> bool:
     return subprocess.run(['chrt', '-f', '10', 'true'], capture_output=True).returncode == 0
 
 
+def cpus_allowed(status: Path) -> str:
+    """Return the Cpus_allowed_list of a /proc status file, e.g. '0-1'."""
+    return [line.split()[1] for line in status.read_text().splitlines()
+            if line.startswith('Cpus_allowed_list:')][0]
+
+
 def thread_policies(pid: int) -> set:
-    """Return {(policy, rt_priority)} over the threads of `pid`, from /proc (proc(5) stat)."""
+    """Return {(policy, rt_priority, CPUs allowed)} over the threads of `pid`, from /proc."""
     found = set()
     for task in Path(f'/proc/{pid}/task').iterdir():
         fields = (task / 'stat').read_text().rsplit(')', 1)[1].split()
-        found.add((int(fields[38]), int(fields[37])))     # fields 41 and 40 of proc(5)
+        # policy and rt_priority: fields 41 and 40 of proc(5)
+        found.add((int(fields[38]), int(fields[37]), cpus_allowed(task / 'status')))
     return found
 
 
@@ -257,14 +264,20 @@ def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
     outcome = run_closed_loop('upright', mode='realtime', duration=3.0, domain_id=domain_id,
                               progress=False, log_dir=str(tmp_path), during=look)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
-    # Plant and controller run every thread (theirs and Fast DDS's) under SCHED_FIFO where the
-    # machine allows it (else normal scheduling, said in the log); the reference stays normal.
-    granted = (os.SCHED_FIFO, REALTIME_PRIORITY) if fifo_permitted() else (os.SCHED_OTHER, 0)
+    # Plant and controller run every thread (theirs and Fast DDS's) under SCHED_FIFO on one and
+    # the same CPU, the last of this machine's, where the machine allows it (else at normal
+    # scheduling, said in the log); the reference stays normal, on every CPU.
+    every = cpus_allowed(Path('/proc/self/status'))
+    last = str(max(os.sched_getaffinity(0)))
+    if fifo_permitted():
+        granted, text = (os.SCHED_FIFO, REALTIME_PRIORITY, last), \
+            f'SCHED_FIFO {REALTIME_PRIORITY} on CPU {last}'
+    else:
+        granted, text = (os.SCHED_OTHER, 0, every), 'SCHED_OTHER 0'
     assert policies['plant'] == policies['controller'] == {granted}
-    assert policies['reference'] == {(os.SCHED_OTHER, 0)}
+    assert policies['reference'] == {(os.SCHED_OTHER, 0, every)}
     report = outcome.summary['realtime']
-    assert report['scheduling'] == ('SCHED_FIFO' if granted[0] else 'SCHED_OTHER') + \
-        f' {granted[1]}'
+    assert report['scheduling'] == text
 
     # How many torques come in time depends on the machine (the benchmark measures it); the
     # report's arithmetic does not: every step is on time, late or missing.
@@ -295,7 +308,7 @@ def test_refused_realtime_priority_is_said_and_reported(domain_id, tmp_path):
     plant = subprocess.Popen(command, env=env, stdout=open(log, 'w'), stderr=subprocess.STDOUT)
     wait_for_text(log, 'waiting for controller')
     wait_for_text(log, 'SCHED_FIFO priority 20 refused')
-    assert thread_policies(plant.pid) == {(os.SCHED_OTHER, 0)}
+    assert {policy[:2] for policy in thread_policies(plant.pid)} == {(os.SCHED_OTHER, 0)}
     plant.send_signal(signal.SIGINT)
     assert plant.wait(timeout=20) == 0
     assert final_reports(log)['plant']['scheduling'] == 'SCHED_OTHER 0'

@@ -49,29 +49,43 @@ def _note_signal(number, _frame) -> None:
 
 def run_at_realtime_priority(priority: int, logger) -> None:
     """
-    Put every thread of this process under SCHED_FIFO at `priority`; say if it was refused.
+    Put every thread of this process under SCHED_FIFO at `priority`, all on one CPU.
 
     Every thread, not only the caller: Fast DDS receives on threads of its own, started with
-    the participant, which wake the executor. With the main thread alone under SCHED_FIFO the
-    real-time loop still lost its core to the recorder (measured: docs/bench.json).
+    the participant, which wake the executor; with the main thread alone under SCHED_FIFO the
+    loop still lost its core to the recorder. One CPU, the last this process may use, the same
+    for plant and controller: on two cores, the two of them under SCHED_FIFO on both cores once
+    spun inside `publish` waiting for readers they kept from running (the machine livelocked,
+    latency 100 ms); confined to one CPU they can never take every core. Refused (no
+    CAP_SYS_NICE, RLIMIT_RTPRIO 0): said, and the process runs on at normal scheduling.
     """
-    threads = os.listdir('/proc/self/task')
+    threads = [int(tid) for tid in os.listdir('/proc/self/task')]
+    cpu = max(os.sched_getaffinity(0))
     try:
         for tid in threads:
-            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            os.sched_setaffinity(tid, {cpu})
     except (OSError, AttributeError) as error:
+        for tid in threads:                  # all or nothing: no thread left half-way
+            try:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+            except OSError:
+                pass
         logger.warning(f'SCHED_FIFO priority {priority} refused ({error}): running at normal '
                        'priority, other work on this machine can delay the loop')
         return
-    logger.info(f'running SCHED_FIFO at priority {priority} ({len(threads)} threads)')
+    logger.info(f'running SCHED_FIFO at priority {priority} on CPU {cpu} ({len(threads)} '
+                'threads)')
 
 
 def scheduling() -> str:
-    """Return this thread's scheduling policy and priority, e.g. 'SCHED_FIFO 10'."""
+    """Return this thread's scheduling, e.g. 'SCHED_FIFO 10 on CPU 1' or 'SCHED_OTHER 0'."""
     policy = os.sched_getscheduler(0)
     names = {getattr(os, n): n for n in ('SCHED_OTHER', 'SCHED_FIFO', 'SCHED_RR', 'SCHED_BATCH',
                                          'SCHED_IDLE') if hasattr(os, n)}
-    return f'{names.get(policy, policy)} {os.sched_getparam(0).sched_priority}'
+    text = f'{names.get(policy, policy)} {os.sched_getparam(0).sched_priority}'
+    cpus = os.sched_getaffinity(0)
+    return text + (f' on CPU {min(cpus)}' if len(cpus) == 1 else '')
 
 
 def run(*node_types, args=None) -> int:
