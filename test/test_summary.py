@@ -119,6 +119,27 @@ def test_join_drops_a_step_that_lost_a_sample():
     assert summary.metrics()['final_attitude_error'] == 0.5
 
 
+def test_join_far_behind_drops_exactly_the_incomplete_steps():
+    """With u 3000 steps ahead of x1 and s and every 7th s lost: the direct summary."""
+    direct, joined = RunSummary(T_c=0.002), RunSummary(T_c=0.002)
+    join = StampJoin(joined)
+    steps, lead = 10_000, 3000
+    value = {ns: (ns * 1e-9, 1e-3, 0.0) for ns in range(steps)}
+    for ns in range(steps):
+        if ns % 7:
+            direct.add(ns * 1e-9, value[ns], value[ns], value[ns])
+    for k in range(steps + lead):
+        if k < steps:
+            join.add('u', k, value[k])
+        if k >= lead:
+            ns = k - lead
+            join.add('x1', ns, value[ns])
+            if ns % 7:
+                join.add('s', ns, value[ns])
+    assert join.dropped == len(range(0, steps, 7))
+    assert joined.metrics() == direct.metrics() and joined.steps == direct.steps
+
+
 def test_latency_percentiles_to_one_bin():
     histogram = LatencyHistogram(bin_s=1e-4, limit_s=0.1)
     for k in range(1, 1001):                         # 0.01 ms ... 10 ms in steps of 0.01 ms

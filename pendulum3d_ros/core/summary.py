@@ -9,6 +9,7 @@ keeps a fixed handful of numbers, so a run of any length summarizes in constant 
 
 from __future__ import annotations
 
+import heapq
 import math
 from typing import Dict, Optional, Sequence
 
@@ -128,7 +129,9 @@ class StampJoin:
     Each topic delivers its samples in stamp order, so a stamp is complete once all three are
     in, and every older stamp that is still incomplete lost one of its samples (it is dropped
     and counted, as a step without all three does not count). Memory is bounded by the
-    distance between the topics, not by the run.
+    distance between the topics, not by the run; so is the work per sample, O(log) of it (the
+    pending stamps in a heap: a scan of them all made a reader that fell behind slower still,
+    and the run monitor took half a core in a soak).
     """
 
     PARTS = ('x1', 's', 'u')
@@ -137,19 +140,24 @@ class StampJoin:
         self.summary = summary
         self.dropped = 0
         self._pending: Dict[int, dict] = {}
+        self._stamps: list = []          # heap of the pending stamps
         self.newest = -1
 
     def add(self, part: str, ns: int, value: Vec) -> None:
         """Take one sample of `part` ('x1', 's' or 'u') stamped `ns`."""
         if ns <= self.newest:
             return                       # a re-sent sample of a step already counted
-        sample = self._pending.setdefault(ns, {})
+        sample = self._pending.get(ns)
+        if sample is None:
+            sample = self._pending[ns] = {}
+            heapq.heappush(self._stamps, ns)
         sample[part] = value
         if len(sample) < 3:
             return
-        for older in [k for k in self._pending if k < ns]:
-            del self._pending[older]
+        while self._stamps[0] < ns:      # older and incomplete: a sample was lost
+            del self._pending[heapq.heappop(self._stamps)]
             self.dropped += 1
+        heapq.heappop(self._stamps)
         del self._pending[ns]
         self.newest = ns
         self.summary.add(ns * 1e-9, sample['x1'], sample['s'], sample['u'])
