@@ -18,9 +18,9 @@ noisy: every round measures everything back to back, and the ratios are taken wi
     per second with and without it; likewise the viz node's cost (with / without it, no
     recorder, the two runs back to back in each round);
 (e) real time at 1 kHz with the recorder on for `--realtime-seconds`: the fraction of steps
-    whose torque was on time, late and missing counts, the state -> torque latency p99; with
-    plant and controller under SCHED_FIFO (as `pendulum3d run --mode realtime`), composed, and
-    at normal scheduling (`--realtime-priority 0`: what the priority buys);
+    whose torque was on time, late and missing counts, the state -> torque latency p99; as
+    `pendulum3d run --mode realtime` runs it, composed, and with plant and controller under
+    SCHED_FIFO (`--realtime-priority 10`: what the priority buys);
 (f) the offline simulator (`simulate`, same scenario) for scale.
 
 A run only counts if it did what it is for: its summary equals the offline simulator's
@@ -49,7 +49,7 @@ from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.core.topics import TOPICS
 from pendulum3d_ros.ros import environment
-from pendulum3d_ros.ros.launch import run_closed_loop
+from pendulum3d_ros.ros.launch import REALTIME_PRIORITY, run_closed_loop
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -132,7 +132,7 @@ def _stock_dds(tmp: str) -> dict:
 
 def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool = False,
                 composed: bool = False, mode: str = 'lockstep', stock_dds: bool = False,
-                viz: bool = False, realtime_priority=None) -> dict:
+                viz: bool = False, realtime_priority: int = 0) -> dict:
     """Run the loop once as `pendulum3d run` does; return its rates and what went wrong."""
     with tempfile.TemporaryDirectory(prefix='lockstep-bench-') as tmp:
         logs = Path(tmp, 'logs')
@@ -237,16 +237,16 @@ def main(argv=None) -> int:
     composed_realtime = closed_loop(args.realtime_seconds, domain, offline, record=True,
                                     mode='realtime', composed=True)
     crt = composed_realtime['realtime'] or {}
-    normal_realtime = closed_loop(args.realtime_seconds, domain, offline, record=True,
-                                  mode='realtime', realtime_priority=0)
-    nrt = normal_realtime['realtime'] or {}
+    fifo_realtime = closed_loop(args.realtime_seconds, domain, offline, record=True,
+                                mode='realtime', realtime_priority=REALTIME_PRIORITY)
+    frt = fifo_realtime['realtime'] or {}
     problems = [f'{what}: {p}' for r in rounds
                 for what in ('loop', 'loop_stock_dds', 'viz', 'composed', 'recorded',
                              'composed_recorded')
                 for p in r[what]['problems']]
     problems += [f'realtime: {p}' for p in realtime_run['problems']]
     problems += [f'composed realtime: {p}' for p in composed_realtime['problems']]
-    problems += [f'normal-scheduling realtime: {p}' for p in normal_realtime['problems']]
+    problems += [f'SCHED_FIFO realtime: {p}' for p in fifo_realtime['problems']]
     if not rt:
         problems.append('realtime: the plant wrote no final report')
 
@@ -288,7 +288,7 @@ def main(argv=None) -> int:
     print(f'(e) real time at {1 / dt:.0f} Hz, recorder on, {args.realtime_seconds:g} s '
           f'(lockstep settles at {offline["settling_time_s"]} s):')
     for label, run in (('three processes', realtime_run), ('composed', composed_realtime),
-                       ('three processes, normal scheduling', normal_realtime)):
+                       ('three processes, SCHED_FIFO', fifo_realtime)):
         print(f'    {label}: {realtime_line(run)}')
     print(f'(f) offline simulator: {spread(column("offline_steps_per_s"))} steps/s')
     print(f'load average at the end {os.getloadavg()[0]:.1f}')
@@ -320,9 +320,9 @@ def main(argv=None) -> int:
             'composed_realtime_on_time_fraction': (crt['on_time'] / max(crt['steps'], 1)
                                                    if crt else None),
             'composed_realtime': crt,
-            'normal_scheduling_realtime_on_time_fraction': (nrt['on_time'] / max(nrt['steps'], 1)
-                                                            if nrt else None),
-            'normal_scheduling_realtime': nrt,
+            'fifo_realtime_on_time_fraction': (frt['on_time'] / max(frt['steps'], 1)
+                                               if frt else None),
+            'fifo_realtime': frt,
             'offline_steps_per_s': med(column('offline_steps_per_s')),
             'load_average': med(column('load_average')),
             'machine': host, 'problems': problems,

@@ -262,7 +262,8 @@ def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
             policies.update({node: thread_policies(pid) for node, pid in pids.items()})
 
     outcome = run_closed_loop('upright', mode='realtime', duration=3.0, domain_id=domain_id,
-                              progress=False, log_dir=str(tmp_path), during=look)
+                              progress=False, log_dir=str(tmp_path), during=look,
+                              realtime_priority=REALTIME_PRIORITY)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
     # Plant and controller run every thread (theirs and Fast DDS's) under SCHED_FIFO on one and
     # the same CPU, the last of this machine's, where the machine allows it (else at normal

@@ -102,9 +102,9 @@ def register(subparsers) -> None:
     add_scenario_arguments(parser)
     parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
     parser.add_argument('--realtime-priority', type=int, choices=range(100), metavar='0-99',
-                        help='SCHED_FIFO priority of plant and controller (default: '
-                        f'{REALTIME_PRIORITY} in real time, 0 in lockstep; 0: normal '
-                        'scheduling)')
+                        default=0, help='run plant and controller under SCHED_FIFO at this '
+                        'priority, on one CPU (default 0: normal scheduling; Speed in the '
+                        f'README measures {REALTIME_PRIORITY})')
     parser.add_argument('--record', metavar='DIR', help='record every topic to this bag')
     parser.add_argument('--compression', choices=('none', 'zstd'), default='none')
     parser.add_argument('--composed', action='store_true',

@@ -43,8 +43,8 @@ READY_TIMEOUT = 60.0         # [s] for the set to discover each other
 DISCOVERY_WINDOW = 3.0
 _PR_SET_PDEATHSIG = 1
 OVERRIDES = 'overrides.yaml'     # in the log folder: the run's own parameter values
-# SCHED_FIFO priority of plant and controller in real time (README, Speed: measured with and
-# without); below the kernel's own threads (50) and low in the 1-99 range.
+# The SCHED_FIFO priority of plant and controller the README's real-time figures were measured
+# with (`--realtime-priority`; off by default, see Speed): below the kernel's threads (50).
 REALTIME_PRIORITY = 10
 _FINAL_REPORT = re.compile(r'\[([\w.]+)\]: final report: (\{.*\})')
 #: The plant's real-time figures, `RunOutcome.summary['realtime']` (with the scheduling the
@@ -141,7 +141,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                     during=None, max_bag_size: int = 0,
                     max_bag_duration: float = 0.0, viz: bool = False,
                     foxglove_port: Optional[int] = None,
-                    realtime_priority: Optional[int] = None) -> RunOutcome:
+                    realtime_priority: int = 0) -> RunOutcome:
     """
     Run one scenario through the real nodes over DDS and return its summary.
 
@@ -154,8 +154,8 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     `max_bag_duration` (s) split the recording as ``ros2 bag record`` does (0: never).
     `viz` starts the viz node (markers and transform for a 3D view, recorded like the rest);
     `foxglove_port` serves the set's topics live to Foxglove on 127.0.0.1 (`ros/foxglove.py`,
-    0: a free port). `realtime_priority` is the SCHED_FIFO priority of plant and controller
-    (default REALTIME_PRIORITY in real time, 0 in lockstep; 0: normal scheduling).
+    0: a free port). `realtime_priority` > 0 runs plant and controller under SCHED_FIFO at
+    that priority (node_main.run_at_realtime_priority; 0: normal scheduling).
     """
     scenario = config.load_scenario(scenario_name, controller=controller, integrator=integrator,
                                     dt=dt, duration=duration, parameters=parameters)
@@ -178,8 +178,6 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                            'max_bag_size': int(max_bag_size),
                            'max_bag_duration': float(max_bag_duration)}
     overrides = logs / OVERRIDES
-    if realtime_priority is None:
-        realtime_priority = REALTIME_PRIORITY if mode == 'realtime' else 0
     _write_overrides(overrides, scenario, mode, recorders, keep_samples, controller_values,
                      recorder_values, plant_parameters or {}, realtime_priority)
     params_files = [str(config.scenario_path(scenario_name)), str(overrides)]

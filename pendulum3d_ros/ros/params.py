@@ -106,9 +106,8 @@ def timing_specs():
 
 def priority_spec() -> Spec:
     """Return the real-time priority of the nodes on the critical path (plant, controller)."""
-    return Spec('realtime_priority', 0, 'SCHED_FIFO priority for every thread of the process '
-                '(0: normal scheduling); `pendulum3d run --mode realtime` sets 10', 0, 99,
-                True)
+    return Spec('realtime_priority', 0, 'SCHED_FIFO priority for every thread of the process, '
+                'on one CPU (0: normal scheduling)', 0, 99, True)
 
 
 def plot_step(ns: int, dt_ns: int, period: int) -> bool:
