@@ -156,12 +156,17 @@ def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool 
             'realtime': summary.get('realtime'), 'summary': summary, 'problems': problems}
 
 
+def on_time_fraction(rt: dict):
+    """Return the fraction of a real-time run's steps with their torque on time (None: none)."""
+    return rt['on_time'] / max(rt['steps'], 1) if rt else None
+
+
 def realtime_line(run: dict) -> str:
     """Return one line of a real-time run's figures (or why there are none)."""
     rt = run['realtime']
     if not rt:
         return 'no final report from the plant'
-    return (f"on time {rt['on_time'] / max(rt['steps'], 1):.2%} ({rt['on_time']} of "
+    return (f"on time {on_time_fraction(rt):.2%} ({rt['on_time']} of "
             f"{rt['steps']}), late {rt['late']}, missing {rt['missing']}; latency p50 "
             f"{rt['latency_p50_ms']:.3f} ms, p99 {rt['latency_p99_ms']:.3f} ms; "
             f"{rt['steps_per_s_wall']:.0f} steps/s wall, {rt['scheduling']}; settle "
@@ -312,16 +317,14 @@ def main(argv=None) -> int:
             'recorded_over_lockstep': med(rec_over),
             'viz_steps_per_s': med(column('viz', 'steps_per_s')),
             'viz_over_lockstep': med(viz_over),
-            'realtime_on_time_fraction': rt['on_time'] / max(rt['steps'], 1) if rt else None,
+            'realtime_on_time_fraction': on_time_fraction(rt),
             'realtime_latency_p99_ms': rt.get('latency_p99_ms'),
             'realtime': rt,
             'composed_recorded_steps_per_s': med(composed_recorded),
             'composed_recorded_over_composed': med(composed_rec_over),
-            'composed_realtime_on_time_fraction': (crt['on_time'] / max(crt['steps'], 1)
-                                                   if crt else None),
+            'composed_realtime_on_time_fraction': on_time_fraction(crt),
             'composed_realtime': crt,
-            'fifo_realtime_on_time_fraction': (frt['on_time'] / max(frt['steps'], 1)
-                                               if frt else None),
+            'fifo_realtime_on_time_fraction': on_time_fraction(frt),
             'fifo_realtime': frt,
             'offline_steps_per_s': med(column('offline_steps_per_s')),
             'load_average': med(column('load_average')),
