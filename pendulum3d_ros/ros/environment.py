@@ -39,6 +39,21 @@ def confine_to_loopback(env: dict) -> None:
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
 
 
+def free_reader_memory(env: dict) -> None:
+    """
+    Let Fast DDS free a reader's samples once taken (the loopback profile's DYNAMIC readers).
+
+    rmw_fastrtps otherwise preallocates each reader's history and grows it in place: a reader
+    that lags (the recorder starved by the load) keeps the memory of its longest backlog until
+    the process ends (+2.6, +3.5, +8 MiB after lags of 1, 2, 4 s, never given back).
+    RMW_FASTRTPS_USE_QOS_FROM_XML=1 makes the rmw take the history memory policy and the
+    publish mode from the profile; only with the package's own profile loaded, whose writers
+    keep the rmw's defaults (`benchmarks/recorder_memory.py` measures it).
+    """
+    if env.get('FASTRTPS_DEFAULT_PROFILES_FILE') == str(LOOPBACK_PROFILE):
+        env['RMW_FASTRTPS_USE_QOS_FROM_XML'] = '1'
+
+
 def discovery(env=None) -> str:
     """Describe the discovery `env` (default os.environ) gives a node, for messages."""
     env = os.environ if env is None else env

@@ -6,6 +6,10 @@
   Shared memory first, then UDPv4 on 127.0.0.1 only; discovery by unicast to the participant
   ports of 127.0.0.1 (no multicast), as rmw_fastrtps does for LOCALHOST, with room for 32
   participants (processes) per domain.
+  The reader and writer profiles below take effect only in a process that sets
+  RMW_FASTRTPS_USE_QOS_FROM_XML=1 (the recorder: environment.free_reader_memory): readers
+  allocate each sample and free it once taken (DYNAMIC; a lagging reader's history otherwise
+  stays at its largest for ever), writers as rmw_fastrtps makes them by default.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -42,4 +46,11 @@
       </defaultUnicastLocatorList>
     </rtps>
   </participant>
+  <data_reader profile_name="pendulum3d_reader" is_default_profile="true">
+    <historyMemoryPolicy>DYNAMIC</historyMemoryPolicy>
+  </data_reader>
+  <data_writer profile_name="pendulum3d_writer" is_default_profile="true">
+    <qos><publishMode><kind>ASYNCHRONOUS</kind></publishMode></qos>
+    <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+  </data_writer>
 </profiles>

@@ -1,5 +1,7 @@
 """What every node of the set shares: the Jazzy main() shape and a completion future."""
 
+import ctypes
+import ctypes.util
 import gc
 import json
 import os
@@ -36,6 +38,16 @@ def spin_until_done(executor, done: Future) -> None:
     """Run callbacks until `done` is set; ExternalShutdownException once shut down."""
     while not done.done():
         executor.spin_once(timeout_sec=SPIN_PERIOD)
+
+
+_LIBC = ctypes.CDLL(ctypes.util.find_library('c'))
+
+
+def return_free_memory() -> None:
+    """Give the free memory of every heap back to the system (glibc's malloc_trim; else no-op)."""
+    trim = getattr(_LIBC, 'malloc_trim', None)
+    if trim is not None:
+        trim(0)
 
 
 # The signals this process received. rclpy's handlers (installed by rclpy.init) shut the

@@ -33,6 +33,11 @@ appears later and could not match the subscription (best effort, or volatile, be
 reliable or transient local one) is found at the next look: the topic is subscribed again with
 the weaker QoS, said in the log and counted in the final report.
 
+Memory: a reader that lags holds its backlog in Fast DDS's history. The recorder has its
+readers free each sample once taken (`environment.free_reader_memory`: the loopback profile's
+DYNAMIC readers) and gives the freed memory back to the system after every flush period, so
+that a stall costs memory only while it lasts (measured by ``benchmarks/recorder_memory.py``).
+
 Run description: ``custom_data`` (``-p 'custom_data:=[scenario=upright, T_c=4.0]'``) is a list of
 ``key=value`` strings, written as string pairs into metadata.yaml's ``custom_data`` map and into
 the MCAP ``rosbag2`` metadata record (where rosbag2 keeps it too); `parse_custom_data` refuses
@@ -66,6 +71,7 @@ counted. At the end the recorder logs ``final report: {JSON}``.
 """
 
 import json
+import os
 import re
 import signal
 import sys
@@ -83,8 +89,10 @@ from pendulum3d_ros.bag.layout import write_layout
 from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.exceptions import Pendulum3dError
+from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.node_main import make_executor
+from pendulum3d_ros.ros.node_main import return_free_memory
 from rcl_interfaces.msg import FloatingPointRange
 from rcl_interfaces.msg import IntegerRange
 from rcl_interfaces.msg import ParameterDescriptor
@@ -219,7 +227,7 @@ class Recorder(Node):
             self._discovery_timer = self.create_timer(
                 settings['discovery_period'], self._discover, clock=steady)
             self._flush_timer = self.create_timer(
-                settings['flush_period'], self._bag.maybe_flush, clock=steady)
+                settings['flush_period'], self._flush, clock=steady)
             self.get_logger().info(
                 f'recording to {self._bag.path} (compression {settings["compression"]}, '
                 f'chunks of {settings["chunk_size"]} B, flushed every '
@@ -415,6 +423,11 @@ class Recorder(Node):
 
         return on_message
 
+    def _flush(self) -> None:
+        """Close the chunk if due; give back what the readers' samples held (see main)."""
+        self._bag.maybe_flush()
+        return_free_memory()
+
     # Closing ------------------------------------------------------------------------------
 
     @property
@@ -473,6 +486,8 @@ class Recorder(Node):
 def main(args=None) -> int:
     """Run the recorder until SIGINT or SIGTERM, take what is still arriving, finish the bag."""
     stop = []
+    environment.apply_to_this_process()        # loopback DDS, as every node of the set
+    environment.free_reader_memory(os.environ)  # a backlog's memory freed once taken
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     # Only take note of a signal: the loop below ends between callbacks, so no write is cut
     # in half, and the context stays up to take what the publishers already sent.
