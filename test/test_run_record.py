@@ -25,10 +25,13 @@ def test_bag_metrics_equal_the_run_summary(domain_id, tmp_path):
         if key != 'wall_time_s':
             assert from_bag[key] == value, key
     # Every state the monitor saw is in the bag (the first may be there twice: the plant
-    # re-sends it until the first torque arrives).
+    # re-sends it until the first torque arrives), and the command, torque, x1 and s of each.
     stamps = [bag.leading_stamp_ns(m.data) for m in bag.read_messages(record, ['/state'])]
     assert set(stamps) == set(outcome.samples['state'])
     assert len(stamps) - len(set(stamps)) == stamps.count(0) - 1
+    for topic in ('/command', '/torque', '/x1', '/s'):
+        answered = {bag.leading_stamp_ns(m.data) for m in bag.read_messages(record, [topic])}
+        assert set(stamps) <= answered, topic
     metadata = bag.read_metadata(record)
     assert metadata['custom_data']['controller'] == 'gfntsmc'
 

@@ -9,7 +9,8 @@
   The reader and writer profiles below take effect only in a process that sets
   RMW_FASTRTPS_USE_QOS_FROM_XML=1 (the recorder: environment.free_reader_memory): readers
   allocate each sample and free it once taken (DYNAMIC; a lagging reader's history otherwise
-  stays at its largest for ever), writers as rmw_fastrtps makes them by default.
+  stays at its largest for ever), writers as rmw_fastrtps makes them by default (synchronous
+  publishing since Iron; measured: asynchronous ran the lockstep loop at 0.6 of its speed).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -50,7 +51,7 @@
     <historyMemoryPolicy>DYNAMIC</historyMemoryPolicy>
   </data_reader>
   <data_writer profile_name="pendulum3d_writer" is_default_profile="true">
-    <qos><publishMode><kind>ASYNCHRONOUS</kind></publishMode></qos>
+    <qos><publishMode><kind>SYNCHRONOUS</kind></publishMode></qos>
     <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
   </data_writer>
 </profiles>

@@ -16,10 +16,14 @@ node's namespace) and those whose full name the pattern matches (``re.search``).
 part starting with ``_``) are left out unless named in ``topics``.
 
 How: one subscription per topic with ``raw=True``, so messages stay CDR bytes and nothing is
-decoded on the hot path. Its QoS follows the publishers' offers as rosbag2's
-``adapt_request_to_offers`` does: reliable when every publisher offers reliable (else best
-effort), transient local when every publisher offers it (so a latched topic such as
-``active_controller`` is received even if published before the recorder started). Unlike
+decoded on the hot path, and no executor dispatches them: every ``POLL_PERIOD`` the spin loop
+takes every message waiting in every reader (`Recorder.take`), so the recorder wakes a hundred
+times a second instead of once per message (the executor's per-message dispatch was 61 % of its
+time); the executor runs its timers and parameter services. A subscription's QoS follows the
+publishers' offers as rosbag2's ``adapt_request_to_offers`` does: reliable when every publisher
+offers reliable (else best effort), transient local when every publisher offers it (so a
+latched topic such as ``active_controller`` is received even if published before the recorder
+started). Unlike
 rosbag2 (keep last 10) the history keeps all by default (``queue_depth`` 0): messages from
 reliable publishers queue up in a lagging recorder's reader instead of being replaced (a burst
 of 15 000 at 5 000 per second was recorded whole; with keep last 1000 about a tenth was lost);
@@ -57,7 +61,7 @@ Layout: the Foxglove layout of `pendulum3d_ros.bag.layout` goes next to the bag 
 ``runs/x/pendulum3d.foxglove.json``.
 
 Ending: SIGINT and SIGTERM end it the same way. The recorder's own handlers (rclpy's are not
-installed) only take note; between callbacks the spin loop sees it, keeps recording what is
+installed) only take note; between turns the spin loop sees it, keeps recording what is
 still arriving (what publishers already sent and the reader had not yet taken) until nothing
 came for ``DRAIN_QUIET`` seconds, then closes the bag: the open chunk, the summary and index,
 the rosbag2 metadata record and metadata.yaml, holding every message received. It spins
@@ -121,7 +125,10 @@ DEFAULT_QUEUE_DEPTH = 0
 # After SIGINT/SIGTERM: record on until nothing arrived for DRAIN_QUIET s, DRAIN_LIMIT s at most.
 DRAIN_QUIET = 0.5
 DRAIN_LIMIT = 30.0
-#: [s] wall between two turns of the spin loop (each waits 0.1 s at most) that is a stall.
+#: [s] between two takes of every reader's waiting messages.
+POLL_PERIOD = 0.01
+#: [s] wall between two turns of the spin loop (each waits POLL_PERIOD at most) that is a
+#: stall.
 STALL = 0.3
 
 
@@ -314,6 +321,24 @@ class Recorder(Node):
         settings['exclude_topics'] = list(settings['exclude_topics'] or [])
         return settings
 
+    @property
+    def subscriptions(self):
+        """Return the subscriptions an executor dispatches: not the recorded topics' (`take`)."""
+        polled = set(getattr(self, '_subscriptions_by_topic', {}).values())
+        return (s for s in super().subscriptions if s not in polled)
+
+    def take(self) -> int:
+        """Write every message waiting in the recorded topics' readers; return how many."""
+        taken = 0
+        for subscription in list(self._subscriptions_by_topic.values()):
+            handle, msg_type, write = (subscription.handle, subscription.msg_type,
+                                       subscription.callback)
+            with handle:
+                while (message := handle.take_message(msg_type, True)) is not None:
+                    write(message[0])
+                    taken += 1
+        return taken
+
     # Discovery ----------------------------------------------------------------------------
 
     def _selected(self, topic: str) -> bool:
@@ -438,12 +463,11 @@ class Recorder(Node):
     def drain(self, executor) -> None:
         """Keep recording until nothing has arrived for DRAIN_QUIET s (DRAIN_LIMIT at most)."""
         deadline = time.monotonic() + DRAIN_LIMIT
-        count = -1
         quiet_since = time.monotonic()
         while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-            if self._bag.message_count != count:
-                count, quiet_since = self._bag.message_count, time.monotonic()
+            executor.spin_once(timeout_sec=POLL_PERIOD)
+            if self.take():
+                quiet_since = time.monotonic()
             elif time.monotonic() - quiet_since > DRAIN_QUIET:
                 return
 
@@ -501,7 +525,8 @@ def main(args=None) -> int:
         executor.add_node(node)
         turn = time.monotonic()
         while not stop:
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_once(timeout_sec=POLL_PERIOD)
+            node.take()
             turn = node.spun(turn)
         node.drain(executor)
     except Pendulum3dError as error:
