@@ -58,7 +58,8 @@ def child(output: str, stalls, fixed: bool) -> int:
         at += seconds + AFTER
     next_print = 0.0
     while True:
-        executor.spin_once(timeout_sec=0.05)
+        executor.spin_once(timeout_sec=recorder.POLL_PERIOD)    # as recorder.main turns
+        node.take()
         now = time.monotonic() - start
         if plan and now >= plan[0][0]:
             print(json.dumps({'t': now, 'rss': rss_mib(), 'stall': plan[0][1]}), flush=True)
