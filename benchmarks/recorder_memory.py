@@ -67,7 +67,7 @@ def child(output: str, stalls, fixed: bool) -> int:
         if now >= next_print:
             print(json.dumps({'t': now, 'rss': rss_mib(), 'messages': node.bag.message_count}),
                   flush=True)
-            next_print += 1.0
+            next_print = now + 1.0
         if not plan and now > at:
             break
     node.destroy_node()

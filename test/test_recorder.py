@@ -226,7 +226,7 @@ def test_signal_mid_run_leaves_a_complete_bag(node, ros_env, tmp_path, recorders
     for topic, messages in publish(data, 50).items():
         sent.setdefault(topic, []).extend(messages)
     wait_acked(publishers)
-    time.sleep(1.0)  # acknowledged means in the recorder's reader; let its executor take them
+    time.sleep(1.0)  # acknowledged means in the recorder's reader; let its loop take them
     wall_end = time.time_ns()
     assert recorder.alive()
     assert recorder.stop(signum) == 0, recorder.text()

@@ -6,11 +6,10 @@
   Shared memory first, then UDPv4 on 127.0.0.1 only; discovery by unicast to the participant
   ports of 127.0.0.1 (no multicast), as rmw_fastrtps does for LOCALHOST, with room for 32
   participants (processes) per domain.
-  The reader and writer profiles below take effect only in a process that sets
-  RMW_FASTRTPS_USE_QOS_FROM_XML=1 (the recorder: environment.free_reader_memory): readers
-  allocate each sample and free it once taken (DYNAMIC; a lagging reader's history otherwise
-  stays at its largest for ever), writers as rmw_fastrtps makes them by default (synchronous
-  publishing since Iron; measured: asynchronous ran the lockstep loop at 0.6 of its speed).
+  The history memory policies, the publish mode and data sharing below are what rmw_fastrtps
+  sets itself unless RMW_FASTRTPS_USE_QOS_FROM_XML=1, which only the recorder's process sets
+  (environment.free_reader_memory): for it they are the rmw's own (synchronous publishing
+  since Iron, data sharing off, builtin histories reallocating) but for its readers, DYNAMIC.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -35,6 +34,8 @@
         <transport_id>pendulum3d_loopback_udp</transport_id>
       </userTransports>
       <builtin>
+        <readerHistoryMemoryPolicy>PREALLOCATED_WITH_REALLOC</readerHistoryMemoryPolicy>
+        <writerHistoryMemoryPolicy>PREALLOCATED_WITH_REALLOC</writerHistoryMemoryPolicy>
         <metatrafficUnicastLocatorList>
           <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
         </metatrafficUnicastLocatorList>
@@ -48,10 +49,14 @@
     </rtps>
   </participant>
   <data_reader profile_name="pendulum3d_reader" is_default_profile="true">
+    <qos><data_sharing><kind>OFF</kind></data_sharing></qos>
     <historyMemoryPolicy>DYNAMIC</historyMemoryPolicy>
   </data_reader>
   <data_writer profile_name="pendulum3d_writer" is_default_profile="true">
-    <qos><publishMode><kind>SYNCHRONOUS</kind></publishMode></qos>
+    <qos>
+      <publishMode><kind>SYNCHRONOUS</kind></publishMode>
+      <data_sharing><kind>OFF</kind></data_sharing>
+    </qos>
     <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
   </data_writer>
 </profiles>

@@ -1,7 +1,6 @@
 """What every node of the set shares: the Jazzy main() shape and a completion future."""
 
 import ctypes
-import ctypes.util
 import gc
 import json
 import os
@@ -40,14 +39,13 @@ def spin_until_done(executor, done: Future) -> None:
         executor.spin_once(timeout_sec=SPIN_PERIOD)
 
 
-_LIBC = ctypes.CDLL(ctypes.util.find_library('c'))
+_MALLOC_TRIM = getattr(ctypes.CDLL(None), 'malloc_trim', None)     # glibc's
 
 
 def return_free_memory() -> None:
-    """Give the free memory of every heap back to the system (glibc's malloc_trim; else no-op)."""
-    trim = getattr(_LIBC, 'malloc_trim', None)
-    if trim is not None:
-        trim(0)
+    """Give the free memory of every heap back to the system (malloc_trim; elsewhere no-op)."""
+    if _MALLOC_TRIM is not None:
+        _MALLOC_TRIM(0)
 
 
 # The signals this process received. rclpy's handlers (installed by rclpy.init) shut the

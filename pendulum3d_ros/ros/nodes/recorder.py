@@ -37,10 +37,9 @@ appears later and could not match the subscription (best effort, or volatile, be
 reliable or transient local one) is found at the next look: the topic is subscribed again with
 the weaker QoS, said in the log and counted in the final report.
 
-Memory: a reader that lags holds its backlog in Fast DDS's history. The recorder has its
-readers free each sample once taken (`environment.free_reader_memory`: the loopback profile's
-DYNAMIC readers) and gives the freed memory back to the system after every flush period, so
-that a stall costs memory only while it lasts (measured by ``benchmarks/recorder_memory.py``).
+Memory: a reader that lags holds its backlog in Fast DDS's history; the recorder's readers
+free it once taken, and the freed memory goes back to the system every flush period
+(`environment.free_reader_memory`).
 
 Run description: ``custom_data`` (``-p 'custom_data:=[scenario=upright, T_c=4.0]'``) is a list of
 ``key=value`` strings, written as string pairs into metadata.yaml's ``custom_data`` map and into
@@ -51,8 +50,8 @@ dt, duration, T_c and settle_tol from there.
 
 Times: the log time is the receive time: with ``use_sim_time`` the simulated time of the last
 ``/clock`` received (0 before the first one, as ``ros2 bag record --use-sim-time`` logs it;
-mixing in wall times would make the bag's duration meaningless), otherwise the wall time
-(``time.time_ns``). The publish time is the message's own
+mixing in wall times would make the bag's duration meaningless), otherwise the wall time DDS
+received the message at. The publish time is the message's own
 stamp when its type begins with a builtin_interfaces/Time (a std_msgs/Header first, or a
 Clock), read from the 8 bytes after the CDR encapsulation header without decoding; otherwise
 it is the log time.
@@ -75,6 +74,7 @@ counted. At the end the recorder logs ``final report: {JSON}``.
 """
 
 import json
+from operator import itemgetter
 import os
 import re
 import signal
@@ -210,6 +210,7 @@ class Recorder(Node):
     """Record topics into a rosbag2-layout MCAP bag (see the module docstring)."""
 
     def __init__(self, **kwargs):
+        self._subscriptions_by_topic = {}     # before Node's: `subscriptions` reads it
         super().__init__(NODE_NAME, **kwargs)
         self._declare_parameters()
         settings = self._read_parameters()
@@ -217,7 +218,6 @@ class Recorder(Node):
         self._pattern = settings['topic_pattern']
         self._exclude = set(settings['exclude_topics'])
         self._queue_depth = settings['queue_depth']
-        self._subscriptions_by_topic = {}
         # [last /clock stamp] under use_sim_time (0 until the first), [None] on wall time.
         self._sim_ns = [0 if self.get_parameter('use_sim_time').value else None]
         self._refused = set()
@@ -324,20 +324,27 @@ class Recorder(Node):
     @property
     def subscriptions(self):
         """Return the subscriptions an executor dispatches: not the recorded topics' (`take`)."""
-        polled = set(getattr(self, '_subscriptions_by_topic', {}).values())
+        polled = set(self._subscriptions_by_topic.values())
         return (s for s in super().subscriptions if s not in polled)
 
     def take(self) -> int:
-        """Write every message waiting in the recorded topics' readers; return how many."""
-        taken = 0
-        for subscription in list(self._subscriptions_by_topic.values()):
+        """
+        Write every message waiting in the recorded topics' readers; return how many.
+
+        In the order they were received (the DDS receive time of each), so that a message's
+        log time is the last /clock received before it, as when each was dispatched alone.
+        """
+        batch = []
+        for subscription in self._subscriptions_by_topic.values():
             handle, msg_type, write = (subscription.handle, subscription.msg_type,
                                        subscription.callback)
             with handle:
-                while (message := handle.take_message(msg_type, True)) is not None:
-                    write(message[0])
-                    taken += 1
-        return taken
+                while (taken := handle.take_message(msg_type, True)) is not None:
+                    batch.append((taken[1]['received_timestamp'], write, taken[0]))
+        batch.sort(key=itemgetter(0))
+        for received_ns, write, data in batch:
+            write(data, received_ns)
+        return len(batch)
 
     # Discovery ----------------------------------------------------------------------------
 
@@ -390,6 +397,7 @@ class Recorder(Node):
             f'a publisher of {topic} offers {_policy_name(needed.reliability)}, '
             f'{_policy_name(needed.durability)}: subscribing again with that QoS (what was in '
             'flight at that instant may be missing)')
+        self.take()                # what the old reader holds
         self.destroy_subscription(self._subscriptions_by_topic.pop(topic))
         self.counts['resubscribed'] += 1
         self._subscribe(topic, types, self.get_publishers_info_by_topic(topic), adding=False)
@@ -420,7 +428,7 @@ class Recorder(Node):
             f'{_policy_name(qos.reliability)}, {_policy_name(qos.durability)}')
 
     def _writer_for(self, topic: str, stamped: bool):
-        """Return the subscription callback of ``topic``: CDR bytes straight into the bag."""
+        """Return the writer of ``topic``'s messages (CDR bytes, receive time) into the bag."""
         write = self._bag.write
         sim = self._sim_ns
         wall_ns = time.time_ns
@@ -435,15 +443,16 @@ class Recorder(Node):
                 return log_time
 
         if topic == '/clock' and stamped and sim[0] is not None:
-            def on_clock(data: bytes) -> None:
+            def on_clock(data: bytes, _received_ns: int) -> None:
                 sim[0] = stamp(data, sim[0])         # the sim time every log time takes
                 write(topic, data, sim[0], sim[0])
             return on_clock
 
-        def on_message(data: bytes) -> None:
+        def on_message(data: bytes, received_ns: int) -> None:
             # use_sim_time: the last /clock received (0 before the first), as the node's
-            # clock would give it, without a Time object per message.
-            log_time = sim[0] if sim[0] is not None else wall_ns()
+            # clock would give it, without a Time object per message; else the DDS receive
+            # time (the wall time now where the rmw gives none).
+            log_time = sim[0] if sim[0] is not None else received_ns or wall_ns()
             write(topic, data, log_time, stamp(data, log_time) if stamped else log_time)
 
         return on_message
@@ -471,7 +480,7 @@ class Recorder(Node):
             elif time.monotonic() - quiet_since > DRAIN_QUIET:
                 return
 
-    def spun(self, since: float) -> float:
+    def spun(self, since: float) -> None:
         """Note a turn of the spin loop begun at `since`; say so if it took a stall."""
         now = time.monotonic()
         if now - since > STALL:
@@ -481,7 +490,6 @@ class Recorder(Node):
                 f'the recorder did not run for {now - since:.2f} s (stopped, or starved by '
                 'the load): messages older than the last 100 the publishers keep per topic are '
                 'missing from the bag')
-        return now
 
     def close(self) -> None:
         """Finish the bag (idempotent); see `BagWriter.close`."""
@@ -513,7 +521,7 @@ def main(args=None) -> int:
     environment.apply_to_this_process()        # loopback DDS, as every node of the set
     environment.free_reader_memory(os.environ)  # a backlog's memory freed once taken
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    # Only take note of a signal: the loop below ends between callbacks, so no write is cut
+    # Only take note of a signal: the loop below ends between turns, so no write is cut
     # in half, and the context stays up to take what the publishers already sent.
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda number, _frame: stop.append(number))
@@ -526,8 +534,9 @@ def main(args=None) -> int:
         turn = time.monotonic()
         while not stop:
             executor.spin_once(timeout_sec=POLL_PERIOD)
+            node.spun(turn)     # a stall: a turn without the take, which works off a backlog
             node.take()
-            turn = node.spun(turn)
+            turn = time.monotonic()
         node.drain(executor)
     except Pendulum3dError as error:
         get_logger(NODE_NAME).error(str(error))
