@@ -387,9 +387,25 @@ def missing_states(family: Family, bag: Path, expected=None, recorder=None) -> i
     missing = expected - sum(1 for ns in stamps if ns < expected * DT_NS)
     if missing and (recorder or {}).get('stalls'):
         family.outcomes['states missing after a stall the recorder reported'] += missing
-    else:
+    elif missing:
         family.lost += missing
+        family.problem(f'{missing} states missing from the bag, not after a stall the recorder '
+                       f'reported: {missing_ranges(stamps, expected)}')
     return missing
+
+
+def missing_ranges(stamps, expected: int, most: int = 5) -> str:
+    """Describe the steps below `expected` missing from `stamps` as runs of sim time."""
+    runs = []
+    for k in range(expected):
+        if k * DT_NS not in stamps:
+            if runs and runs[-1][1] == k - 1:
+                runs[-1][1] = k
+            else:
+                runs.append([k, k])
+    text = ', '.join(f't = {a * DT_NS * 1e-9:.3f}' + (f'-{b * DT_NS * 1e-9:.3f}' if b > a else '')
+                     + ' s' for a, b in runs[:most])
+    return text + (f' and {len(runs) - most} more runs' if len(runs) > most else '')
 
 
 # --- processes ---------------------------------------------------------------------------
