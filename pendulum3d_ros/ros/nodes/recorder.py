@@ -332,7 +332,8 @@ class Recorder(Node):
         Write every message waiting in the recorded topics' readers; return how many.
 
         In the order they were received (the DDS receive time of each), so that a message's
-        log time is the last /clock received before it, as when each was dispatched alone.
+        log time is the last /clock received before it (up to a message received while the
+        readers were being emptied, which may be written in the next batch).
         """
         batch = []
         for subscription in self._subscriptions_by_topic.values():
