@@ -22,17 +22,16 @@ import sys
 import tempfile
 import time
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from memory import rss_kib  # noqa: E402, I100
+
 WARM_UP = 15.0     # [s] before the first stall
 AFTER = 12.0       # [s] of recording after each stall
 
 
 def rss_mib() -> float:
     """Return this process's resident memory [MiB]."""
-    with open('/proc/self/status') as status:
-        for line in status:
-            if line.startswith('VmRSS:'):
-                return int(line.split()[1]) / 1024
-    raise RuntimeError('no VmRSS in /proc/self/status')
+    return rss_kib(os.getpid()) / 1024
 
 
 def child(output: str, stalls, fixed: bool) -> int:
