@@ -5,7 +5,8 @@ The client (the `websockets` package, not the SDK; subprotocol `SUBPROTOCOL`) re
 info and the advertised channels, subscribes to every one, and decodes what comes with rclpy's
 deserializer. The values are checked against independent truth: the states and torques against
 the offline simulator (a lockstep run equals it bit for bit), the viz node's transform and rod
-against scipy's rotation (of r_cm) from the offline attitude at the same stamp, the broadcast
+against scipy's rotation (of r_cm) from the offline attitude at the same stamp, its torque
+arrow against the offline torque of a recent plot step, the broadcast
 time against the /clock period.
 """
 
@@ -22,6 +23,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from pendulum3d_ros.bag.schema import message_definition
 from pendulum3d_ros.core.config import load_scenario
+from pendulum3d_ros.core.scene import TORQUE_SCALE
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.core.topics import TOPICS
 import pytest
@@ -133,5 +135,11 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
         assert abs(float(np.dot((r.x, r.y, r.z, r.w), attitude.as_quat()))) == pytest.approx(1)
         end = rod.points[1]
         assert (end.x, end.y, end.z) == pytest.approx(tuple(attitude.apply(R_CM)), abs=1e-12)
+        # The arrow: the torque the plant applied at a plot step (every 10) at most 0.1 s back.
+        start, tip = deserialize_message(payload, MarkerArray).markers[7].points
+        arrow = np.subtract((tip.x, tip.y, tip.z), (start.x, start.y, start.z))
+        applied = [attitude.apply(offline.u[j]) * TORQUE_SCALE * np.linalg.norm(R_CM)
+                   for j in range(k - k % 10, max(k - 100, -1), -10)]
+        assert min(np.abs(arrow - a).max() for a in applied) < 1e-12, k
         shown += 1
     assert shown >= 0.5 * DURATION * 50, f'{shown} marker arrays'

@@ -3,7 +3,7 @@ The node set over real DDS.
 
 Lockstep equals the offline simulator; run-time switching; refusals and bad messages leave the
 loop untouched; signals end every node with 0; the timeout fallback; real-time mode and its
-SCHED_FIFO priority (granted and refused).
+SCHED_FIFO priority (granted and refused), the viz under SCHED_IDLE.
 """
 
 from dataclasses import replace
@@ -69,7 +69,14 @@ def test_lockstep_matches_offline_simulator(domain_id, tmp_path):
     assert outcome.messages == []
     offline = offline_states(load_scenario('upright', duration=DURATION))
     assert max_state_difference(outcome.samples, offline) < 1e-9
-    sim = simulate(load_scenario('upright', duration=DURATION)).summary
+    scenario = load_scenario('upright', duration=DURATION)
+    result = simulate(scenario)
+    applied = outcome.samples['applied_torque']      # every plot_period = 10 steps
+    dt_ns = dt_nanoseconds(scenario.dt)
+    assert len(applied) == len(offline) // 10 and all(ns % (10 * dt_ns) == 0 for ns in applied)
+    assert max(np.abs(np.subtract(u, result.series.u[ns // dt_ns])).max()
+               for ns, u in applied.items()) < 1e-9
+    sim = result.summary
     for key in ('steps', 'settling_time_s', 'final_attitude_error', 'max_sliding_norm',
                 'peak_torque_norm', 'overshoot_pct'):
         expected = sim[key]
@@ -263,11 +270,12 @@ def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
 
     outcome = run_closed_loop('upright', mode='realtime', duration=3.0, domain_id=domain_id,
                               progress=False, log_dir=str(tmp_path), during=look,
-                              realtime_priority=REALTIME_PRIORITY)
-    assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
+                              realtime_priority=REALTIME_PRIORITY, viz=True)
+    assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0, 'viz': 0}
     # Plant and controller run every thread (theirs and Fast DDS's) under SCHED_FIFO on one and
     # the same CPU, the last of this machine's, where the machine allows it (else at normal
-    # scheduling, said in the log); the reference stays normal, on every CPU.
+    # scheduling, said in the log); the reference stays normal, on every CPU; the viz runs
+    # every thread under SCHED_IDLE (any process may lower its own).
     every = cpus_allowed(Path('/proc/self/status'))
     last = str(max(os.sched_getaffinity(0)))
     if fifo_permitted():
@@ -277,6 +285,7 @@ def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
         granted, text = (os.SCHED_OTHER, 0, every), 'SCHED_OTHER 0'
     assert policies['plant'] == policies['controller'] == {granted}
     assert policies['reference'] == {(os.SCHED_OTHER, 0, every)}
+    assert policies['viz'] == {(os.SCHED_IDLE, 0, every)}
     report = outcome.summary['realtime']
     assert report['scheduling'] == text
 

@@ -21,7 +21,7 @@ def test_every_topic_has_an_installed_type_and_a_qos_profile():
 def test_each_node_publishes_its_share():
     names = {node: {t.name for t in published_by(node)}
              for node in ('plant', 'reference', 'controller', 'viz')}
-    assert names['plant'] == {'/clock', 'state', 'attitude_mrp', 'disturbance'}
+    assert names['plant'] == {'/clock', 'state', 'attitude_mrp', 'disturbance', 'applied_torque'}
     assert names['reference'] == {'command', 'command_mrp'}
     assert 'torque' in names['controller'] and 'active_controller' in names['controller']
     assert names['viz'] == {'viz/markers', 'viz/body'}

@@ -42,6 +42,8 @@ TOPICS: Tuple[Topic, ...] = (
           'MRP p'),
     Topic('disturbance', VECTOR3_STAMPED, 'diagnostics', 'body', PLOT_RATE, 'plant',
           'd_b [N m]'),
+    Topic('applied_torque', VECTOR3_STAMPED, 'diagnostics', 'body', PLOT_RATE, 'plant',
+          'u_b held over [t_k, t_k + dt], zero when missing [N m]'),
     Topic('command', 'trajectory_msgs/msg/MultiDOFJointTrajectory', 'command', 'world',
           'per step, one ahead', 'reference', 'one point: rotation, ω_c, ω̇_c'),
     Topic('command_mrp', VECTOR3_STAMPED, 'diagnostics', 'world', PLOT_RATE, 'reference',

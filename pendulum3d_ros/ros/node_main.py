@@ -69,23 +69,48 @@ def run_at_realtime_priority(priority: int, logger) -> None:
     latency 100 ms); confined to one CPU they can never take every core. Refused (no
     CAP_SYS_NICE, RLIMIT_RTPRIO 0): said, and the process runs on at normal scheduling.
     """
-    threads = [int(tid) for tid in os.listdir('/proc/self/task')]
     cpu = max(os.sched_getaffinity(0))
     try:
-        for tid in threads:
-            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-            os.sched_setaffinity(tid, {cpu})
+        threads = _schedule_every_thread(os.SCHED_FIFO, priority, cpu)
     except (OSError, AttributeError) as error:
+        logger.warning(f'SCHED_FIFO priority {priority} refused ({error}): running at normal '
+                       'priority, other work on this machine can delay the loop')
+        return
+    logger.info(f'running SCHED_FIFO at priority {priority} on CPU {cpu} ({threads} threads)')
+
+
+def run_in_background(logger) -> None:
+    """
+    Put every thread of this process under SCHED_IDLE: it runs on CPU time nothing else wants.
+
+    For a node off the loop's critical path (the viz): its wake-ups no longer preempt the loop's
+    processes on a busy core. Any process may lower its own scheduling; refused all the same
+    (a kernel without SCHED_IDLE), it says so and runs on at normal scheduling.
+    """
+    try:
+        threads = _schedule_every_thread(os.SCHED_IDLE, 0)
+    except (OSError, AttributeError) as error:
+        logger.warning(f'SCHED_IDLE refused ({error}): running at normal scheduling')
+        return
+    logger.info(f'running SCHED_IDLE ({threads} threads): only on otherwise idle CPU time')
+
+
+def _schedule_every_thread(policy: int, priority: int, cpu: int = None) -> int:
+    """Put every thread of this process under `policy` (on `cpu`), all or none; return how many."""
+    threads = [int(tid) for tid in os.listdir('/proc/self/task')]
+    try:
+        for tid in threads:
+            os.sched_setscheduler(tid, policy, os.sched_param(priority))
+            if cpu is not None:
+                os.sched_setaffinity(tid, {cpu})
+    except (OSError, AttributeError):
         for tid in threads:                  # all or nothing: no thread left half-way
             try:
                 os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
             except OSError:
                 pass
-        logger.warning(f'SCHED_FIFO priority {priority} refused ({error}): running at normal '
-                       'priority, other work on this machine can delay the loop')
-        return
-    logger.info(f'running SCHED_FIFO at priority {priority} on CPU {cpu} ({len(threads)} '
-                'threads)')
+        raise
+    return len(threads)
 
 
 def scheduling() -> str:
@@ -129,6 +154,8 @@ def run(*node_types, args=None) -> int:
         priority = max(node.realtime_priority for node in nodes)
         if priority:
             run_at_realtime_priority(priority, nodes[-1].get_logger())
+        elif all(node.background for node in nodes):
+            run_in_background(nodes[-1].get_logger())
         nodes[-1].spin(executor)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -155,6 +182,7 @@ class DoneMixin:
     """A `done` future the node sets when its work is finished (the plant at the run's end)."""
 
     realtime_priority = 0       # SCHED_FIFO priority the node asks for its process (0: none)
+    background = False          # True: its process runs under SCHED_IDLE (run_in_background)
 
     def init_done(self) -> None:
         self.done = Future()

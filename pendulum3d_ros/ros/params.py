@@ -100,7 +100,8 @@ def timing_specs():
         # Only the loop (state, command, torque) and what the summary needs (x1, s) travel
         # every step; the rest is for plots and can be recomputed from those exactly.
         Spec('plot_period', 10, 'publish the plot-only topics (attitude_mrp, disturbance, '
-             'command_mrp, x2, error_norm) every this many steps', 1, 1000000, True),
+             'applied_torque, command_mrp, x2, error_norm) every this many steps', 1, 1000000,
+             True),
     ]
 
 

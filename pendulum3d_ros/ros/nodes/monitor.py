@@ -16,7 +16,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 # What keep_samples keeps; x1, s and torque are always read (the summary needs them).
-WATCHED = ('state', 'torque', 'x1', 's', 'attitude_mrp', 'disturbance')
+WATCHED = ('state', 'torque', 'x1', 's', 'attitude_mrp', 'disturbance', 'applied_torque')
 _SUMMARIZED = {'x1': 'x1', 's': 's', 'torque': 'u'}
 
 

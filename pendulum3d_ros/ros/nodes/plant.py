@@ -124,6 +124,7 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         self.state_pub = topics.create_publisher(self, 'state')
         self.mrp_pub = topics.create_publisher(self, 'attitude_mrp')
         self.disturbance_pub = topics.create_publisher(self, 'disturbance')
+        self.applied_pub = topics.create_publisher(self, 'applied_torque')
         topics.create_subscription(self, 'torque', self.on_torque, raw=True)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.01, self.watchdog, clock=wall)
@@ -158,18 +159,20 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
 
     def advance(self, u) -> None:
         """Step over [t_k, t_k + dt] with u held; finish or publish the next state."""
+        ns = self.stamp()
         self.max_torque = max(self.max_torque, norm(u))
-        forgotten = self.stamp() - LATENCY_WINDOW * self.dt_ns
+        forgotten = ns - LATENCY_WINDOW * self.dt_ns
         if self.published_at.pop(forgotten, None) is not None:
             self.latency.add(math.inf)     # its torque never came within the window
-        self.x = step(self.stamp() * 1e-9, self.x, u, self.dt_ns * 1e-9, self.params,
-                      self.integrator)
+        self.x = step(ns * 1e-9, self.x, u, self.dt_ns * 1e-9, self.params, self.integrator)
         self.k += 1
         self.stats['steps'] += 1
         if self.steps and self.k >= self.steps:
             self.finish()
-        elif self.mode is Mode.LOCKSTEP:
+        else:
             self.publish_state()
+        if params.plot_step(ns, self.dt_ns, self.plot_period):      # after the critical path
+            self.applied_pub.publish(convert.vector_bytes(ns, u))
 
     def finish(self) -> None:
         self.waiting_since = None
@@ -192,6 +195,7 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         return (self.state_pub.get_subscription_count() >= 2 + recorders
                 and self.mrp_pub.get_subscription_count() >= recorders
                 and self.disturbance_pub.get_subscription_count() >= recorders
+                and self.applied_pub.get_subscription_count() >= recorders
                 and self.count_subscribers('torque') >= 1 + recorders + monitors
                 and all(self.count_subscribers(name) >= recorders + monitors
                         for name in ('x1', 's'))
@@ -293,8 +297,6 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
             ns, u = newest
             self.stats['on_time' if ns == self.stamp() else 'late'] += 1
         self.advance(u)
-        if not self.done.done():
-            self.publish_state()
 
     def realtime_report(self) -> dict:
         """Return the real-time figures: steps, on_time, late, missing, latency, wall rate."""

@@ -1,23 +1,26 @@
 """
 The `viz` node: the pendulum as markers and a transform, for Foxglove's (or RViz's) 3D view.
 
-From the attitude, the command (attitude_mrp, command_mrp: the plot rate) and the torque it
-publishes, `rate` times per second of sim time (stamps crossing a multiple of 1/rate),
-`viz/markers` (visualization_msgs/MarkerArray in `world`: the pivot, the rod to the centre of
-mass r_cm, the body and its axes, a translucent ghost of the commanded attitude, the torque as
-an arrow at the centre of mass, gravity pointing down) and `viz/body`
-(geometry_msgs/TransformStamped world → body). A TransformStamped topic rather than /tf:
+From the attitude, the command and the torque the plant applied (attitude_mrp, command_mrp,
+applied_torque: the plot rate) it publishes, `rate` times per second of sim time (stamps
+crossing a multiple of 1/rate), `viz/markers` (visualization_msgs/MarkerArray in `world`: the
+pivot, the rod to the centre of mass r_cm, the body and its axes, a translucent ghost of the
+commanded attitude, the torque as an arrow at the centre of mass, gravity pointing down) and
+`viz/body` (geometry_msgs/TransformStamped world → body). A TransformStamped topic rather than /tf:
 Foxglove's 3D panel reads transforms from either, and tf2_msgs has no wheel on the pip path.
 
-Off the critical path: every reader a writer has costs its `publish`, so the attitude and the
-command come from the plot-rate topics (one step in `plot_period`; the rate shown is at most
-theirs), only the torque per step. The readers are newest-only and best effort (`qos.VIEWER`:
-no acknowledgements owed to the writers), and no executor dispatches them: the node polls them,
-`poll_rate` times per wall second, taking the newest sample of each
+Off the critical path. Its process runs under SCHED_IDLE (`background`): only on CPU time
+the loop leaves, so its wake-ups never preempt the loop's processes (pairs of 5 s lockstep runs
+with / without it: 0.996 median against 0.972 at normal scheduling, six pairs each,
+alternating). Every reader a writer has costs its `publish`, so it reads only plot-rate topics
+(one step in `plot_period`; the rate shown is at most theirs), the torque too: the plant's
+applied_torque rather than the per-step torque. The readers are newest-only and best effort
+(`qos.VIEWER`: no acknowledgements owed to the writers), and no executor dispatches them: the
+node polls them, `poll_rate` times per wall second, taking the newest sample of each
 (`Subscription.handle.take_message`, what rclpy's executors call), so its Python work does not
 grow with the loop's rate (a callback per message on state, command and torque: 0.72-0.74 of
 the loop's steps per second without it, two pairs of runs at a load of 13-17). The torque shown
-is the newest received, in lockstep the one held over the step that led to the attitude shown.
+is the newest received (the one held over a step at most `plot_period` before the attitude).
 It keeps no sim-time clock of its own (`use_sim_time` off: the stamps are the messages'), and
 its parameters are read at start (no parameter services while it polls).
 """
@@ -62,6 +65,7 @@ class Viz(Node, DoneMixin):
     """Publishes `viz/markers` and `viz/body` at `rate` Hz of sim time."""
 
     NODE_NAME = 'viz'
+    background = True       # SCHED_IDLE (node_main.run_in_background)
 
     def __init__(self):
         super().__init__(self.NODE_NAME,
@@ -84,7 +88,7 @@ class Viz(Node, DoneMixin):
         self.body = topics.create_publisher(self, 'viz/body')
         self.readers = [topics.create_subscription(
             self, name, lambda data, name=name: self.newest.__setitem__(name, data),
-            qos.VIEWER, raw=True) for name in ('torque', 'command_mrp', 'attitude_mrp')]
+            qos.VIEWER, raw=True) for name in ('applied_torque', 'command_mrp', 'attitude_mrp')]
 
     def spin(self, executor) -> None:
         """Poll the readers until shut down (the node leaves the executor: nothing to run)."""
@@ -109,8 +113,8 @@ class Viz(Node, DoneMixin):
         self.next_ns = ns - ns % self.period_ns + self.period_ns
         try:
             p = convert.vector_from_bytes(data)[1]
-            torque, command = self.newest.get('torque'), self.newest.get('command_mrp')
-            u = convert.torque_from_bytes(torque)[1] if torque else (0.0, 0.0, 0.0)
+            torque, command = self.newest.get('applied_torque'), self.newest.get('command_mrp')
+            u = convert.vector_from_bytes(torque)[1] if torque else (0.0, 0.0, 0.0)
             p_c = convert.vector_from_bytes(command)[1] if command else None
         except ValueError as error:
             self.get_logger().warning(f'not shown: {error}')
