@@ -375,22 +375,24 @@ def _hostile_run(family: Family, domain: int, tmp: Path, per_kind: int, burst: i
 
 def missing_states(family: Family, bag: Path, expected=None, recorder=None) -> int:
     """
-    Count the states missing from the bag: lost if the recorder did not say it stalled.
+    Count the states missing from the bag: silently lost beyond those the recorder counted.
 
     `expected` states, else every stamp up to the newest recorded one (a bag cut off by a kill
-    holds everything up to its last complete chunk). Return the number missing.
+    holds everything up to its last complete chunk). The recorder's final report counts what
+    DDS told it it lost (`lost`, per topic). Return the number missing.
     """
     stamps = {m.publish_time for m in read_messages(bag, topics=['/state'])
               if m.publish_time % DT_NS == 0}
     if expected is None:
         expected = max(stamps, default=-DT_NS) // DT_NS + 1
     missing = expected - sum(1 for ns in stamps if ns < expected * DT_NS)
-    if missing and (recorder or {}).get('stalls'):
-        family.outcomes['states missing after a stall the recorder reported'] += missing
-    elif missing:
-        family.lost += missing
-        family.problem(f'{missing} states missing from the bag, not after a stall the recorder '
-                       f'reported: {missing_ranges(stamps, expected)}')
+    counted = min(missing, ((recorder or {}).get('lost') or {}).get('/state', 0))
+    if counted:
+        family.outcomes['states lost, counted by the recorder'] += counted
+    if missing > counted:
+        family.lost += missing - counted
+        family.problem(f'{missing - counted} states missing from the bag, not counted by the '
+                       f'recorder: {missing_ranges(stamps, expected)}')
     return missing
 
 
@@ -475,12 +477,10 @@ def processes_family(family: Family, args, domains, tmp: Path) -> None:
             reindex(bag)
             state = 'bag recovered by reindex'
         recorder = final_reports(logs / 'recorder.log').get('recorder')
-        missing = missing_states(family, bag, recorder=recorder)
+        missing_states(family, bag, recorder=recorder)
         stalled = (recorder or {}).get('stalls')
         family.outcomes[f'{node} {how}: {label}, {state}'
                         + (', the recorder said it stalled' if stalled else '')] += 1
-        if missing and not stalled:
-            family.problem(f'{node} {how}: {missing} states missing from the bag, unreported')
 
 
 # --- storage -----------------------------------------------------------------------------
@@ -615,7 +615,8 @@ def soak(family: Family, args, domains, tmp: Path) -> None:
         'plant': {k: plant.get(k) for k in ('steps', 'on_time', 'late', 'missing',
                                             'latency_p50_ms', 'latency_p99_ms')},
         'bag_states': states, 'recorder_stalls': [recorder.get('stalls'),
-                                                  recorder.get('stalled_s')]}
+                                                  recorder.get('stalled_s')],
+        'recorder_lost': recorder.get('lost')}
     checks = {'rss flat (<= 10 MiB)': max(growth.values()) <= 10.0,
               'shm flat': shm_growth[0] <= 0 and shm_growth[1] <= 0.0,
               'rate steady (drift <= 1 %)': abs(drift) <= 0.01 * 1000.0,

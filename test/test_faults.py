@@ -52,9 +52,9 @@ def test_quick_campaign_has_no_crash_hang_or_silent_loss(tmp_path, domain_id):
                     'best-effort publisher recorded'):
         assert messages[outcome] == 1, messages
     processes = families['processes']['outcomes']
-    # Eight trials; the count of states missing after a stall the recorder reported (its
-    # SIGSTOP, or the load) is not a trial.
-    assert sum(v for k, v in processes.items() if not k.startswith('states missing')) == 8
+    # Eight trials; the count of states lost and counted by the recorder (its SIGSTOP, or the
+    # load) is not a trial.
+    assert sum(v for k, v in processes.items() if not k.startswith('states lost')) == 8
     for node in ('controller', 'reference', 'recorder'):
         assert any(k.startswith(f'{node} SIGKILL: exit 1 naming the node') for k in processes)
     for node in ('controller', 'reference', 'recorder', 'monitor'):

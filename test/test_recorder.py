@@ -19,6 +19,7 @@ from pendulum3d_ros import bag
 from pendulum3d_ros.bag.layout import LAYOUT_NAME, layout_text
 from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.environment import executable, ros_environment
+from pendulum3d_ros.ros.launch import final_reports
 import pytest
 import rclpy
 from rclpy.context import Context
@@ -286,6 +287,37 @@ def test_sigkill_then_reindex_keeps_every_complete_chunk(node, ros_env, tmp_path
         assert [flat for flat, _, _ in decoded[topic][:40]] == [bag.flatten(m) for m in messages]
     _, counts = rosbags_messages(recorder.output)
     assert sum(counts.values()) == len(kept)
+
+
+def test_what_a_stopped_recorder_misses_is_counted_exactly(node, ros_env, tmp_path, recorders):
+    # A publisher that keeps its last 10 only, as the set's keep their last 100: what the
+    # stopped recorder has not received by then is gone, and must be counted, not silent.
+    shallow = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+    publishers = {'x1': node.create_publisher(_message_class('x1'), 'x1', shallow)}
+    recorder = start_recorder(recorders, ros_env, tmp_path, 'flush_period:=0.2')
+    wait_matched(publishers, recorder)
+    publish(publishers, 20)
+    wait_acked(publishers)
+    recorder.process.send_signal(signal.SIGSTOP)
+    try:
+        publish(publishers, 5000, first=20)
+        time.sleep(0.5)
+    finally:
+        recorder.process.send_signal(signal.SIGCONT)
+    publish(publishers, 20, first=5020)
+    wait_acked(publishers)
+    assert recorder.stop(signal.SIGINT) == 0
+    # In receive order: resent and newer messages interleave after SIGCONT.
+    recorded = [flat['vector.x'] for flat, _, _ in decoded_by_topic(recorder.output)['/x1']]
+    lost = final_reports(recorder.log)['recorder']['lost'].get('/x1', 0)
+    assert lost > 0, 'the stopped recorder lost nothing: the test did not test'
+    assert len(recorded) + lost == 5040, (len(recorded), lost)
+    sent = [bag.flatten(make_message('/x1', i))['vector.x'] for i in range(5040)]
+    assert len(set(recorded)) == len(recorded) and set(recorded) <= set(sent)
+    assert set(sent[:20] + sent[-1:]) <= set(recorded)     # before the stop; the last
+    assert f'messages of /x1 lost ({lost} in all)' in recorder.text()
 
 
 def test_existing_output_is_refused(ros_env, tmp_path, recorders):

@@ -324,6 +324,12 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     for node, code in exit_codes.items():
         if code != 0 and not any(m.startswith(f'{node} exited') for m in messages):
             messages.append(f'{node} exited with {code}; see {logs / (node + ".log")}')
+    if record is not None:
+        lost = (final_reports(logs / 'recorder.log').get('recorder') or {}).get('lost')
+        if lost:
+            messages.append(f'the recorder lost {sum(lost.values())} messages ('
+                            + ', '.join(f'{topic} {n}' for topic, n in sorted(lost.items()))
+                            + f'): the bag is not complete; see {logs / "recorder.log"}')
     if not summary.steps:
         raise LaunchError('\n'.join(messages + [
             'the run produced no data: no control step with x1, s and torque all present; '

@@ -30,9 +30,11 @@ of 15 000 at 5 000 per second was recorded whole; with keep last 1000 about a te
 ``queue_depth`` N keeps the last N.
 The offers and the publishers' type hash go into the channel metadata. A recorder that did not
 run for longer than ``STALL`` (stopped, or starved by the machine's load) says so and counts
-it: the publishers keep only the last 100 messages of a topic for a reader that does not take
-them, so what is older is missing from the bag. (DDS's message-lost event would count them
-exactly, but rclpy's EventsExecutor deadlocks taking it.) A publisher that
+it. What it loses is counted exactly, per topic: the publishers keep only the last 100
+messages of a topic for a reader that has not received them, and DDS's message-lost status of
+each reader (polled every flush period and at the end, not through the executor: rclpy's
+EventsExecutor deadlocked taking it) counts those it will never deliver; they are logged
+as an error and in the final report's ``lost``. A publisher that
 appears later and could not match the subscription (best effort, or volatile, beside a
 reliable or transient local one) is found at the next look: the topic is subscribed again with
 the weaker QoS, said in the log and counted in the final report.
@@ -73,6 +75,7 @@ message too short to hold its stamp is recorded with the log time as publish tim
 counted. At the end the recorder logs ``final report: {JSON}``.
 """
 
+from collections import Counter
 import json
 from operator import itemgetter
 import os
@@ -103,6 +106,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock
 from rclpy.clock import ClockType
+from rclpy.event_handler import QoSSubscriptionEventType
 from rclpy.exceptions import InvalidHandle
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.exceptions import ParameterUninitializedException
@@ -211,6 +215,8 @@ class Recorder(Node):
 
     def __init__(self, **kwargs):
         self._subscriptions_by_topic = {}     # before Node's: `subscriptions` reads it
+        self._lost_status = {}                # topic -> the reader's message-lost status
+        self.lost = Counter()                 # topic -> messages DDS will never deliver
         super().__init__(NODE_NAME, **kwargs)
         self._declare_parameters()
         settings = self._read_parameters()
@@ -399,7 +405,7 @@ class Recorder(Node):
             f'{_policy_name(needed.durability)}: subscribing again with that QoS (what was in '
             'flight at that instant may be missing)')
         self.take()                # what the old reader holds
-        self.destroy_subscription(self._subscriptions_by_topic.pop(topic))
+        self._unsubscribe(topic)
         self.counts['resubscribed'] += 1
         self._subscribe(topic, types, self.get_publishers_info_by_topic(topic), adding=False)
 
@@ -421,12 +427,34 @@ class Recorder(Node):
             self._bag.add_topic(topic, type_name,
                                 dump_qos_profiles(offered_qos_dict(p) for p in offered),
                                 _type_hash_string(publishers))
-        self._subscriptions_by_topic[topic] = self.create_subscription(
+        subscription = self.create_subscription(
             msg_type, topic, self._writer_for(topic, has_leading_stamp(type_name)), qos,
             raw=True)
+        self._subscriptions_by_topic[topic] = subscription
+        with subscription.handle:
+            self._lost_status[topic] = _rclpy.EventHandle(
+                subscription.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST)
         self.get_logger().info(
             f'recording {topic} [{type_name}] '
             f'{_policy_name(qos.reliability)}, {_policy_name(qos.durability)}')
+
+    def _unsubscribe(self, topic: str) -> None:
+        """Count the reader's losses, then destroy it and its status."""
+        self.count_lost()
+        self._lost_status.pop(topic).destroy_when_not_in_use()
+        self.destroy_subscription(self._subscriptions_by_topic.pop(topic))
+
+    def count_lost(self) -> None:
+        """Add what each reader's message-lost status counted since the last look; say so."""
+        for topic, status in self._lost_status.items():
+            with status:
+                lost = status.take_event()
+            if lost is not None and lost.total_count_change > 0:
+                self.lost[topic] += lost.total_count_change
+                self.get_logger().error(
+                    f'{lost.total_count_change} messages of {topic} lost ({self.lost[topic]} '
+                    'in all): DDS will never deliver them (the recorder was stopped or starved '
+                    'while the publisher kept only its last 100)')
 
     def _writer_for(self, topic: str, stamped: bool):
         """Return the writer of ``topic``'s messages (CDR bytes, receive time) into the bag."""
@@ -462,6 +490,7 @@ class Recorder(Node):
         """Close the chunk if due; give back what the readers' samples held (see main)."""
         self._bag.maybe_flush()
         return_free_memory()
+        self.count_lost()
 
     # Closing ------------------------------------------------------------------------------
 
@@ -479,7 +508,13 @@ class Recorder(Node):
             if self.take():
                 quiet_since = time.monotonic()
             elif time.monotonic() - quiet_since > DRAIN_QUIET:
-                return
+                break
+        self.count_lost()
+
+    def destroy_node(self) -> None:
+        for topic in list(self._subscriptions_by_topic):
+            self._unsubscribe(topic)
+        super().destroy_node()
 
     def spun(self, since: float) -> None:
         """Note a turn of the spin loop begun at `since`; say so if it took a stall."""
@@ -513,7 +548,7 @@ class Recorder(Node):
                          f'`pendulum3d bag reindex {self._bag.path}` finishes it')
         logger.info('final report: ' + json.dumps(
             {'messages': self._bag.message_count, 'finished': metadata is not None,
-             **self.counts}))
+             **self.counts, 'lost': dict(self.lost)}))
 
 
 def main(args=None) -> int:
