@@ -71,7 +71,7 @@ def run_at_realtime_priority(priority: int, logger) -> None:
     """
     cpu = max(os.sched_getaffinity(0))
     try:
-        threads = _schedule_every_thread(os.SCHED_FIFO, priority, cpu)
+        threads = _schedule_threads(os.SCHED_FIFO, priority, cpu)
     except (OSError, AttributeError) as error:
         logger.warning(f'SCHED_FIFO priority {priority} refused ({error}): running at normal '
                        'priority, other work on this machine can delay the loop')
@@ -79,25 +79,28 @@ def run_at_realtime_priority(priority: int, logger) -> None:
     logger.info(f'running SCHED_FIFO at priority {priority} on CPU {cpu} ({threads} threads)')
 
 
-def run_in_background(logger) -> None:
+def run_in_background(logger, main_thread_only: bool = False) -> None:
     """
-    Put every thread of this process under SCHED_IDLE: it runs on CPU time nothing else wants.
+    Put every thread of this process (or its main thread) under SCHED_IDLE.
 
-    For a node off the loop's critical path (the viz): its wake-ups no longer preempt the loop's
-    processes on a busy core. Any process may lower its own scheduling; refused all the same
-    (a kernel without SCHED_IDLE), it says so and runs on at normal scheduling.
+    It then runs on CPU time nothing else wants, and its wake-ups no longer preempt the loop's
+    processes on a busy core: for work off the loop's critical path (the viz; the recorder's
+    main thread, while its DDS threads keep receiving). Any process may lower its own
+    scheduling; refused all the same (a kernel without SCHED_IDLE), it says so and runs on.
     """
     try:
-        threads = _schedule_every_thread(os.SCHED_IDLE, 0)
+        threads = _schedule_threads(os.SCHED_IDLE, 0, main_thread_only=main_thread_only)
     except (OSError, AttributeError) as error:
         logger.warning(f'SCHED_IDLE refused ({error}): running at normal scheduling')
         return
     logger.info(f'running SCHED_IDLE ({threads} threads): only on otherwise idle CPU time')
 
 
-def _schedule_every_thread(policy: int, priority: int, cpu: int = None) -> int:
-    """Put every thread of this process under `policy` (on `cpu`), all or none; return how many."""
-    threads = [int(tid) for tid in os.listdir('/proc/self/task')]
+def _schedule_threads(policy: int, priority: int, cpu: int = None,
+                      main_thread_only: bool = False) -> int:
+    """Put the threads of this process (or its main one) under `policy` (on `cpu`): all or none."""
+    threads = [os.getpid()] if main_thread_only else [
+        int(tid) for tid in os.listdir('/proc/self/task')]
     try:
         for tid in threads:
             os.sched_setscheduler(tid, policy, os.sched_param(priority))

@@ -39,6 +39,14 @@ appears later and could not match the subscription (best effort, or volatile, be
 reliable or transient local one) is found at the next look: the topic is subscribed again with
 the weaker QoS, said in the log and counted in the final report.
 
+Scheduling: the main thread (the takes, the MCAP writes, the timers) runs under SCHED_IDLE,
+only on CPU time the loop leaves, while the DDS threads that receive and acknowledge stay at
+normal scheduling and hold what arrives in the keep-all readers: in 20 s of real time at 1 kHz
+the loop had its torque on time 92-93 % of the steps against 74-75 % with the recorder at
+normal scheduling, and lockstep ran 8-12 % faster, every message in the bag (pairs of runs,
+alternating). Every thread under SCHED_IDLE was faster still (95 %) but lost messages in
+lockstep: starved DDS threads cannot receive.
+
 Memory: a reader that lags holds its backlog in Fast DDS's history; the recorder's readers
 free it once taken, and the freed memory goes back to the system every flush period
 (`environment.free_reader_memory`).
@@ -100,6 +108,7 @@ from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.node_main import make_executor
 from pendulum3d_ros.ros.node_main import return_free_memory
+from pendulum3d_ros.ros.node_main import run_in_background
 from rcl_interfaces.msg import FloatingPointRange
 from rcl_interfaces.msg import IntegerRange
 from rcl_interfaces.msg import ParameterDescriptor
@@ -522,10 +531,9 @@ class Recorder(Node):
         if now - since > STALL:
             self.counts['stalls'] += 1
             self.counts['stalled_s'] = round(self.counts['stalled_s'] + now - since, 3)
-            self.get_logger().error(
-                f'the recorder did not run for {now - since:.2f} s (stopped, or starved by '
-                'the load): messages older than the last 100 the publishers keep per topic are '
-                'missing from the bag')
+            self.get_logger().warning(
+                f'the recorder did not take for {now - since:.2f} s (stopped, or starved by '
+                'the load): what its readers could not receive meanwhile is counted as lost')
 
     def close(self) -> None:
         """Finish the bag (idempotent); see `BagWriter.close`."""
@@ -567,6 +575,7 @@ def main(args=None) -> int:
         node = Recorder()
         executor = make_executor()
         executor.add_node(node)
+        run_in_background(node.get_logger(), main_thread_only=True)
         turn = time.monotonic()
         while not stop:
             executor.spin_once(timeout_sec=POLL_PERIOD)
