@@ -414,6 +414,7 @@ class Recorder(Node):
             f'{_policy_name(needed.durability)}: subscribing again with that QoS (what was in '
             'flight at that instant may be missing)')
         self.take()                # what the old reader holds
+        self.count_lost()
         self._unsubscribe(topic)
         self.counts['resubscribed'] += 1
         self._subscribe(topic, types, self.get_publishers_info_by_topic(topic), adding=False)
@@ -448,8 +449,7 @@ class Recorder(Node):
             f'{_policy_name(qos.reliability)}, {_policy_name(qos.durability)}')
 
     def _unsubscribe(self, topic: str) -> None:
-        """Count the reader's losses, then destroy it and its status."""
-        self.count_lost()
+        """Destroy the reader of `topic` and its message-lost status."""
         self._lost_status.pop(topic).destroy_when_not_in_use()
         self.destroy_subscription(self._subscriptions_by_topic.pop(topic))
 
@@ -521,6 +521,7 @@ class Recorder(Node):
         self.count_lost()
 
     def destroy_node(self) -> None:
+        self.count_lost()
         for topic in list(self._subscriptions_by_topic):
             self._unsubscribe(topic)
         super().destroy_node()
