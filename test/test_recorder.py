@@ -298,13 +298,6 @@ def test_what_a_stopped_recorder_misses_is_counted_exactly(node, ros_env, tmp_pa
     publishers = {'x1': node.create_publisher(_message_class('x1'), 'x1', shallow)}
     recorder = start_recorder(recorders, ros_env, tmp_path, 'flush_period:=0.2')
     wait_matched(publishers, recorder)
-    # Its main thread runs under SCHED_IDLE, Fast DDS's threads (dds.*) at normal scheduling.
-    pid = recorder.process.pid
-    wait_until(lambda: os.sched_getscheduler(pid) == os.SCHED_IDLE, 'SCHED_IDLE', recorder)
-    tasks = Path(f'/proc/{pid}/task')
-    dds = {(task / 'comm').read_text().strip(): os.sched_getscheduler(int(task.name))
-           for task in tasks.iterdir() if (task / 'comm').read_text().startswith('dds.')}
-    assert dds and set(dds.values()) == {os.SCHED_OTHER}, dds
     publish(publishers, 20)
     wait_acked(publishers)
     recorder.process.send_signal(signal.SIGSTOP)

@@ -79,28 +79,26 @@ def run_at_realtime_priority(priority: int, logger) -> None:
     logger.info(f'running SCHED_FIFO at priority {priority} on CPU {cpu} ({threads} threads)')
 
 
-def run_in_background(logger, main_thread_only: bool = False) -> None:
+def run_in_background(logger) -> None:
     """
-    Put every thread of this process (or its main thread) under SCHED_IDLE.
+    Put every thread of this process under SCHED_IDLE: it runs on CPU time nothing else wants.
 
-    It then runs on CPU time nothing else wants, and its wake-ups no longer preempt the loop's
-    processes on a busy core: for work off the loop's critical path (the viz; the recorder's
-    main thread, while its DDS threads keep receiving). Any process may lower its own
-    scheduling; refused all the same (a kernel without SCHED_IDLE), it says so and runs on.
+    Its wake-ups then no longer preempt the loop's processes on a busy core: for a node off the
+    loop's critical path that may lose what it has no time for (the viz: newest-only, best
+    effort). Any process may lower its own scheduling; refused all the same (a kernel without
+    SCHED_IDLE), it says so and runs on at normal scheduling.
     """
     try:
-        threads = _schedule_threads(os.SCHED_IDLE, 0, main_thread_only=main_thread_only)
+        threads = _schedule_threads(os.SCHED_IDLE, 0)
     except (OSError, AttributeError) as error:
         logger.warning(f'SCHED_IDLE refused ({error}): running at normal scheduling')
         return
     logger.info(f'running SCHED_IDLE ({threads} threads): only on otherwise idle CPU time')
 
 
-def _schedule_threads(policy: int, priority: int, cpu: int = None,
-                      main_thread_only: bool = False) -> int:
-    """Put the threads of this process (or its main one) under `policy` (on `cpu`): all or none."""
-    threads = [os.getpid()] if main_thread_only else [
-        int(tid) for tid in os.listdir('/proc/self/task')]
+def _schedule_threads(policy: int, priority: int, cpu: int = None) -> int:
+    """Put every thread of this process under `policy` (on `cpu`), all or none; return how many."""
+    threads = [int(tid) for tid in os.listdir('/proc/self/task')]
     try:
         for tid in threads:
             os.sched_setscheduler(tid, policy, os.sched_param(priority))

@@ -39,13 +39,9 @@ appears later and could not match the subscription (best effort, or volatile, be
 reliable or transient local one) is found at the next look: the topic is subscribed again with
 the weaker QoS, said in the log and counted in the final report.
 
-Scheduling: the main thread (the takes, the MCAP writes, the timers) runs under SCHED_IDLE,
-only on CPU time the loop leaves, while the DDS threads that receive and acknowledge stay at
-normal scheduling and hold what arrives in the keep-all readers: in 20 s of real time at 1 kHz
-the loop had its torque on time 92-93 % of the steps against 74-75 % with the recorder at
-normal scheduling, and lockstep ran 8-12 % faster, every message in the bag (pairs of runs,
-alternating). Every thread under SCHED_IDLE was faster still (95 %) but lost messages in
-lockstep: starved DDS threads cannot receive.
+Scheduling: normal. Its main thread under SCHED_IDLE gave the loop more in short runs (20 s
+of real time: 92-93 % on time against 74-75 %) but lost most of a 30-minute soak (1.1 million
+states, counted): starved, it fell behind, and what its readers could not hold was dropped.
 
 Memory: a reader that lags holds its backlog in Fast DDS's history; the recorder's readers
 free it once taken, and the freed memory goes back to the system every flush period
@@ -108,7 +104,6 @@ from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.node_main import make_executor
 from pendulum3d_ros.ros.node_main import return_free_memory
-from pendulum3d_ros.ros.node_main import run_in_background
 from rcl_interfaces.msg import FloatingPointRange
 from rcl_interfaces.msg import IntegerRange
 from rcl_interfaces.msg import ParameterDescriptor
@@ -576,7 +571,6 @@ def main(args=None) -> int:
         node = Recorder()
         executor = make_executor()
         executor.add_node(node)
-        run_in_background(node.get_logger(), main_thread_only=True)
         turn = time.monotonic()
         while not stop:
             executor.spin_once(timeout_sec=POLL_PERIOD)
