@@ -130,7 +130,8 @@ def run(*node_types, args=None) -> int:
 
     One executor runs them all; the last node drives the spin (its `spin`) and its `done`
     ends the run (the plant, when several run composed). If a node asks for a real-time
-    priority (`realtime_priority`), the process runs under SCHED_FIFO at the highest asked.
+    priority (`realtime_priority`), the process runs under SCHED_FIFO at the highest asked; if
+    every node is `background` (the viz), under SCHED_IDLE.
     rclpy's signal handlers turn SIGINT and SIGTERM into a context shutdown, which ends the
     spin with ExternalShutdownException (or KeyboardInterrupt, or a bare RuntimeError from
     rclpy, taken for the signal only if one came); either way each node's `close()` runs
