@@ -458,7 +458,7 @@ class Recorder(Node):
                 self.get_logger().error(
                     f'{lost.total_count_change} messages of {topic} lost ({self.lost[topic]} '
                     'in all): DDS will never deliver them (the recorder was stopped or starved '
-                    'while the publisher kept only its last 100)')
+                    "for longer than the publisher's history holds)")
 
     def _writer_for(self, topic: str, stamped: bool):
         """Return the writer of ``topic``'s messages (CDR bytes, receive time) into the bag."""
@@ -512,8 +512,7 @@ class Recorder(Node):
             if self.take():
                 quiet_since = time.monotonic()
             elif time.monotonic() - quiet_since > DRAIN_QUIET:
-                break
-        self.count_lost()
+                return
 
     def destroy_node(self) -> None:
         self.count_lost()
