@@ -88,23 +88,35 @@ def tracebacks(logs: Path) -> list:
 
 
 def pendulum3d_run(domain: int, *args) -> subprocess.Popen:
-    return subprocess.Popen([str(executable('pendulum3d')), 'run', *args],
-                            env=ros_environment(domain), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    """Start `pendulum3d run`; its output goes to a file (`run.output`), read by `end_run`.
+
+    Not a pipe read only at the end: once its 64 KiB were full, the run's progress line
+    blocked, and with it the monitor (the soaks' loop fell from 74 % on time to 8 % after
+    nine minutes).
+    """
+    output = tempfile.TemporaryFile('w+')
+    run = subprocess.Popen([str(executable('pendulum3d')), 'run', *args],
+                           env=ros_environment(domain), stdout=output,
+                           stderr=subprocess.STDOUT, text=True)
+    run.output = output
+    return run
 
 
 def end_run(run: subprocess.Popen, family: Family, send=signal.SIGINT):
-    """Stop `run` (SIGINT) and return (exit code, stderr); a run that does not end hangs."""
+    """Stop `run` (SIGINT) and return (exit code, output); a run that does not end hangs."""
     if send is not None and run.poll() is None:
         run.send_signal(send)
     try:
-        _, err = run.communicate(timeout=END_TIMEOUT)
+        run.wait(timeout=END_TIMEOUT)
     except subprocess.TimeoutExpired:
         family.hangs += 1
         family.problem(f'pendulum3d run did not end within {END_TIMEOUT:g} s: killed')
         run.kill()
-        _, err = run.communicate()
-    return run.returncode, err
+        run.wait()
+    run.output.seek(0)
+    text = run.output.read()
+    run.output.close()
+    return run.returncode, text
 
 
 def topic_count(bag: Path, topic: str) -> int:

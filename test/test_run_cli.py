@@ -5,6 +5,7 @@ From a second terminal, until Ctrl-C, when a node dies, beside another set on th
 domain, and a second demo; all over loopback DDS.
 """
 
+import fcntl
 import json
 import os
 from pathlib import Path
@@ -14,7 +15,7 @@ import subprocess
 import time
 
 from pendulum3d_ros.ros.environment import executable, ros_environment
-from pendulum3d_ros.ros.launch import node_pids
+from pendulum3d_ros.ros.launch import node_pids, ProgressLine
 import pytest
 
 pytestmark = pytest.mark.dds
@@ -134,3 +135,43 @@ def test_demo_twice_lands_in_two_folders(tmp_path, domain_id):
         assert len(json.loads((folder / 'summary.json').read_text())) == 6
         assert len(list((folder / 'bags').iterdir())) == 6
     assert (tmp_path / 'runs' / 'demo' / 'latest').resolve() == second.resolve()
+
+
+def test_a_progress_line_stuck_in_a_full_pipe_holds_nothing_up():
+    """
+    A progress line blocked in its write holds up neither the monitor nor the run's end.
+
+    The monitor reads the loop's per-step topics: waiting on a pipe nobody read (the soaks'),
+    it had taken real time from 74 % of the steps on time to 1 %. Off a terminal: whole lines.
+    """
+    read_end, write_end = os.pipe()
+    fcntl.fcntl(write_end, fcntl.F_SETPIPE_SZ, 4096)
+    os.set_blocking(write_end, False)
+    filler = 0
+    try:
+        while True:
+            filler += os.write(write_end, b'.' * 512)
+    except BlockingIOError:
+        pass
+    os.set_blocking(write_end, True)
+    stream = os.fdopen(write_end, 'w')
+    line = ProgressLine(stream, period=0.01)
+    line.show('  t = 1.000 s sim')
+    time.sleep(0.2)                          # its thread is now blocked in the write
+    started = time.monotonic()
+    line.show('  t = 2.000 s sim')
+    line.close()
+    assert time.monotonic() - started < 5.0  # returns without the write (joined for 1 s)
+    assert line.thread.is_alive()            # still in the write
+    os.set_blocking(read_end, False)
+    drained = b''
+    deadline = time.monotonic() + 10.0
+    while line.thread.is_alive() or len(drained) <= filler:
+        try:
+            drained += os.read(read_end, 65536)
+        except BlockingIOError:
+            assert time.monotonic() < deadline, drained[filler:]
+            time.sleep(0.01)
+    lines = drained[filler:].decode().splitlines(keepends=True)
+    assert lines and all(text.startswith('  t = ') and text.endswith(' s sim\n')
+                         for text in lines), lines

@@ -104,9 +104,45 @@ def _write_overrides(path: Path, scenario: config.Scenario, mode: str, recorders
 def _format_progress(t_sim: float, duration: float, wall: float) -> str:
     rtf = t_sim / wall if wall > 0 else 0.0
     if not duration:
-        return f'\r  t = {t_sim:7.3f} s sim (until Ctrl-C)   real-time factor {rtf:5.2f}'
-    return (f'\r  t = {t_sim:7.3f} / {duration:g} s sim   real-time factor {rtf:5.2f}   '
+        return f'  t = {t_sim:7.3f} s sim (until Ctrl-C)   real-time factor {rtf:5.2f}'
+    return (f'  t = {t_sim:7.3f} / {duration:g} s sim   real-time factor {rtf:5.2f}   '
             f'{t_sim / duration * 100:5.1f} %')
+
+
+class ProgressLine:
+    """
+    The run's progress on `stream`, written by a thread of its own.
+
+    On a terminal one line redrawn every 0.5 s; otherwise (a log file, a pipe) a line every
+    30 s. A write that blocks (a pipe nobody reads) stalls this thread only, never the
+    monitor: the monitor reads the loop's per-step topics, and a monitor stuck in a write
+    had taken real time from 74 % of the steps on time to 1 %.
+    """
+
+    def __init__(self, stream=sys.stderr, period: Optional[float] = None):
+        self.stream = stream
+        self.tty = stream.isatty()
+        self.period = period or (0.5 if self.tty else 30.0)
+        self.text = None
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._write, name='progress', daemon=True)
+        self.thread.start()
+
+    def show(self, text: str) -> None:
+        self.text = text
+
+    def _write(self) -> None:
+        while not self.stop.wait(self.period):
+            if self.text is not None:
+                self.stream.write(f'\r{self.text}' if self.tty else f'{self.text}\n')
+                self.stream.flush()
+
+    def close(self, text: Optional[str] = None) -> None:
+        """Stop the thread (it may stay blocked in a write); write `text` as the last line."""
+        self.stop.set()
+        self.thread.join(timeout=1.0)
+        if text is not None:
+            print(f'\r{text}' if self.tty else text, file=self.stream)
 
 
 def _interrupt(signum, frame):
@@ -207,6 +243,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     log_files = []
     messages: List[str] = []
     interrupted = False
+    line = None                    # the progress line, while the plant runs
 
     def start(node: str) -> None:
         command = _node_command(node, params_files)
@@ -275,7 +312,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
             start('plant')
         wall_start = time.monotonic()
         plant = processes[driver]
-        last_print = 0.0
+        line = ProgressLine() if progress else None
         while plant.poll() is None:
             problem = exited()
             if problem:
@@ -288,10 +325,9 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                                   f'see {logs / "plant.log"}:\n{_tail(logs / "plant.log")}')
             if during is not None:
                 during(monitor, now - wall_start)
-            if progress and now - last_print > 0.5 and monitor.latest_ns >= 0:
-                print(_format_progress(monitor.latest_ns * 1e-9, scenario.duration,
-                                       now - wall_start), end='', file=sys.stderr, flush=True)
-                last_print = now
+            if line and monitor.latest_ns >= 0:
+                line.show(_format_progress(monitor.latest_ns * 1e-9, scenario.duration,
+                                           now - wall_start))
         wall_end = time.monotonic()
         if not messages:
             # The last torques and diagnostics may still be in flight.
@@ -300,14 +336,18 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
             deadline = time.monotonic() + 5.0
             while time.monotonic() < deadline and monitor.join.newest < last_ns:
                 executor.spin_once(timeout_sec=0.05)
-        if progress:
-            print(_format_progress(monitor.latest_ns * 1e-9, scenario.duration,
-                                   wall_end - wall_start), file=sys.stderr)
+        if line:
+            line.close(_format_progress(monitor.latest_ns * 1e-9, scenario.duration,
+                                        wall_end - wall_start))
     except KeyboardInterrupt:
         interrupted = True
         wall_end = time.monotonic()
+        if line:
+            line.close()
         print('\npendulum3d run: interrupted, ending the node set', file=sys.stderr)
     finally:
+        if line:
+            line.close()
         exit_codes = _stop_all(processes, order=('plant', 'composed', 'controller', 'reference',
                                                  'viz', 'recorder'))
         for log in log_files:
