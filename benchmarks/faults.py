@@ -519,6 +519,9 @@ def storage(family: Family, args, domains, tmp: Path) -> None:
                     target.rename(folder / 'moved')
             code, err = end_run(run, family, send=None)
             family.crashes += len(tracebacks(logs))
+            if not (logs / 'recorder.log').exists():
+                family.problem(f'{case}: the set did not start (exit {code}): {err[-600:]}')
+                continue
             log = (logs / 'recorder.log').read_text(errors='replace')
             cause = {'full filesystem': 'No space left on device'}.get(
                 case, 'removed or moved while it was written')

@@ -26,6 +26,7 @@ def test_quick_campaign_has_no_crash_hang_or_silent_loss(tmp_path, domain_id):
                              '--domain-id', str(first), '--keep', str(tmp_path / 'runs')],
                             env=ros_environment(first), capture_output=True, text=True,
                             timeout=900)
+    assert out.exists(), f'the campaign wrote no table:\n{result.stderr[-4000:]}'
     families = {f['name']: f for f in json.loads(out.read_text())['families']}
     assert list(families) == ['parameters', 'messages', 'processes', 'storage', 'soak']
     for name, family in families.items():

@@ -3,9 +3,13 @@
   pendulum3d_ros: Fast DDS on this host only (loaded through FASTRTPS_DEFAULT_PROFILES_FILE by
   pendulum3d_ros.ros.environment, with ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT so that
   rmw_fastrtps leaves the participant as this profile makes it).
-  Shared memory first, then UDPv4 on 127.0.0.1 only; discovery by unicast to the participant
-  ports of 127.0.0.1 (no multicast), as rmw_fastrtps does for LOCALHOST, with room for 32
-  participants (processes) per domain.
+  Shared memory and UDPv4 on 127.0.0.1 only; discovery by unicast to the participant ports
+  of 127.0.0.1 (no multicast), as rmw_fastrtps does for LOCALHOST, with room for 32
+  participants (processes) per domain. The nodes announce only UDPv4 127.0.0.1 for their data
+  (defaultUnicastLocatorList), so data between them travels over loopback UDP: without that
+  list it went over shared memory, 4-6 points more steps on time in real time, but a reader
+  stopped for a few seconds lost more (a port queue of 512 against a socket buffer), and with
+  a larger port queue it never received again, silently (README, Speed).
   The history memory policies, the publish mode and data sharing below are what rmw_fastrtps
   sets itself unless RMW_FASTRTPS_USE_QOS_FROM_XML=1, which only the recorder's process sets
   (environment.free_reader_memory): for it they are the rmw's own (synchronous publishing
