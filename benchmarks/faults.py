@@ -479,6 +479,10 @@ def processes_family(family: Family, args, domains, tmp: Path) -> None:
             label = 'exit 1 naming the node' if ok else f'exit {code}, node not named'
         elif how == 'SIGKILL':
             ok, label = code == -9, 'launcher killed, every node ended'
+        elif code == 1 and node == 'recorder' and 'the recorder lost' in err:
+            # Stopped longer than the writers keep (100 messages a topic): what it missed is
+            # counted and the run says so.
+            ok, label = True, 'exit 1 naming what the recorder lost'
         else:
             ok, label = code == 0, 'run finished, exit 0' if code == 0 else f'exit {code}'
         if not ok:

@@ -58,8 +58,12 @@ def test_quick_campaign_has_no_crash_hang_or_silent_loss(tmp_path, domain_id):
     assert sum(v for k, v in processes.items() if not k.startswith('states lost')) == 8
     for node in ('controller', 'reference', 'recorder'):
         assert any(k.startswith(f'{node} SIGKILL: exit 1 naming the node') for k in processes)
-    for node in ('controller', 'reference', 'recorder', 'monitor'):
+    for node in ('controller', 'reference', 'monitor'):
         assert any(k.startswith(f'{node} SIGSTOP: run finished, exit 0') for k in processes)
+    # A recorder stopped longer than the writers keep loses messages: counted and named.
+    assert any(k.startswith(('recorder SIGSTOP: run finished, exit 0',
+                             'recorder SIGSTOP: exit 1 naming what the recorder lost'))
+               for k in processes), processes
     storage = families['storage']['outcomes']
     assert storage == {
         'full filesystem: clear error, exit 1 naming recorder, bag readable up to the error': 1,
