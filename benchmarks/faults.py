@@ -88,7 +88,8 @@ def tracebacks(logs: Path) -> list:
 
 
 def pendulum3d_run(domain: int, *args) -> subprocess.Popen:
-    """Start `pendulum3d run`; its output goes to a file (`run.output`), read by `end_run`.
+    """
+    Start `pendulum3d run`; its output goes to a file (`run.output`), read by `end_run`.
 
     Not a pipe read only at the end: once its 64 KiB were full, the run's progress line
     blocked, and with it the monitor (the soaks' loop fell from 74 % on time to 8 % after
