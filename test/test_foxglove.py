@@ -124,7 +124,7 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
     assert torques > 1000
     assert times and times == sorted(times) and all(t % 10_000_000 == 0 for t in times)
 
-    shown = 0
+    shown = []
     for (_, payload), (log_time, body) in zip(received['/viz/markers'], received['/viz/body']):
         k = round(log_time / 1e6)
         rod = deserialize_message(payload, MarkerArray).markers[1]
@@ -141,5 +141,8 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
         applied = [attitude.apply(offline.u[j]) * TORQUE_SCALE * np.linalg.norm(R_CM)
                    for j in range(k - k % 10, max(k - 100, -1), -10)]
         assert min(np.abs(arrow - a).max() for a in applied) < 1e-12, k
-        shown += 1
-    assert shown >= 0.5 * DURATION * 50, f'{shown} marker arrays'
+        shown.append(k)
+    # The viz draws on idle CPU only (SCHED_IDLE) and lockstep leaves little: in 3 s of sim
+    # time 58-67 of the 150 frames at 50 Hz on the quiet 2-core machine. Enough of them, and
+    # over most of the run, not only its start.
+    assert len(shown) >= 20 and max(shown) - min(shown) >= 0.5 * DURATION * 1000, shown
