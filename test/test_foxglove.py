@@ -140,6 +140,8 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
         arrow = np.subtract((tip.x, tip.y, tip.z), (start.x, start.y, start.z))
         applied = [attitude.apply(offline.u[j]) * TORQUE_SCALE * np.linalg.norm(R_CM)
                    for j in range(k - k % 10, max(k - 100, -1), -10)]
+        if k < 100:     # until the first applied torque reaches the viz it draws none
+            applied.append(np.zeros(3))
         assert min(np.abs(arrow - a).max() for a in applied) < 1e-12, k
         shown.append(k)
     # The viz draws on idle CPU only (SCHED_IDLE) and lockstep leaves little: in 3 s of sim
