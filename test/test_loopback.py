@@ -101,7 +101,8 @@ def test_every_socket_of_a_running_set_is_on_loopback(tmp_path, domain_id):
             stock.wait(timeout=30)
         run.send_signal(signal.SIGINT)
         code, out, err = finish(run)
-    assert code == 0, err
+    # A recorder starved while the sockets are read may lose messages: counted, named, exit 1.
+    assert code == 0 or (code == 1 and 'the recorder lost' in err), err
 
 
 def test_the_profile_is_applied_by_every_entry_point():
