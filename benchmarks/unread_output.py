@@ -29,8 +29,11 @@ REPORT = re.compile(r'\[plant\]: t = [\d.]+ s, (\d+) steps, \d+ steps/s wall \(t
 
 
 def drain(fd: int) -> None:
-    threading.Thread(target=lambda: [None for _ in iter(lambda: os.read(fd, 65536), b'')],
-                     daemon=True).start()
+    """Read and drop everything from `fd`, in a thread, until its writers are gone."""
+    def read_all():
+        while os.read(fd, 65536):
+            pass
+    threading.Thread(target=read_all, daemon=True).start()
 
 
 def on_time_windows(read: bool, seconds: float, domain: int, tmp: Path) -> list:
