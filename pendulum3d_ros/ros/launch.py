@@ -262,6 +262,11 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                         f'\n{_tail(logs / (node + ".log"))}')
         return None
 
+    def turn() -> None:
+        """One turn of the monitor: its callbacks, then the per-step messages waiting."""
+        executor.spin_once(timeout_sec=0.05)
+        monitor.take()
+
     def spin_until(predicate, timeout: float, what: str) -> None:
         deadline = time.monotonic() + timeout
         while not predicate():
@@ -270,7 +275,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                 raise LaunchError(f'{problem}\n(while {what})')
             if time.monotonic() > deadline:
                 raise LaunchError(f'timed out after {timeout:g} s {what}')
-            executor.spin_once(timeout_sec=0.05)
+            turn()
 
     wall_start = wall_end = time.monotonic()
     bridge = None
@@ -318,7 +323,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
             if problem:
                 messages.append(problem)
                 break
-            executor.spin_once(timeout_sec=0.05)
+            turn()
             now = time.monotonic()
             if monitor.latest_ns < 0 and now - wall_start > READY_TIMEOUT:
                 raise LaunchError(f'no torque within {READY_TIMEOUT:g} s of starting the plant; '
@@ -335,7 +340,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                        * dt_nanoseconds(scenario.dt))
             deadline = time.monotonic() + 5.0
             while time.monotonic() < deadline and monitor.join.newest < last_ns:
-                executor.spin_once(timeout_sec=0.05)
+                turn()
         if line:
             line.close(_format_progress(monitor.latest_ns * 1e-9, scenario.duration,
                                         wall_end - wall_start))

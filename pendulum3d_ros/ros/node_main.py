@@ -39,6 +39,20 @@ def spin_until_done(executor, done: Future) -> None:
         executor.spin_once(timeout_sec=SPIN_PERIOD)
 
 
+def take_waiting(subscription):
+    """
+    Yield (message, info) of every message waiting in `subscription`'s reader.
+
+    For readers an executor does not dispatch (a node's `subscriptions` hides them): the
+    recorder and the run monitor empty theirs in batches, a wake-up per batch instead of a
+    callback per message.
+    """
+    with subscription.handle:
+        while (taken := subscription.handle.take_message(subscription.msg_type,
+                                                         subscription.raw)) is not None:
+            yield taken
+
+
 _MALLOC_TRIM = getattr(ctypes.CDLL(None), 'malloc_trim', None)     # glibc's
 
 

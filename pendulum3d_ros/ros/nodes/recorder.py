@@ -102,7 +102,7 @@ from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.convert import message_class
-from pendulum3d_ros.ros.node_main import make_executor
+from pendulum3d_ros.ros.node_main import make_executor, take_waiting
 from pendulum3d_ros.ros.node_main import return_free_memory
 from rcl_interfaces.msg import FloatingPointRange
 from rcl_interfaces.msg import IntegerRange
@@ -347,11 +347,8 @@ class Recorder(Node):
         """
         batch = []
         for subscription in self._subscriptions_by_topic.values():
-            handle, msg_type, write = (subscription.handle, subscription.msg_type,
-                                       subscription.callback)
-            with handle:
-                while (taken := handle.take_message(msg_type, True)) is not None:
-                    batch.append((taken[1]['received_timestamp'], write, taken[0]))
+            batch.extend((info['received_timestamp'], subscription.callback, data)
+                         for data, info in take_waiting(subscription))
         batch.sort(key=itemgetter(0))
         for received_ns, write, data in batch:
             write(data, received_ns)
