@@ -258,7 +258,8 @@ def hostile(topic: str, kind: str, now: int):
     stamp = {'stale stamp': now - 200 * DT_NS, 'duplicate stamp': now,
              'future stamp': now + 1000 * 10 ** 9}.get(kind, now + 5 * DT_NS)
     msg = {'state': lambda: convert.state_to_msg(stamp, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
-           'command': lambda: convert.command_to_msg(stamp, Command(p=(0.0, 0.0, 0.0))),
+           'command': lambda: convert.command_to_msg(stamp, [Command(p=(0.0, 0.0, 0.0))],
+                                                     DT_NS),
            'torque': lambda: convert.torque_msg(stamp, (1.0, 1.0, 1.0))}[topic]()
     numbers = _field(msg, _NUMBERS[topic])
     if kind in ('NaN', 'inf', '1e308'):

@@ -6,6 +6,7 @@
     use_sim_time: true
     dt: 0.001                            # integration / control step [s]
     plot_period: 10                      # plot-only topics every 10 steps (1 = every step)
+    command_batch: 10                    # the reference sends 10 steps of commands at a time
     # Physical constants (plant and controller's model), after [13] of the paper.
     model:
       mass: 30.5                         # m [kg]

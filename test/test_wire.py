@@ -36,16 +36,24 @@ def random_mrp():
             return p
 
 
+def random_commands():
+    """Return (commands, dt_ns): 1 to 10 random commands a random step apart."""
+    commands = [Command(p=random_mrp(), w=random_vec(), w_dot=random_vec())
+                for _ in range(RANDOM.choice((1, 2, 10)))]
+    return commands, RANDOM.choice((1, 10 ** 6, 3 * NS + 7))
+
+
 @pytest.mark.parametrize('trial', range(20))
 def test_rclpy_reads_each_per_step_message_as_the_message_object(trial):
     ns, p, w, u = random_ns(), random_mrp(), random_vec(5), random_vec(80)
-    command = Command(p=random_mrp(), w=random_vec(), w_dot=random_vec())
+    commands, dt_ns = random_commands()
     pairs = [
         (convert.state_bytes(ns, p, w), convert.state_to_msg(ns, p, w)),
         (convert.torque_bytes(ns, u), convert.torque_msg(ns, u)),
         (convert.vector_bytes(ns, u), convert.vector_msg(ns, u)),
         (convert.vector_bytes(ns, p, 'world'), convert.vector_msg(ns, p, 'world')),
-        (convert.command_bytes(ns, command), convert.command_to_msg(ns, command)),
+        (convert.command_bytes(ns, commands, dt_ns),
+         convert.command_to_msg(ns, commands, dt_ns)),
         (convert.clock_bytes(ns), Clock(clock=convert.ns_to_stamp(ns))),
     ]
     for data, msg in pairs:
@@ -58,7 +66,7 @@ def test_rclpy_reads_each_per_step_message_as_the_message_object(trial):
 @pytest.mark.parametrize('trial', range(20))
 def test_reading_rclpys_bytes_gives_the_values_back(trial):
     ns, p, w, u = random_ns(), random_mrp(), random_vec(5), random_vec(80)
-    command = Command(p=random_mrp(), w=random_vec(), w_dot=random_vec())
+    commands, dt_ns = random_commands()
     state = convert.state_from_bytes(bytes(serialize_message(convert.state_to_msg(ns, p, w))))
     assert state == convert.state_from_msg(convert.state_to_msg(ns, p, w))
     assert state[0] == ns and max(abs(a - b) for a, b in zip(state[1], p)) < 1e-12
@@ -66,9 +74,27 @@ def test_reading_rclpys_bytes_gives_the_values_back(trial):
         ns, u)
     assert convert.vector_from_bytes(bytes(serialize_message(convert.vector_msg(ns, u)))) == (
         ns, u)
-    read_ns, read = convert.command_from_bytes(
-        bytes(serialize_message(convert.command_to_msg(ns, command))))
-    assert (read_ns, read) == convert.command_from_msg(convert.command_to_msg(ns, command))
+    msg = convert.command_to_msg(ns, commands, dt_ns)
+    convert.command_template(len(commands))          # as the nodes learn theirs
+    read = convert.command_from_bytes(bytes(serialize_message(msg)))
+    assert read == convert.command_from_msg(msg)
+    assert [stamp for stamp, _ in read] == [ns + j * dt_ns for j in range(len(commands))]
+    assert [(c.w, c.w_dot) for _, c in read] == [(c.w, c.w_dot) for c in commands]
+    assert max(abs(a - b) for (_, c), given in zip(read, commands)
+               for a, b in zip(c.p, given.p)) < 1e-12
+
+
+def test_a_command_of_a_length_not_learned_is_decoded_by_rclpy_and_an_empty_one_refused():
+    commands = [Command(p=(0.1 * j, 0.0, 0.0)) for j in range(7)]
+    msg = convert.command_to_msg(2 * NS, commands, 10 ** 6)
+    data = bytes(serialize_message(msg))
+    assert len(data) not in {len(convert.command_template(n).base) for n in (1, 2, 10)}
+    assert convert.command_from_bytes(data) == convert.command_from_msg(msg)
+    assert [stamp for stamp, _ in convert.command_from_bytes(data)] == [
+        2 * NS + j * 10 ** 6 for j in range(7)]
+    with pytest.raises(ValueError, match='holds no point') as error:
+        convert.command_from_bytes(bytes(serialize_message(convert.command_to_msg(NS, [], 1))))
+    assert convert.reason(error.value) == 'malformed'
 
 
 def test_another_layout_is_decoded_by_rclpy_and_a_wrong_frame_refused():

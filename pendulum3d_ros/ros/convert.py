@@ -10,8 +10,9 @@ and the same values; the reading side refuses what is not finite or not a rotati
 import functools
 import importlib
 import math
+from typing import Dict, List, Sequence, Tuple
 
-from builtin_interfaces.msg import Time
+from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Transform, Twist, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from pendulum3d_ros.bag.schema import split_type_name
@@ -20,6 +21,7 @@ from pendulum3d_ros.core.error_dynamics import Command
 from pendulum3d_ros.core.exceptions import BadMessage, BagError
 from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
 from pendulum3d_ros.ros.wire import Template
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
@@ -108,37 +110,47 @@ def torque_from_msg(msg: WrenchStamped):
     return stamp_to_ns(msg.header.stamp), _finite((t.x, t.y, t.z), 'torque')
 
 
-def command_to_msg(ns: int, command: Command) -> MultiDOFJointTrajectory:
-    """Return the command as a one-point trajectory: rotation, body rate, body acceleration."""
+def command_to_msg(ns: int, commands: Sequence[Command], dt_ns: int) -> MultiDOFJointTrajectory:
+    """
+    Return commands for t = ns, ns + dt, ... as a trajectory, a point per step.
+
+    Each point holds the rotation, the body rate and the body acceleration; its
+    time_from_start is j dt from the header's stamp.
+    """
     msg = MultiDOFJointTrajectory()
     msg.header.stamp = ns_to_stamp(ns)
     msg.header.frame_id = WORLD_FRAME
     msg.joint_names = [BODY_FRAME]
-    transform = Transform()
-    q = transform.rotation
-    q.w, q.x, q.y, q.z = mrp_to_quat(command.p)
-    rate, acceleration = Twist(), Twist()
-    rate.angular.x, rate.angular.y, rate.angular.z = command.w
-    acceleration.angular.x, acceleration.angular.y, acceleration.angular.z = command.w_dot
-    msg.points = [MultiDOFJointTrajectoryPoint(transforms=[transform], velocities=[rate],
-                                               accelerations=[acceleration])]
+    for j, command in enumerate(commands):
+        transform = Transform()
+        q = transform.rotation
+        q.w, q.x, q.y, q.z = mrp_to_quat(command.p)
+        rate, acceleration = Twist(), Twist()
+        rate.angular.x, rate.angular.y, rate.angular.z = command.w
+        acceleration.angular.x, acceleration.angular.y, acceleration.angular.z = command.w_dot
+        msg.points.append(MultiDOFJointTrajectoryPoint(
+            transforms=[transform], velocities=[rate], accelerations=[acceleration],
+            time_from_start=Duration(sec=j * dt_ns // _NS, nanosec=j * dt_ns % _NS)))
     return msg
 
 
-def command_from_msg(msg: MultiDOFJointTrajectory):
-    """Return (ns, Command); raises ValueError if the message is not a one-point command."""
+def command_from_msg(msg: MultiDOFJointTrajectory) -> List[Tuple[int, Command]]:
+    """Return [(ns, Command)] of each point; raises ValueError for a malformed command."""
     _frame(msg, WORLD_FRAME, 'command')
-    if len(msg.points) != 1 or not msg.points[0].transforms:
-        raise BadMessage('malformed', f'command must hold one point with a transform, got '
-                         f'{len(msg.points)} points')
-    point = msg.points[0]
-    if not point.velocities or not point.accelerations:
-        raise BadMessage('malformed', 'command point must carry a velocity and an acceleration')
-    w, w_dot = point.velocities[0].angular, point.accelerations[0].angular
-    return stamp_to_ns(msg.header.stamp), Command(
-        p=_mrp_of(point.transforms[0].rotation, 'command'),
-        w=_finite((w.x, w.y, w.z), 'command rate'),
-        w_dot=_finite((w_dot.x, w_dot.y, w_dot.z), 'command acceleration'))
+    if not msg.points:
+        raise BadMessage('malformed', 'command holds no point')
+    start = stamp_to_ns(msg.header.stamp)
+    commands = []
+    for point in msg.points:
+        if not point.transforms or not point.velocities or not point.accelerations:
+            raise BadMessage('malformed', 'a command point must carry a transform, a velocity '
+                             'and an acceleration')
+        w, w_dot = point.velocities[0].angular, point.accelerations[0].angular
+        commands.append((start + stamp_to_ns(point.time_from_start), Command(
+            p=_mrp_of(point.transforms[0].rotation, 'command'),
+            w=_finite((w.x, w.y, w.z), 'command rate'),
+            w_dot=_finite((w_dot.x, w_dot.y, w_dot.z), 'command acceleration'))))
+    return commands
 
 
 @functools.lru_cache(maxsize=None)
@@ -180,20 +192,44 @@ TORQUE = Template(_prototype(WrenchStamped(), **{'header.frame_id': BODY_FRAME})
 VECTOR = {frame: Template(_prototype(Vector3Stamped(), **{'header.frame_id': frame}),
                           _STAMP + tuple(f'vector.{c}' for c in _XYZ))
           for frame in (BODY_FRAME, WORLD_FRAME)}
-COMMAND = Template(command_to_msg(0, Command(p=(0.0, 0.0, 0.0))),
-                   _STAMP + tuple(f'points[0].transforms[0].rotation.{c}' for c in 'wxyz')
-                   + tuple(f'points[0].velocities[0].angular.{c}' for c in _XYZ)
-                   + tuple(f'points[0].accelerations[0].angular.{c}' for c in _XYZ))
+_POINT = ('time_from_start.sec', 'time_from_start.nanosec') + tuple(
+    f'transforms[0].rotation.{c}' for c in 'wxyz') + tuple(
+    f'velocities[0].angular.{c}' for c in _XYZ) + tuple(
+    f'accelerations[0].angular.{c}' for c in _XYZ)
+
+
+@functools.lru_cache(maxsize=None)
+def command_template(points: int) -> Template:
+    """
+    Return the template of a command of `points` points (learned once per process).
+
+    About 0.12 s per point (the padding search decodes the message once per byte): the
+    reference and the controller learn theirs (`command_batch`) as they start.
+    """
+    template = Template(command_to_msg(0, [Command(p=(0.0, 0.0, 0.0))] * points, 0),
+                        _STAMP + tuple(f'points[{j}].{field}' for j in range(points)
+                                       for field in _POINT))
+    _COMMAND_BY_LENGTH[len(template.base)] = template
+    return template
+
+
+_COMMAND_BY_LENGTH: Dict[int, Template] = {}     # the templates learned, by their length
+
+
 CLOCK = Template(ClockMsg(), ('clock.sec', 'clock.nanosec'))
 
 
 def _values(template: Template, data: bytes):
     """Return the template's values of `data`, or (None, message) decoded by rclpy."""
+    values = template.read(data)
+    return (values, None) if values is not None else (None, _decode(data, template.type))
+
+
+def _decode(data: bytes, msg_type):
     try:
-        return template.read_or_decode(data)
+        return deserialize_message(data, msg_type)
     except Exception as error:       # rclpy's deserializer raises bare RuntimeErrors
-        raise BadMessage('undecodable',
-                         f'cannot decode {template.type.__name__}: {error}') from None
+        raise BadMessage('undecodable', f'cannot decode {msg_type.__name__}: {error}') from None
 
 
 def state_bytes(ns: int, p, w) -> bytes:
@@ -248,18 +284,29 @@ def torque_from_bytes(data: bytes):
     return values[0] * _NS + values[1], _finite(values[2:], 'torque')
 
 
-def command_bytes(ns: int, command: Command) -> bytes:
-    """Return the serialized `command_to_msg(ns, command)`."""
-    return COMMAND.write((ns // _NS, ns % _NS, *mrp_to_quat(command.p), *command.w,
-                          *command.w_dot))
+def command_bytes(ns: int, commands: Sequence[Command], dt_ns: int) -> bytes:
+    """Return the serialized `command_to_msg(ns, commands, dt_ns)`."""
+    values = [ns // _NS, ns % _NS]
+    for j, command in enumerate(commands):
+        values += (j * dt_ns // _NS, j * dt_ns % _NS, *mrp_to_quat(command.p), *command.w,
+                   *command.w_dot)
+    return command_template(len(commands)).write(values)
 
 
-def command_from_bytes(data: bytes):
-    """Return (ns, Command) of a serialized command; ValueError for a malformed one."""
-    values, msg = _values(COMMAND, data)
+def command_from_bytes(data: bytes) -> List[Tuple[int, Command]]:
+    """Return [(ns, Command)] of a serialized command; ValueError for a malformed one."""
+    template = _COMMAND_BY_LENGTH.get(len(data))
+    if template is None:                 # a number of points this process has not learned
+        return command_from_msg(_decode(data, MultiDOFJointTrajectory))
+    values, msg = _values(template, data)
     if msg is not None:
         return command_from_msg(msg)
-    return values[0] * _NS + values[1], Command(
-        p=checked_quat_to_mrp(values[2:6], 'command'),
-        w=_finite(values[6:9], 'command rate'),
-        w_dot=_finite(values[9:12], 'command acceleration'))
+    start = values[0] * _NS + values[1]
+    commands = []
+    for j in range(2, len(values), len(_POINT)):
+        point = values[j:j + len(_POINT)]
+        commands.append((start + point[0] * _NS + point[1], Command(
+            p=checked_quat_to_mrp(point[2:6], 'command'),
+            w=_finite(point[6:9], 'command rate'),
+            w_dot=_finite(point[9:12], 'command acceleration'))))
+    return commands

@@ -94,7 +94,7 @@ def values(node, specs: Sequence[Spec]) -> dict:
 
 
 def timing_specs():
-    """Return the step and the rate of the plot-only topics, which every node of the set shares."""
+    """Return the step and the rates every node of the set shares."""
     return [
         Spec('dt', 0.001, 'control step [s]', 1e-6, 1.0, True),
         # Only the loop (state, command, torque) and what the summary needs (x1, s) travel
@@ -102,6 +102,10 @@ def timing_specs():
         Spec('plot_period', 10, 'publish the plot-only topics (attitude_mrp, disturbance, '
              'applied_torque, command_mrp, x2, error_norm) every this many steps', 1, 1000000,
              True),
+        # The reference sends the commands of this many steps in one message, ahead: one
+        # delivery per batch to controller and recorder instead of one per step.
+        Spec('command_batch', 10, 'commands per command message (trajectory points, a '
+             'step apart)', 1, 100, True),
     ]
 
 

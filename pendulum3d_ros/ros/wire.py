@@ -171,10 +171,3 @@ class Template:
             if data[start:end] != base[start:end]:
                 return None
         return tuple(packer.unpack_from(data, offset)[0] for offset, packer in self._slots)
-
-    def read_or_decode(self, data: bytes):
-        """Return (values, None) if `data` fits, else (None, the rclpy message decoded)."""
-        values = self.read(data)
-        if values is not None:
-            return values, None
-        return None, deserialize_message(data, self.type)

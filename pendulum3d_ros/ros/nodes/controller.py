@@ -85,6 +85,7 @@ class Controller(params.ExplainedRefusals, Node, DoneMixin):
         self.model = config.plant_from_values(values)
         self.dt_ns = dt_nanoseconds(config.time_step(values))
         self.plot_period = values['plot_period']
+        convert.command_template(values['command_batch'])     # learned now, not in the loop
         self.realtime_priority = values['realtime_priority']
         self.step = ControlStep(config.controller_from_values(values), self.model)
         self.last_answer = None     # (state bytes, torque bytes), for a re-sent state
@@ -131,12 +132,13 @@ class Controller(params.ExplainedRefusals, Node, DoneMixin):
 
     def on_command(self, msg) -> None:
         try:
-            ns, command = convert.command_from_bytes(msg)
-            params.check_lead(self, ns, 'command')
+            commands = convert.command_from_bytes(msg)
+            params.check_lead(self, commands[-1][0], 'command')
         except ValueError as error:
             self.reject(error)
             return
-        self.publish(self.step.add_command(ns, command))
+        self.publish([answer for ns, command in commands
+                      for answer in self.step.add_command(ns, command)])
 
     def reject(self, error) -> None:
         self.rejected[convert.reason(error)] += 1

@@ -1,16 +1,19 @@
 """
 The `reference` node: streams the attitude command with its commanded rate and acceleration.
 
-On each state stamped t_k it publishes the commands for t_k and t_k + dt, so the controller
-already holds the command when the state for t_k + dt reaches it (the reference is off the
-critical path of the lockstep loop; only the first step waits for it). It reads the state's
-stamp (a state it cannot read, not finite, not a rotation or stamped far after its sim time is
-refused and counted) and publishes each stamp once (it remembers the last few: a stale,
-duplicate or far-future stamp does not stop it). The shape (constant or eq. 44) and its values
-are parameters; a change is validated and applies from the next step.
+On each state stamped t_k it makes sure the commands for t_k and t_k + dt are out, so the
+controller already holds the command when the state for t_k + dt reaches it (the reference is
+off the critical path of the lockstep loop; only the first step waits for it). It sends them
+`command_batch` steps at a time, one trajectory whose points are a step apart: when the state
+of the batch's last step comes, the next batch goes. It reads the state's stamp (a state it
+cannot read, not finite, not a rotation or stamped far after its sim time is refused and
+counted); a duplicate state sends nothing, a state outside the last batch (stale, or a new
+run) starts a batch at its own stamp. The shape (constant or eq. 44) and its values are
+parameters; a change is validated and applies from the next batch (at most `command_batch`
+steps later).
 """
 
-from collections import Counter, deque
+from collections import Counter
 
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.exceptions import ParameterError
@@ -20,8 +23,6 @@ from pendulum3d_ros.ros import convert, params, topics
 from pendulum3d_ros.ros.node_main import DoneMixin, run
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-
-RECENT = 8                # stamps remembered as published
 
 SPECS = params.timing_specs() + [
     params.Spec('shape', 'constant', 'constant | sinusoid'),
@@ -46,11 +47,13 @@ class Reference(params.ExplainedRefusals, Node, DoneMixin):
         self.reference = config.reference_from_values(values)
         self.dt_ns = dt_nanoseconds(config.time_step(values))
         self.plot_period = values['plot_period']
+        self.batch = values['command_batch']
+        convert.command_template(self.batch)       # learned now, not at the first state
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.command_pub = topics.create_publisher(self, 'command')
         self.mrp_pub = topics.create_publisher(self, 'command_mrp')
         topics.create_subscription(self, 'state', self.on_state, raw=True)
-        self.recent = deque(maxlen=RECENT)      # the stamps published last
+        self.sent = None                         # (first, last) stamp of the last batch
         self.rejected = Counter()
 
     def on_set_parameters(self, changed) -> SetParametersResult:
@@ -73,13 +76,19 @@ class Reference(params.ExplainedRefusals, Node, DoneMixin):
             self.rejected[convert.reason(error)] += 1
             self.get_logger().warning(f'ignoring state: {error}', throttle_duration_sec=1.0)
             return
-        for stamp in (ns, ns + self.dt_ns):
-            if stamp not in self.recent:
-                command = self.reference.at(stamp * 1e-9)
-                self.command_pub.publish(convert.command_bytes(stamp, command))
-                if params.plot_step(stamp, self.dt_ns, self.plot_period):
-                    self.mrp_pub.publish(convert.vector_bytes(stamp, command.p, WORLD_FRAME))
-                self.recent.append(stamp)
+        if self.sent is not None and self.sent[0] <= ns <= self.sent[1]:
+            if ns + self.dt_ns <= self.sent[1]:
+                return                           # both already out
+            start = self.sent[1] + self.dt_ns    # the next batch
+        else:
+            start = ns                           # the first state, a stale one or a new run
+        stamps = [start + j * self.dt_ns for j in range(self.batch)]
+        commands = [self.reference.at(stamp * 1e-9) for stamp in stamps]
+        self.command_pub.publish(convert.command_bytes(start, commands, self.dt_ns))
+        for stamp, command in zip(stamps, commands):
+            if params.plot_step(stamp, self.dt_ns, self.plot_period):
+                self.mrp_pub.publish(convert.vector_bytes(stamp, command.p, WORLD_FRAME))
+        self.sent = (start, stamps[-1])
 
     def figures(self) -> dict:
         """Return the final report: the states refused, by reason."""
