@@ -593,7 +593,8 @@ def soak(family: Family, args, domains, tmp: Path) -> None:
     family.trials += 1
     shm_files_before = len(os.listdir('/dev/shm'))
     run = pendulum3d_run(next(domains), '--mode', 'realtime', '--duration', '0', '--record',
-                         str(bag), '--logs', str(logs))
+                         str(bag), '--logs', str(logs),
+                         '--realtime-priority', str(args.realtime_priority))
     start, samples = time.monotonic(), []
     while time.monotonic() - start < seconds and run.poll() is None:
         time.sleep(period)
@@ -623,6 +624,7 @@ def soak(family: Family, args, domains, tmp: Path) -> None:
     drift = (rates[-1] - rates[0]) if len(rates) >= 2 else float('nan')
     family.figures = {
         'minutes': round((samples[-1][0]) / 60.0, 2), 'mode': 'realtime', 'dt': 0.001,
+        'scheduling': plant.get('scheduling'),
         'rss_mib_after_warmup': {n: round(v / 1024, 1) for n, v in early[0].items()},
         'rss_mib_end': {n: round(v / 1024, 1) for n, v in end.items()},
         'rss_growth_mib': {n: round(v, 1) for n, v in growth.items()},
@@ -672,6 +674,9 @@ def main(argv=None) -> int:
                         help='comma-separated families (default: all)')
     parser.add_argument('--soak-minutes', type=float, default=None,
                         help='soak length [min] (default 30, --quick 0.75)')
+    parser.add_argument('--realtime-priority', type=int, default=0, metavar='0-99',
+                        help="the soak's plant and controller under SCHED_FIFO at this "
+                        'priority (pendulum3d run --realtime-priority; default 0: off)')
     parser.add_argument('--domain-id', type=int, default=150,
                         help='first ROS_DOMAIN_ID; each run takes the next')
     parser.add_argument('--seed', type=int, default=1, help='random seed of the faults')
