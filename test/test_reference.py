@@ -3,7 +3,7 @@
 import numpy as np
 from pendulum3d_ros.core.attitude import mrp_rate
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.reference import ConstantReference, SinusoidReference
+from pendulum3d_ros.core.reference import ConstantReference, next_batch, SinusoidReference
 import pytest
 
 H = 1e-5
@@ -47,3 +47,26 @@ def test_bad_reference_refused():
     with pytest.raises(ParameterError, match=r'sinusoid.frequency\[0\] = 1e\+308 with '
                        r'sinusoid.amplitude\[0\] = 0.1 commands .* must be <= 1e\+06'):
         SinusoidReference(frequency=(1e308, 0.5, 0.5))
+
+
+def test_batches_cover_every_step_one_ahead_and_send_each_stamp_once():
+    dt, batch = 7, 10
+    sent, covered = None, []
+    for k in list(range(45)) + [44, 44]:             # in order, then the last one re-sent
+        start = next_batch(sent, k * dt, dt)
+        if start is not None:
+            sent = (start, start + (batch - 1) * dt)
+            covered += range(start, sent[1] + 1, dt)
+        assert k * dt in covered and (k + 1) * dt in covered    # the next command is out
+    assert covered == list(range(0, 50 * dt, dt))            # each stamp once, none skipped
+
+
+def test_a_state_outside_the_last_batch_starts_one_at_its_stamp():
+    sent = (100, 190)                                # ten steps of 10 ns
+    assert next_batch(sent, 100, 10) is None         # a duplicate of the batch's first
+    assert next_batch(sent, 180, 10) is None
+    assert next_batch(sent, 190, 10) == 200          # the batch's last: the next batch
+    assert next_batch(sent, 50, 10) == 50            # stale
+    assert next_batch(sent, 0, 10) == 0              # a new run
+    assert next_batch(sent, 500, 10) == 500          # a jump ahead
+    assert next_batch(None, 30, 10) == 30            # the first state

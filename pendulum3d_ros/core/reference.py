@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import enum
 import math
+from typing import Optional, Tuple
 
 from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import sigma, skew
@@ -104,3 +105,16 @@ def command_from_mrp(p: Vec, p_dot: Vec, p_ddot: Vec) -> Command:
 
 
 Reference = ConstantReference | SinusoidReference
+
+
+def next_batch(sent: Optional[Tuple[int, int]], ns: int, dt_ns: int) -> Optional[int]:
+    """
+    Return the first stamp of the commands to send on the state stamped `ns`, or None.
+
+    `sent` is (first, last) stamp of the last batch sent. The commands for ns and ns + dt must
+    be out: within the last batch, the next batch starts after it once ns + dt is past it; a
+    state outside it (the first, a stale one, a new run) starts a batch at its own stamp.
+    """
+    if sent is not None and sent[0] <= ns <= sent[1]:
+        return None if ns + dt_ns <= sent[1] else sent[1] + dt_ns
+    return ns

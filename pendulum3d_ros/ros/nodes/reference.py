@@ -17,6 +17,7 @@ from collections import Counter
 
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.reference import next_batch
 from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.topics import WORLD_FRAME
 from pendulum3d_ros.ros import convert, params, topics
@@ -76,12 +77,9 @@ class Reference(params.ExplainedRefusals, Node, DoneMixin):
             self.rejected[convert.reason(error)] += 1
             self.get_logger().warning(f'ignoring state: {error}', throttle_duration_sec=1.0)
             return
-        if self.sent is not None and self.sent[0] <= ns <= self.sent[1]:
-            if ns + self.dt_ns <= self.sent[1]:
-                return                           # both already out
-            start = self.sent[1] + self.dt_ns    # the next batch
-        else:
-            start = ns                           # the first state, a stale one or a new run
+        start = next_batch(self.sent, ns, self.dt_ns)
+        if start is None:
+            return                               # its commands are out
         stamps = [start + j * self.dt_ns for j in range(self.batch)]
         commands = [self.reference.at(stamp * 1e-9) for stamp in stamps]
         self.command_pub.publish(convert.command_bytes(start, commands, self.dt_ns))
