@@ -198,6 +198,9 @@ _POINT = ('time_from_start.sec', 'time_from_start.nanosec') + tuple(
     f'accelerations[0].angular.{c}' for c in _XYZ)
 
 
+_COMMAND_BY_LENGTH: Dict[int, Template] = {}     # the templates learned, by their length
+
+
 @functools.lru_cache(maxsize=None)
 def command_template(points: int) -> Template:
     """
@@ -211,9 +214,6 @@ def command_template(points: int) -> Template:
                                        for field in _POINT))
     _COMMAND_BY_LENGTH[len(template.base)] = template
     return template
-
-
-_COMMAND_BY_LENGTH: Dict[int, Template] = {}     # the templates learned, by their length
 
 
 CLOCK = Template(ClockMsg(), ('clock.sec', 'clock.nanosec'))

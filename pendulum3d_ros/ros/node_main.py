@@ -39,14 +39,26 @@ def spin_until_done(executor, done: Future) -> None:
         executor.spin_once(timeout_sec=SPIN_PERIOD)
 
 
-def take_waiting(subscription):
+class PolledReaders:
     """
-    Yield (message, info) of every message waiting in `subscription`'s reader.
+    Mixin of a node whose readers in `self.polled` ({key: subscription}) no executor dispatches.
 
-    For readers an executor does not dispatch (a node's `subscriptions` hides them): the
-    recorder and the run monitor empty theirs in batches, a wake-up per batch instead of a
-    callback per message.
+    The recorder and the run monitor empty them in batches (`take_waiting`): a wake-up per
+    batch instead of a callback per message. Set `polled` before Node's __init__, which reads
+    `subscriptions`.
     """
+
+    polled: dict
+
+    @property
+    def subscriptions(self):
+        """Return the subscriptions an executor dispatches: not the polled ones."""
+        polled = set(self.polled.values())
+        return (s for s in super().subscriptions if s not in polled)
+
+
+def take_waiting(subscription):
+    """Yield (message, info) of every message waiting in `subscription`'s reader."""
     with subscription.handle:
         while (taken := subscription.handle.take_message(subscription.msg_type,
                                                          subscription.raw)) is not None:

@@ -14,7 +14,7 @@ from typing import Dict, List
 
 from pendulum3d_ros.core.summary import RunSummary, StampJoin
 from pendulum3d_ros.ros import convert, qos, topics
-from pendulum3d_ros.ros.node_main import take_waiting
+from pendulum3d_ros.ros.node_main import PolledReaders, take_waiting
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -23,7 +23,7 @@ WATCHED = ('state', 'torque', 'x1', 's', 'attitude_mrp', 'disturbance', 'applied
 _SUMMARIZED = {'x1': 'x1', 's': 's', 'torque': 'u'}
 
 
-class Monitor(Node):
+class Monitor(PolledReaders, Node):
     """Summarizes x1, s and the torque as they come; optionally keeps every sample."""
 
     def __init__(self, context, summary: RunSummary, keep_samples: bool = False):
@@ -35,30 +35,21 @@ class Monitor(Node):
         self.latest_ns = -1
         self.torque_wall = [None, None]     # when the first and the latest torque came [s]
         self.bad_messages = 0
-        self._polled = {}                    # before Node's: `subscriptions` reads it
+        self.polled = {}                     # the per-step readers (PolledReaders)
         super().__init__('monitor', context=context,
                          parameter_overrides=[Parameter('use_sim_time', value=False)])
         for name in WATCHED if keep_samples else tuple(_SUMMARIZED):
-            self._polled[name] = topics.create_subscription(
+            self.polled[name] = topics.create_subscription(
                 self, name, lambda msg, info, name=name: self.on_message(
                     name, msg, info['received_timestamp']), qos.LISTENER, raw=True)
         topics.create_subscription(self, 'active_controller',
                                    lambda msg: self.active.append(msg.data))
 
-    @property
-    def subscriptions(self):
-        """Return the subscriptions an executor dispatches: not the polled ones (`take`)."""
-        polled = set(self._polled.values())
-        return (s for s in super().subscriptions if s not in polled)
-
-    def take(self) -> int:
-        """Take every message waiting in the per-step readers; return how many."""
-        count = 0
-        for subscription in self._polled.values():
+    def take(self) -> None:
+        """Take every message waiting in the per-step readers."""
+        for subscription in self.polled.values():
             for msg, info in take_waiting(subscription):
                 subscription.callback(msg, info)
-                count += 1
-        return count
 
     def on_message(self, name: str, msg, received_ns: int) -> None:
         try:

@@ -102,7 +102,7 @@ from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.convert import message_class
-from pendulum3d_ros.ros.node_main import make_executor, take_waiting
+from pendulum3d_ros.ros.node_main import make_executor, PolledReaders, take_waiting
 from pendulum3d_ros.ros.node_main import return_free_memory
 from rcl_interfaces.msg import FloatingPointRange
 from rcl_interfaces.msg import IntegerRange
@@ -214,11 +214,11 @@ def _is_hidden(topic: str) -> bool:
     return any(part.startswith('_') for part in topic.split('/'))
 
 
-class Recorder(Node):
+class Recorder(PolledReaders, Node):
     """Record topics into a rosbag2-layout MCAP bag (see the module docstring)."""
 
     def __init__(self, **kwargs):
-        self._subscriptions_by_topic = {}     # before Node's: `subscriptions` reads it
+        self.polled = {}                      # topic -> its reader (PolledReaders)
         self._lost_status = {}                # topic -> the reader's message-lost status
         self.lost = Counter()                 # topic -> messages DDS will never deliver
         super().__init__(NODE_NAME, **kwargs)
@@ -331,12 +331,6 @@ class Recorder(Node):
         settings['exclude_topics'] = list(settings['exclude_topics'] or [])
         return settings
 
-    @property
-    def subscriptions(self):
-        """Return the subscriptions an executor dispatches: not the recorded topics' (`take`)."""
-        polled = set(self._subscriptions_by_topic.values())
-        return (s for s in super().subscriptions if s not in polled)
-
     def take(self) -> int:
         """
         Write every message waiting in the recorded topics' readers; return how many.
@@ -346,7 +340,7 @@ class Recorder(Node):
         readers were being emptied, which may be written in the next batch).
         """
         batch = []
-        for subscription in self._subscriptions_by_topic.values():
+        for subscription in self.polled.values():
             batch.extend((info['received_timestamp'], subscription.callback, data)
                          for data, info in take_waiting(subscription))
         batch.sort(key=itemgetter(0))
@@ -378,7 +372,7 @@ class Recorder(Node):
 
     def _discover_topics(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic in self._subscriptions_by_topic:
+            if topic in self.polled:
                 self._adapt(topic, types)
                 continue
             if topic in self._refused:
@@ -392,7 +386,7 @@ class Recorder(Node):
 
     def _adapt(self, topic, types) -> None:
         """Subscribe again, with weaker QoS, if a publisher cannot match the subscription."""
-        current = self._subscriptions_by_topic[topic].qos_profile
+        current = self.polled[topic].qos_profile
         offered = [e.qos_profile for e in self.get_publishers_info_by_topic(topic)
                    if e.topic_type == types[0]]
         needed = subscription_qos(offered, self._queue_depth)
@@ -432,7 +426,7 @@ class Recorder(Node):
         subscription = self.create_subscription(
             msg_type, topic, self._writer_for(topic, has_leading_stamp(type_name)), qos,
             raw=True)
-        self._subscriptions_by_topic[topic] = subscription
+        self.polled[topic] = subscription
         with subscription.handle:
             self._lost_status[topic] = _rclpy.EventHandle(
                 subscription.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST)
@@ -443,7 +437,7 @@ class Recorder(Node):
     def _unsubscribe(self, topic: str) -> None:
         """Destroy the reader of `topic` and its message-lost status."""
         self._lost_status.pop(topic).destroy_when_not_in_use()
-        self.destroy_subscription(self._subscriptions_by_topic.pop(topic))
+        self.destroy_subscription(self.polled.pop(topic))
 
     def count_lost(self) -> None:
         """Add what each reader's message-lost status counted since the last look; say so."""
@@ -513,7 +507,7 @@ class Recorder(Node):
 
     def destroy_node(self) -> None:
         self.count_lost()
-        for topic in list(self._subscriptions_by_topic):
+        for topic in list(self.polled):
             self._unsubscribe(topic)
         super().destroy_node()
 
