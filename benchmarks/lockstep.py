@@ -45,7 +45,7 @@ import tempfile
 from unittest import mock
 
 from pendulum3d_ros.analysis.figures import bag_metrics
-from pendulum3d_ros.core.config import load_scenario
+from pendulum3d_ros.core.config import load_scenario, scenario_path
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.core.topics import TOPICS
 from pendulum3d_ros.ros import environment
@@ -116,6 +116,11 @@ def _bag_problems(bag: Path, summary: dict) -> list:
     steps = summary['steps']
     problems = [f'bag {topic}: {counts.get(topic, 0)} of {steps} messages'
                 for topic in PER_STEP if counts.get(topic, 0) < steps]
+    batch = yaml.safe_load(scenario_path(SCENARIO).read_text())['/**']['ros__parameters'][
+        'command_batch']
+    if counts.get('/command', 0) * batch < steps:        # a trajectory of `batch` steps each
+        problems.append(f'bag /command: {counts.get("/command", 0)} batches of {batch} for '
+                        f'{steps} steps')
     from_bag = bag_metrics(bag, note=lambda text: None)
     problems += [f'bag metrics {key}: {from_bag[key]!r}, run {summary[key]!r}'
                  for key in from_bag if key != 'wall_time_s' and from_bag[key] != summary[key]]

@@ -5,10 +5,12 @@ import subprocess
 
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.figures import bag_metrics
-from pendulum3d_ros.ros import environment
+from pendulum3d_ros.ros import convert, environment
 from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.launch import LaunchError, run_closed_loop
 import pytest
+from rclpy.serialization import deserialize_message
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 pytestmark = pytest.mark.dds
 
@@ -25,11 +27,16 @@ def test_bag_metrics_equal_the_run_summary(domain_id, tmp_path):
         if key != 'wall_time_s':
             assert from_bag[key] == value, key
     # Every state the monitor saw is in the bag (the first may be there twice: the plant
-    # re-sends it until the first torque arrives), and the command, torque, x1 and s of each.
+    # re-sends it until the first torque arrives), and the command (a point of a batch),
+    # torque, x1 and s of each.
     stamps = [bag.leading_stamp_ns(m.data) for m in bag.read_messages(record, ['/state'])]
     assert set(stamps) == set(outcome.samples['state'])
     assert len(stamps) - len(set(stamps)) == stamps.count(0) - 1
-    for topic in ('/command', '/torque', '/x1', '/s'):
+    commanded = {ns for m in bag.read_messages(record, ['/command'])
+                 for ns, _ in convert.command_from_msg(
+                     deserialize_message(m.data, MultiDOFJointTrajectory))}
+    assert set(stamps) <= commanded
+    for topic in ('/torque', '/x1', '/s'):
         answered = {bag.leading_stamp_ns(m.data) for m in bag.read_messages(record, [topic])}
         assert set(stamps) <= answered, topic
     metadata = bag.read_metadata(record)
