@@ -10,6 +10,7 @@ from pathlib import Path
 import subprocess
 import sys
 
+from helpers import claim_domains
 from pendulum3d_ros.ros.environment import ros_environment
 import pytest
 
@@ -18,10 +19,10 @@ pytestmark = pytest.mark.dds
 SCRIPT = Path(__file__).resolve().parents[1] / 'benchmarks' / 'faults.py'
 
 
-def test_quick_campaign_has_no_crash_hang_or_silent_loss(tmp_path, domain_id):
+def test_quick_campaign_has_no_crash_hang_or_silent_loss(tmp_path):
     out = tmp_path / 'faults.json'
-    # The campaign takes one domain per run (about 15) from `first` on, below 233.
-    first = 150 + domain_id % 60
+    # The campaign takes one domain per run (about 15) from `first` on.
+    first = claim_domains(20)
     result = subprocess.run([sys.executable, str(SCRIPT), '--quick', '--json', str(out),
                              '--domain-id', str(first), '--keep', str(tmp_path / 'runs')],
                             env=ros_environment(first), capture_output=True, text=True,

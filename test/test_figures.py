@@ -10,7 +10,6 @@ loopback DDS to check that its ``custom_data`` parameter reaches metadata.yaml.
 
 import argparse
 import json
-import os
 from pathlib import Path
 import signal
 import struct
@@ -19,6 +18,7 @@ import time
 
 from geometry_msgs.msg import Vector3Stamped
 from geometry_msgs.msg import WrenchStamped
+from helpers import claim_domains
 from matplotlib.image import imread
 import numpy as np
 from pendulum3d_ros import bag
@@ -269,7 +269,7 @@ def test_cli_module_bag_metrics_in_a_process(tmp_path):
     done = subprocess.run(
         [str(executable('pendulum3d')), 'bag', 'metrics', str(bag_dir),
          '--json', str(out), '--settle-tol', '0.01'],
-        capture_output=True, text=True, timeout=120, env=ros_environment(domain_id=231))
+        capture_output=True, text=True, timeout=120, env=ros_environment(domain_id=DOMAIN_ID))
     assert done.returncode == 0, done.stderr
     assert '(scenario unknown) / gptsmc' in done.stdout
     assert 'T_c = 4.0' in done.stderr
@@ -438,7 +438,7 @@ def test_custom_data_round_trip_through_metadata_yaml_and_mcap_record(tmp_path):
 
 
 # Fast DDS refuses domain ids above 232 (its port formula overflows), so of 231-240 only two.
-DOMAIN_ID = 231 + os.getpid() % 2
+DOMAIN_ID = claim_domains()
 
 
 def _recorder(tmp_path, name, *parameters):

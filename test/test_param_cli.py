@@ -10,12 +10,13 @@ import os
 import subprocess
 import sys
 
+from helpers import claim_domains
 from pendulum3d_ros.ros.environment import executable, ros_environment
 import pytest
 
 pytestmark = pytest.mark.dds
 
-DOMAIN_ID = 211
+DOMAIN_ID = claim_domains()
 TIMEOUT = 20.0
 REFUSED_GAIN = 7.5
 REFUSAL_REASON = f'gain {REFUSED_GAIN} is refused on purpose by the test node'

@@ -8,12 +8,12 @@ be acknowledged before signalling it. What the bag holds is decoded by ``mcap_ro
 ``rosbags`` and compared with what was published.
 """
 
-import os
 from pathlib import Path
 import signal
 import subprocess
 import time
 
+from helpers import claim_domains
 from mcap_ros2.reader import read_ros2_messages
 from pendulum3d_ros import bag
 from pendulum3d_ros.bag.layout import LAYOUT_NAME, layout_text
@@ -38,7 +38,7 @@ from test_bag import TOPICS
 
 pytestmark = pytest.mark.dds
 
-DOMAIN_ID = 150 + os.getpid() % 50
+DOMAIN_ID = claim_domains()
 TIMEOUT = 20.0
 # Reliable, and deep enough that no message is replaced before the recorder acknowledges it.
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,

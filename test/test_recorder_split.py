@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 
+from helpers import claim_domains
 from mcap.reader import make_reader
 from pendulum3d_ros import bag
 from pendulum3d_ros.ros.environment import ros_environment
@@ -34,7 +35,7 @@ import yaml
 
 pytestmark = pytest.mark.dds
 
-DOMAIN_ID = 212 + os.getpid() % 19
+DOMAIN_ID = claim_domains()
 REPO = Path(__file__).resolve().parents[1]
 MAIN = ('import sys; sys.argv[0] = "recorder"; '
         'from pendulum3d_ros.ros.nodes.recorder import main; sys.exit(main())')

@@ -48,17 +48,37 @@ def finish(proc, timeout=120):
     return proc.returncode, out, err
 
 
-def test_switch_from_a_second_terminal_with_no_domain_set(tmp_path):
-    """The README's two-terminal flow: no ROS_DOMAIN_ID anywhere, both find domain 0."""
+@pytest.fixture
+def own_network():
+    """Return the command prefix of a network namespace of this test's own (root only)."""
+    if os.geteuid() != 0:
+        pytest.skip('a network namespace of its own needs root (domain 0 may be in use)')
+    name = f'p3d_domain0_{os.getpid()}'
+    subprocess.run(['ip', 'netns', 'add', name], check=True, timeout=30)
+    try:
+        subprocess.run(['ip', '-n', name, 'link', 'set', 'lo', 'up'], check=True, timeout=30)
+        yield ['ip', 'netns', 'exec', name]
+    finally:
+        subprocess.run(['ip', 'netns', 'delete', name], capture_output=True, timeout=30)
+
+
+def test_switch_from_a_second_terminal_with_no_domain_set(tmp_path, own_network):
+    """
+    The README's two-terminal flow: no ROS_DOMAIN_ID anywhere, both find domain 0.
+
+    In a network namespace of their own, whose loopback no other set on this machine shares.
+    """
     env = ros_environment()
     env.pop('ROS_DOMAIN_ID', None)
     logs = tmp_path / 'logs'
-    run = pendulum3d('run', '--scenario', 'upright', '--duration', '0', '--logs', str(logs),
-                     env=env)
+    run = subprocess.Popen(own_network + [str(executable('pendulum3d')), 'run', '--scenario',
+                                          'upright', '--duration', '0', '--logs', str(logs)],
+                           env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         wait_for_log(logs / 'plant.log', 'starting')
-        switch = subprocess.run([str(executable('pendulum3d')), 'param', 'set', '/controller',
-                                 'controller', 'gsmc', '--timeout', '60'],
+        switch = subprocess.run(own_network + [str(executable('pendulum3d')), 'param', 'set',
+                                               '/controller', 'controller', 'gsmc',
+                                               '--timeout', '60'],
                                 env=env, capture_output=True, text=True, timeout=120)
         assert switch.returncode == 0, switch.stderr
         assert switch.stdout.strip() == 'Set parameter successful'

@@ -3,7 +3,7 @@
 import argparse
 import sys
 
-from pendulum3d_ros.core.exceptions import Pendulum3dError
+from pendulum3d_ros.core.exceptions import Interrupted, Pendulum3dError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -24,6 +24,9 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
+    except Interrupted as error:
+        print(f'pendulum3d: {error}', file=sys.stderr)
+        return error.exit_code
     except Pendulum3dError as error:
         print(f'pendulum3d: error: {error}', file=sys.stderr)
         return 2

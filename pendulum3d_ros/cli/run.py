@@ -28,7 +28,7 @@ def run_command(args) -> int:
         viz=not args.no_viz, foxglove_port=args.foxglove_port if args.foxglove else None,
         realtime_priority=args.realtime_priority)
     print(format_summary(outcome.summary))
-    for message in outcome.messages:
+    for message in outcome.messages + outcome.notes:
         print(f'pendulum3d run: {message}', file=sys.stderr)
     print(f'node logs in {outcome.log_dir}', file=sys.stderr)
     if outcome.interrupted:
@@ -65,7 +65,7 @@ def demo_command(args) -> int:
             summaries.append(outcome.summary)
             bags.setdefault(scenario, []).append(out / 'bags' / name)
             failures += bool(outcome.messages)
-            for message in outcome.messages:
+            for message in outcome.messages + outcome.notes:
                 print(f'  {message}', file=sys.stderr)
     table = format_table(summaries)
     print(table)

@@ -17,6 +17,12 @@ class BagError(Pendulum3dError, RuntimeError):
     """A recording cannot be written or read as asked."""
 
 
+class Interrupted(Pendulum3dError):
+    """Ctrl-C (or SIGTERM) came before anything ran; the command exits as interrupted (130)."""
+
+    exit_code = 130
+
+
 class BadMessage(Pendulum3dError, ValueError):
     """A message a node refuses; `reason` is the short name its report counts it under."""
 

@@ -69,6 +69,12 @@ TOPICS: Tuple[Topic, ...] = (
 
 BY_NAME: Dict[str, Topic] = {t.name: t for t in TOPICS}
 
+#: The topics with a sample every step: what a listener must take all of (core.flow).
+PER_STEP: Tuple[str, ...] = tuple(t.name for t in TOPICS if t.rate == 'per step')
+#: Hidden (not recorded by default, not in the table): each listener's progress, a
+#: std_msgs/Header whose stamp is the newest step it holds and frame_id its node's name.
+PROGRESS_TOPIC = '_progress'
+
 
 def topic(name: str) -> Topic:
     """Return the topic named `name` (KeyError naming the known ones otherwise)."""

@@ -25,12 +25,12 @@ import time
 from typing import Dict, List, Optional
 
 from pendulum3d_ros.core import config
-from pendulum3d_ros.core.exceptions import Pendulum3dError
+from pendulum3d_ros.core.exceptions import Interrupted, Pendulum3dError
 from pendulum3d_ros.core.simulation import describe, dt_nanoseconds, step_count
 from pendulum3d_ros.core.summary import RunSummary
 from pendulum3d_ros.core.topics import published_by
 from pendulum3d_ros.ros import environment
-from pendulum3d_ros.ros.node_main import make_executor
+from pendulum3d_ros.ros.node_main import make_executor, normal_scheduling
 from pendulum3d_ros.ros.nodes.monitor import Monitor
 import rclpy
 from rclpy.signals import SignalHandlerOptions
@@ -61,6 +61,14 @@ class LaunchError(Pendulum3dError, RuntimeError):
     """The node set could not be brought up or did not end cleanly."""
 
 
+#: Nodes whose process runs on idle CPU time (node_main.run_in_background): lifted to normal
+#: scheduling to stop, and one that still does not stop in time is killed without failing the
+#: run (it holds nothing the run needs).
+BACKGROUND = ('viz',)
+#: Exit codes of a node ended by the interruption itself (its signal before rclpy's handlers).
+_INTERRUPTED_CODES = (0, -signal.SIGINT, -signal.SIGTERM)
+
+
 @dataclass
 class RunOutcome:
     """What a closed-loop run over DDS produced."""
@@ -71,7 +79,8 @@ class RunOutcome:
     exit_codes: Dict[str, int]
     log_dir: Path
     interrupted: bool = False
-    messages: List[str] = field(default_factory=list)
+    messages: List[str] = field(default_factory=list)     # what went wrong: the run fails
+    notes: List[str] = field(default_factory=list)        # worth saying, not a failure
 
 
 def _node_command(node: str, params_files: List[str]) -> List[str]:
@@ -353,8 +362,8 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     finally:
         if line:
             line.close()
-        exit_codes = _stop_all(processes, order=('plant', 'composed', 'controller', 'reference',
-                                                 'viz', 'recorder'))
+        exit_codes, killed = _stop_all(processes, order=(
+            'plant', 'composed', 'controller', 'reference', 'viz', 'recorder'))
         for log in log_files:
             log.close()
         executor.shutdown()
@@ -366,8 +375,13 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
         for signum, handler in previous_handlers.items():
             signal.signal(signum, handler)
 
+    notes = []
     for node, code in exit_codes.items():
-        if code != 0 and not any(m.startswith(f'{node} exited') for m in messages):
+        if node in killed and node in BACKGROUND:
+            notes.append(f'{node} did not stop within {STOP_TIMEOUT:g} s (it runs on idle CPU '
+                         'time only, and the machine is busy): killed')
+        elif code != 0 and not (interrupted and code in _INTERRUPTED_CODES) and not any(
+                m.startswith(f'{node} exited') for m in messages):
             messages.append(f'{node} exited with {code}; see {logs / (node + ".log")}')
     if record is not None:
         lost = (final_reports(logs / 'recorder.log').get('recorder') or {}).get('lost')
@@ -375,6 +389,8 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
             messages.append(f'the recorder lost {sum(lost.values())} messages ('
                             + ', '.join(f'{topic} {n}' for topic, n in sorted(lost.items()))
                             + f'): the bag is not complete; see {logs / "recorder.log"}')
+    if not summary.steps and interrupted and not messages:
+        raise Interrupted('interrupted before the run started: nothing ran')
     if not summary.steps:
         raise LaunchError('\n'.join(messages + [
             'the run produced no data: no control step with x1, s and torque all present; '
@@ -388,24 +404,27 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     return RunOutcome(summary=result,
                       samples=monitor.samples, active_controllers=list(monitor.active),
                       exit_codes=exit_codes, log_dir=logs, interrupted=interrupted,
-                      messages=messages)
+                      messages=messages, notes=notes)
 
 
-def _stop_all(processes: Dict[str, subprocess.Popen], order) -> Dict[str, int]:
-    """Send SIGINT in `order`, wait for each, kill what hangs; return the exit codes."""
-    codes = {}
+def _stop_all(processes: Dict[str, subprocess.Popen], order):
+    """Send SIGINT in `order`, wait for each, kill what hangs; return (exit codes, killed)."""
+    codes, killed = {}, []
     for node in order:
         proc = processes.get(node)
         if proc is None:
             continue
         if proc.poll() is None:
+            if node in BACKGROUND:
+                normal_scheduling(proc.pid)     # or it may get no CPU time to stop
             proc.send_signal(signal.SIGINT)
         try:
             codes[node] = proc.wait(timeout=STOP_TIMEOUT)
         except subprocess.TimeoutExpired:
             proc.kill()
             codes[node] = proc.wait()
-    return codes
+            killed.append(node)
+    return codes, killed
 
 
 def node_pids(log_dir) -> Dict[str, int]:

@@ -14,6 +14,9 @@
   sets itself unless RMW_FASTRTPS_USE_QOS_FROM_XML=1, which only the recorder's process sets
   (environment.free_reader_memory): for it they are the rmw's own (synchronous publishing
   since Iron, data sharing off, builtin histories reallocating) but for its readers, DYNAMIC.
+  Writers send a heartbeat every 0.1 s (Fast DDS: 3 s): a reader that missed a datagram (its
+  socket overflowed while it was starved) learns of it and has it resent within 0.1 s, while
+  the sample is still in the writer's history (ros/qos.py HISTORY).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -61,6 +64,9 @@
       <publishMode><kind>SYNCHRONOUS</kind></publishMode>
       <data_sharing><kind>OFF</kind></data_sharing>
     </qos>
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+    </times>
     <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
   </data_writer>
 </profiles>

@@ -6,14 +6,19 @@ import json
 import os
 import signal
 import sys
+import time
 
-from pendulum3d_ros.core.exceptions import Pendulum3dError
-from pendulum3d_ros.ros import environment
+from pendulum3d_ros.bag.schema import leading_stamp_ns
+from pendulum3d_ros.core.exceptions import BagError, Pendulum3dError
+from pendulum3d_ros.core.flow import newest_common_ns
+from pendulum3d_ros.core.topics import PROGRESS_TOPIC
+from pendulum3d_ros.ros import environment, qos
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.task import Future
+from std_msgs.msg import Header
 
 # How long one spin_once may wait before the loop checks `done` again [s].
 SPIN_PERIOD = 0.1
@@ -46,15 +51,63 @@ class PolledReaders:
     The recorder and the run monitor empty them in batches (`take_waiting`): a wake-up per
     batch instead of a callback per message. Set `polled` before Node's __init__, which reads
     `subscriptions`.
+
+    Both are listeners that must see every sample: after each batch they report how far they
+    have taken the per-step topics (`report_progress`), which the lockstep plant waits for
+    (core.flow). `took(key, data)` notes the newest message of a reader.
     """
 
     polled: dict
+    _per_step = frozenset()
+    _newest = None
+    _reported = (None, 0.0)         # (ns, monotonic time) of the last report
+    #: [s] between two reports of unchanged progress: how the plant learns of a new listener.
+    PROGRESS_PERIOD = 0.5
 
     @property
     def subscriptions(self):
         """Return the subscriptions an executor dispatches: not the polled ones."""
         polled = set(self.polled.values())
         return (s for s in super().subscriptions if s not in polled)
+
+    def init_progress(self, per_step_keys) -> None:
+        """Report progress on the keys of `polled` that are per-step topics (`PER_STEP`)."""
+        self._per_step = frozenset(per_step_keys)
+        self._newest = {}
+        self._progress_pub = self.create_publisher(Header, PROGRESS_TOPIC, qos.PROGRESS)
+
+    def took(self, key, data: bytes) -> None:
+        """Note `data` as the newest message taken from reader `key`."""
+        if key in self._per_step:
+            self._newest[key] = data
+
+    def report_progress(self) -> None:
+        """Publish the newest step held on every per-step topic that has a publisher."""
+        if self._newest is None:
+            return
+        newest = []
+        for key in self._per_step:
+            subscription = self.polled.get(key)
+            if subscription is not None and subscription.get_publisher_count() > 0:
+                data = self._newest.get(key)
+                newest.append(-1 if data is None else _stamp_or_none(data))
+        ns = newest_common_ns(n for n in newest if n is not None)
+        now = time.monotonic()
+        if ns is None or (ns == self._reported[0]
+                          and now - self._reported[1] < self.PROGRESS_PERIOD):
+            return
+        self._reported = (ns, now)
+        msg = Header(frame_id=self.get_fully_qualified_name())
+        # -1 ns (sec -1, nanosec 999999999) when nothing was taken yet: before t = 0.
+        msg.stamp.sec, msg.stamp.nanosec = divmod(ns, 1_000_000_000)
+        self._progress_pub.publish(msg)
+
+
+def _stamp_or_none(data: bytes):
+    try:
+        return leading_stamp_ns(data)
+    except BagError:
+        return None
 
 
 def take_waiting(subscription):
@@ -122,6 +175,22 @@ def run_in_background(logger) -> None:
     logger.info(f'running SCHED_IDLE ({threads} threads): only on otherwise idle CPU time')
 
 
+def normal_scheduling(pid: int) -> bool:
+    """
+    Put every thread of process `pid` back under SCHED_OTHER; return False if refused.
+
+    For a background node asked to stop on a busy machine: under SCHED_IDLE it may get no CPU
+    time to run its shutdown. Leaving SCHED_IDLE needs CAP_SYS_NICE or an RLIMIT_NICE of 20
+    (sched(7)); without either the node stays where it is.
+    """
+    try:
+        for tid in os.listdir(f'/proc/{pid}/task'):
+            os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError):
+        return False
+    return True
+
+
 def _schedule_threads(policy: int, priority: int, cpu: int = None) -> int:
     """Put every thread of this process under `policy` (on `cpu`), all or none; return how many."""
     threads = [int(tid) for tid in os.listdir('/proc/self/task')]
@@ -160,8 +229,9 @@ def run(*node_types, args=None) -> int:
     every node is `background` (the viz), under SCHED_IDLE.
     rclpy's signal handlers turn SIGINT and SIGTERM into a context shutdown, which ends the
     spin with ExternalShutdownException (or KeyboardInterrupt, or a bare RuntimeError from
-    rclpy, taken for the signal only if one came); either way each node's `close()` runs
-    before it is destroyed, and the exit code is 0. A node that meets one of the package's
+    rclpy, taken for the signal only if one came); either way each node is destroyed, then
+    its `close()` logs its final report (to the console and log file, not /rosout), and the
+    exit code is 0. A node that meets one of the package's
     errors (parameters refused at start-up, a bag it cannot write) exits with 2 and the
     reason, without a traceback.
     """
@@ -170,6 +240,7 @@ def run(*node_types, args=None) -> int:
         signal.signal(signum, _note_signal)
     rclpy.init(args=args)
     nodes = []
+    executor = None
     try:
         executor = make_executor()
         for node_type in node_types:
@@ -200,9 +271,14 @@ def run(*node_types, args=None) -> int:
             raise
         return 0
     finally:
+        # The executor let go of the nodes and each destroyed before its final report: its
+        # logger then no longer publishes to /rosout, whose publisher a signal has already
+        # invalidated with the context (a node the executor holds is destroyed only later).
+        if executor is not None:
+            executor.shutdown()
         for node in reversed(nodes):
-            node.close()
             node.destroy_node()
+            node.close()
         rclpy.try_shutdown()
 
 

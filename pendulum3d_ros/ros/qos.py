@@ -8,8 +8,15 @@ still gets the commands published before it arrived; the active law's name is la
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+#: Samples a writer of the set keeps for a reader that has not received them. Lockstep waits
+#: for its listeners before it is `flow` window (500 steps) ahead, well inside this; in real
+#: time, where the loop never waits, it is what lets a listener starved for about three
+#: seconds at 1 kHz catch up (the profile's 0.1 s heartbeat tells it what it missed). The
+#: memory it costs is measured by benchmarks/recorder_memory.py.
+HISTORY = 3000
+
 # state, torque: one round trip per lockstep step; nothing may be dropped.
-LOOP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+LOOP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY,
                   reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
@@ -41,8 +48,14 @@ DIAGNOSTICS = LOOP
 # `depth` samples behind loses the oldest from its queue, and the writer does not wait for it:
 # a monitor taking 0.5 ms per message (three times the step) left the loop's rate as it was
 # and lost over half the samples with keep last 100, none of those it had time to take with
-# keep all. Writers stay keep-last, so a dead or stuck reader cannot stall the loop.
+# keep all. Writers stay keep-last: in lockstep the loop waits for its listeners' progress
+# (core.flow), so a stuck listener holds it back only while it is on the graph.
 LISTENER = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+# _progress: each listener's report of how far it has taken the loop's topics (core.flow).
+PROGRESS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
 # active_controller: latched, the newest value for anyone who joins later.

@@ -7,12 +7,14 @@ on `active_controller`. With `keep_samples` it also keeps every sample of the `W
 keyed by stamp, which the tests and the benchmark compare with the offline simulator.
 
 The per-step topics are not dispatched message by message: the launcher calls `take`, which
-empties their readers in one go (as the recorder does), between its turns of the executor.
+empties their readers in one go (as the recorder does), between its turns of the executor, and
+reports how far it has taken them (the lockstep plant waits for it: core.flow).
 """
 
 from typing import Dict, List
 
 from pendulum3d_ros.core.summary import RunSummary, StampJoin
+from pendulum3d_ros.core.topics import PER_STEP
 from pendulum3d_ros.ros import convert, qos, topics
 from pendulum3d_ros.ros.node_main import PolledReaders, take_waiting
 from rclpy.node import Node
@@ -42,14 +44,19 @@ class Monitor(PolledReaders, Node):
             self.polled[name] = topics.create_subscription(
                 self, name, lambda msg, info, name=name: self.on_message(
                     name, msg, info['received_timestamp']), qos.LISTENER, raw=True)
+        self.init_progress(PER_STEP)
         topics.create_subscription(self, 'active_controller',
                                    lambda msg: self.active.append(msg.data))
 
     def take(self) -> None:
         """Take every message waiting in the per-step readers."""
-        for subscription in self.polled.values():
+        for name, subscription in self.polled.items():
+            msg = None
             for msg, info in take_waiting(subscription):
                 subscription.callback(msg, info)
+            if msg is not None:
+                self.took(name, msg)
+        self.report_progress()
 
     def on_message(self, name: str, msg, received_ns: int) -> None:
         try:

@@ -5,6 +5,9 @@ Lockstep (default): publish /clock and the state at t_k, wait for the torque sta
 it over [t_k, t_k + dt], step. A torque that does not come within `torque_timeout` seconds
 (wall clock) is reported and replaced by zero torque, so the plant never hangs. Until the first
 torque arrives the first state is re-sent, which covers any discovery race at start-up.
+Back-pressure (`core.flow`): the state of step k is held back while a listener (recorder,
+run monitor) on the graph has reported less than step k - `listener_window` on `_progress`,
+so a loaded machine slows the run down instead of losing recorded messages.
 
 Real time: step at absolute wall-clock deadlines t0 + k dt (callbacks run in between, so a
 late step does not push the following ones back) with the newest torque. The clock starts
@@ -26,15 +29,17 @@ import time
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.controllers import parse_enum
 from pendulum3d_ros.core.exceptions import BadMessage
+from pendulum3d_ros.core.flow import ProgressWindow
 from pendulum3d_ros.core.plant import step
 from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
 from pendulum3d_ros.core.summary import LatencyHistogram
-from pendulum3d_ros.core.topics import WORLD_FRAME
+from pendulum3d_ros.core.topics import PROGRESS_TOPIC, WORLD_FRAME
 from pendulum3d_ros.core.vec3 import norm
-from pendulum3d_ros.ros import convert, params, topics
+from pendulum3d_ros.ros import convert, params, qos, topics
 from pendulum3d_ros.ros.node_main import DoneMixin, run, scheduling
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from std_msgs.msg import Header
 
 STARTUP_RESEND_PERIOD = 0.5      # [s] wall, while no torque has arrived yet
 STARTUP_GRACE = 10.0             # [s] wall, for the first torque before the fallback applies
@@ -68,6 +73,9 @@ SPECS = params.model_specs() + params.timing_specs() + [
                 'start once this many recorders read every plant topic', 0, 100),
     params.Spec('wait_for_monitors', 0,
                 'start once this many monitors (besides recorders) read the torque', 0, 100),
+    params.Spec('listener_window', 500,
+                'lockstep: steps the loop may run ahead of its slowest listener (recorder, '
+                'monitor); within the history the writers keep', 1, qos.HISTORY * 2 // 3, True),
     # /clock drives only the nodes' sim-time clocks (logs, the recorder's log time): every
     # step would cost one delivery to every node (measured in the README's Speed section).
     params.Spec('clock_period', 10, 'publish /clock every this many steps', 1, 1000000,
@@ -111,7 +119,7 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         self.newest_torque = None          # (ns, u), real time
         self.published_at = {}             # stamp -> wall time, for latency
         self.stats = {'steps': 0, 'timeouts': 0, 'stale': 0, 'bad': 0, 'on_time': 0, 'late': 0,
-                      'missing': 0}
+                      'missing': 0, 'held': 0, 'held_s': 0.0}
         self.rejected = Counter()          # refused torques by reason
         self.last_state_ns = -1            # the stamp of the newest state published
         self.max_torque = 0.0              # the largest |u| applied [N m]
@@ -119,6 +127,10 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         self.latency = LatencyHistogram(bin_s=1e-5, limit_s=1.0)
         self.torque_max_age_ns = int(values['torque_max_age'] * 1e9)
         self.realtime_priority = values['realtime_priority']
+        lockstep = self.mode is Mode.LOCKSTEP
+        self.window = ProgressWindow(values['listener_window'] * self.dt_ns if lockstep else 0)
+        self.held_since = None             # wall time the next state was held back
+        self.graph_checked = 0.0           # wall time the listeners were last looked for
 
         self.clock_pub = topics.create_publisher(self, '/clock')
         self.state_pub = topics.create_publisher(self, 'state')
@@ -126,6 +138,7 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         self.disturbance_pub = topics.create_publisher(self, 'disturbance')
         self.applied_pub = topics.create_publisher(self, 'applied_torque')
         topics.create_subscription(self, 'torque', self.on_torque, raw=True)
+        self.create_subscription(Header, PROGRESS_TOPIC, self.on_progress, qos.PROGRESS)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.01, self.watchdog, clock=wall)
         self.create_timer(values['report_period'], self.report, clock=wall)
@@ -167,10 +180,14 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         self.x = step(ns * 1e-9, self.x, u, self.dt_ns * 1e-9, self.params, self.integrator)
         self.k += 1
         self.stats['steps'] += 1
+        self.waiting_since = None
         if self.steps and self.k >= self.steps:
             self.finish()
-        else:
+        elif self.window.allows(self.stamp()):
             self.publish_state()
+        else:
+            self.held_since = time.monotonic()
+            self.stats['held'] += 1
         if params.plot_step(ns, self.dt_ns, self.plot_period):      # after the critical path
             self.applied_pub.publish(convert.vector_bytes(ns, u))
 
@@ -187,12 +204,14 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
 
         Controller and reference read the state; a recorder reads every plant topic (it
         subscribes to a topic once it has seen its publisher); a monitor reads the torque,
-        as the plant itself does, and x1 and s (the run summary's series). When the controller
-        runs in this process (composed) nothing else orders this before the first step.
+        as the plant itself does, and x1 and s (the run summary's series). Each listener has
+        reported its progress once. When the controller runs in this process (composed)
+        nothing else orders this before the first step.
         """
         recorders = self.get_parameter('wait_for_recorders').value
         monitors = self.get_parameter('wait_for_monitors').value
-        return (self.state_pub.get_subscription_count() >= 2 + recorders
+        return (len(self.window.listeners) >= recorders + monitors
+                and self.state_pub.get_subscription_count() >= 2 + recorders
                 and self.mrp_pub.get_subscription_count() >= recorders
                 and self.disturbance_pub.get_subscription_count() >= recorders
                 and self.applied_pub.get_subscription_count() >= recorders
@@ -231,8 +250,41 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
             self.stats['stale'] += 1
             self.rejected['stale'] += 1
 
+    def on_progress(self, msg) -> None:
+        """Note a listener's progress; publish the state held back if it is now allowed."""
+        self.window.report(msg.frame_id, convert.stamp_to_ns(msg.stamp))
+        if self.held_since is not None and self.window.allows(self.stamp()):
+            self.release()
+
+    def release(self) -> None:
+        """Publish the state that was held back for a listener."""
+        self.stats['held_s'] += time.monotonic() - self.held_since
+        self.held_since = None
+        self.publish_state()
+
+    def wait_for_listeners(self) -> None:
+        """While the next state is held back: forget listeners gone from the graph; say so."""
+        now = time.monotonic()
+        if now - self.graph_checked > 1.0:
+            self.graph_checked = now
+            present = {f'{e.node_namespace.rstrip("/")}/{e.node_name}' for e in
+                       self.get_publishers_info_by_topic(self.resolve_topic_name(PROGRESS_TOPIC))}
+            for name in self.window.keep_only(present):
+                self.get_logger().warning(f'listener {name} left: no longer waiting for it')
+        if self.window.allows(self.stamp()):
+            self.release()
+        elif now - self.held_since > 1.0:
+            name, ns = self.window.slowest()
+            self.get_logger().info(
+                f'waiting for {name}: it holds the loop up to t = {ns * 1e-9:.3f} s, the loop '
+                f'is at t = {self.stamp() * 1e-9:.3f} s (held {now - self.held_since:.1f} s)',
+                throttle_duration_sec=5.0)
+
     def watchdog(self) -> None:
         """Start when subscribers are there; re-send the first state until its torque; time out."""
+        if self.held_since is not None:
+            self.wait_for_listeners()
+            return
         if not self.started:
             # The graph lists a reader a moment before every writer of it has matched it (seen
             # with a composed set): start once the readers have been there MATCH_GRACE.

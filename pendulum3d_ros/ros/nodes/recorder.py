@@ -30,14 +30,17 @@ of 15 000 at 5 000 per second was recorded whole; with keep last 1000 about a te
 ``queue_depth`` N keeps the last N.
 The offers and the publishers' type hash go into the channel metadata. A recorder that did not
 run for longer than ``STALL`` (stopped, or starved by the machine's load) says so and counts
-it. What it loses is counted exactly, per topic: the publishers keep only the last 100
-messages of a topic for a reader that has not received them, and DDS's message-lost status of
-each reader (polled every flush period and at the end, not through the executor: rclpy's
-EventsExecutor deadlocked taking it) counts those it will never deliver; they are logged
-as an error and in the final report's ``lost``. A publisher that
-appears later and could not match the subscription (best effort, or volatile, beside a
-reliable or transient local one) is found at the next look: the topic is subscribed again with
-the weaker QoS, said in the log and counted in the final report.
+it. After each take it reports on ``_progress`` the newest step it holds on every per-step
+topic (state, torque, x1, s): in lockstep the plant waits for it (`core.flow`), so nothing
+is lost whatever the load. In real time the loop does not wait; the publishers keep the last
+`qos.HISTORY` messages of a topic for a reader that has not received them (about three
+seconds at 1 kHz), and what a recorder starved for longer loses is counted exactly, per
+topic: DDS's message-lost status of each reader (polled every flush period and at the end,
+not through the executor: rclpy's EventsExecutor deadlocked taking it) counts those it will
+never deliver; they are logged as an error and in the final report's ``lost``. A publisher
+that appears later and could not match the subscription (best effort, or volatile, beside a
+reliable or transient local one) is found at the next look: the topic is subscribed again
+with the weaker QoS, said in the log and counted in the final report.
 
 Scheduling: normal. Its main thread under SCHED_IDLE gave the loop more in short runs (20 s
 of real time: 92-93 % on time against 74-75 %) but lost most of a 30-minute soak (1.1 million
@@ -100,6 +103,7 @@ from pendulum3d_ros.bag.layout import write_layout
 from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.exceptions import Pendulum3dError
+from pendulum3d_ros.core.topics import PER_STEP
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.node_main import make_executor, PolledReaders, take_waiting
@@ -222,6 +226,7 @@ class Recorder(PolledReaders, Node):
         self._lost_status = {}                # topic -> the reader's message-lost status
         self.lost = Counter()                 # topic -> messages DDS will never deliver
         super().__init__(NODE_NAME, **kwargs)
+        self.init_progress(self.resolve_topic_name(name) for name in PER_STEP)
         self._declare_parameters()
         settings = self._read_parameters()
         self._topics = {self.resolve_topic_name(name) for name in settings['topics']}
@@ -340,12 +345,16 @@ class Recorder(PolledReaders, Node):
         readers were being emptied, which may be written in the next batch).
         """
         batch = []
-        for subscription in self.polled.values():
-            batch.extend((info['received_timestamp'], subscription.callback, data)
-                         for data, info in take_waiting(subscription))
+        for topic, subscription in self.polled.items():
+            taken = [(info['received_timestamp'], subscription.callback, data)
+                     for data, info in take_waiting(subscription)]
+            if taken:
+                self.took(topic, taken[-1][2])
+            batch.extend(taken)
         batch.sort(key=itemgetter(0))
         for received_ns, write, data in batch:
             write(data, received_ns)
+        self.report_progress()
         return len(batch)
 
     # Discovery ----------------------------------------------------------------------------

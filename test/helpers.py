@@ -1,0 +1,53 @@
+"""Helpers several test modules share."""
+
+import contextlib
+import fcntl
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+
+
+@contextlib.contextmanager
+def busy_processes(n: int):
+    """Run `n` processes that only burn CPU (the ordinary load of a shared machine)."""
+    procs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+             for _ in range(n)]
+    try:
+        yield procs
+    finally:
+        for proc in procs:
+            proc.kill()
+        for proc in procs:
+            proc.wait()
+
+
+# A domain is claimed with a lock file held until this test session ends, so that parallel
+# sessions (or a CI run beside a developer's) never share one. 0 is left to users; Fast DDS
+# takes ids up to 232.
+_LOCKS = Path(tempfile.gettempdir()) / 'pendulum3d-test-domains'
+_DOMAINS = range(1, 233)
+_held = {}
+
+
+def claim_domains(count: int = 1) -> int:
+    """Claim `count` consecutive free domains for this session; return the first."""
+    _LOCKS.mkdir(exist_ok=True)
+    for first in _DOMAINS[:len(_DOMAINS) - count + 1]:
+        claimed = []
+        for domain in range(first, first + count):
+            if domain in _held:
+                break
+            handle = open(_LOCKS / f'{domain}.lock', 'a')
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                handle.close()
+                break
+            claimed.append((domain, handle))
+        if len(claimed) == count:
+            _held.update(claimed)
+            return first
+        for _, handle in claimed:
+            handle.close()              # releases its lock
+    raise RuntimeError(f'no {count} free ROS domains left in {_DOMAINS} (see {_LOCKS})')

@@ -1,0 +1,101 @@
+"""
+The node set beside other work: what must hold whatever the load, asserted as outcomes only.
+
+A recorded lockstep run beside eight busy processes loses nothing and its bag equals the
+offline simulator (back-pressure, `core.flow`); Ctrl-C while the set starts is an interruption,
+not a failure; no node complains about /rosout as it shuts down.
+"""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+
+from helpers import busy_processes
+from pendulum3d_ros import bag
+from pendulum3d_ros.analysis.figures import bag_metrics
+from pendulum3d_ros.core.config import load_scenario
+from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
+from pendulum3d_ros.ros.environment import executable, ros_environment
+from pendulum3d_ros.ros.node_main import normal_scheduling
+import pytest
+
+pytestmark = pytest.mark.dds
+
+ROSOUT_COMPLAINT = 'Failed to publish log message to rosout'
+METRICS = ('steps', 'settling_time_s', 'attitude_error_at_tc', 'final_attitude_error',
+           'max_sliding_norm', 'peak_torque_norm', 'overshoot_pct', 'torque_tv_after_settle')
+
+
+def logs_text(logs: Path) -> str:
+    return '\n'.join(p.read_text(errors='replace') for p in sorted(logs.glob('*.log')))
+
+
+def test_a_recorded_lockstep_run_beside_eight_busy_processes_loses_nothing(
+        domain_id, tmp_path):
+    record, logs = tmp_path / 'bag', tmp_path / 'logs'
+    duration = 1.5
+    with busy_processes(8):
+        run = subprocess.run(
+            [str(executable('pendulum3d')), 'run', '--scenario', 'tracking', '--duration',
+             str(duration), '--record', str(record), '--logs', str(logs)],
+            env=ros_environment(domain_id), capture_output=True, text=True, timeout=1200)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert 'lost' not in run.stderr, run.stderr[-3000:]
+    assert ROSOUT_COMPLAINT not in logs_text(logs)
+    scenario = load_scenario('tracking', duration=duration)
+    offline = simulate(scenario).summary
+    from_bag = bag_metrics(record)
+    for key in METRICS:
+        assert from_bag[key] == (None if offline[key] is None else pytest.approx(
+            offline[key], rel=1e-9, abs=1e-12)), key
+    # Every step's state, torque, x1 and s is in the bag (the first state may be there more
+    # than once: it is re-sent until the first torque comes).
+    dt_ns = dt_nanoseconds(scenario.dt)
+    steps = {k * dt_ns for k in range(offline['steps'])}
+    for topic in ('/state', '/torque', '/x1', '/s'):
+        stamps = [bag.leading_stamp_ns(m.data) for m in bag.read_messages(record, [topic])]
+        assert set(stamps) == steps, topic
+        assert len(stamps) - len(steps) == (stamps.count(0) - 1), topic
+
+
+def test_ctrl_c_while_the_set_starts_is_an_interruption(domain_id, tmp_path):
+    """Ctrl-C reaches the whole process group, nodes still importing included."""
+    logs = tmp_path / 'logs'
+    with busy_processes(2):
+        run = subprocess.Popen(
+            [str(executable('pendulum3d')), 'run', '--duration', '5', '--logs', str(logs)],
+            env=ros_environment(domain_id), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            text=True, start_new_session=True)
+        try:
+            deadline = 120
+            while not (logs / 'controller.log').exists():
+                assert run.poll() is None, run.communicate()
+                deadline -= 0.05
+                assert deadline > 0, 'the set did not start'
+                subprocess.run(['sleep', '0.05'])
+            os.killpg(run.pid, signal.SIGINT)
+            out, err = run.communicate(timeout=120)
+        finally:
+            if run.poll() is None:
+                os.killpg(run.pid, signal.SIGKILL)
+    assert run.returncode == 130, err
+    assert 'interrupted before the run started: nothing ran' in err
+    assert 'exited with' not in err and 'error' not in err, err
+    assert ROSOUT_COMPLAINT not in logs_text(logs)
+
+
+def test_a_background_process_is_put_back_to_normal_scheduling_to_stop():
+    idle = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])
+    try:
+        os.sched_setscheduler(idle.pid, os.SCHED_IDLE, os.sched_param(0))
+        lifted = normal_scheduling(idle.pid)
+        policy = os.sched_getscheduler(idle.pid)
+        # Root (as here and in CI) may leave SCHED_IDLE; without CAP_SYS_NICE or an
+        # RLIMIT_NICE of 20 it is refused, and said so.
+        assert (lifted, policy) in ((True, os.SCHED_OTHER), (False, os.SCHED_IDLE))
+        assert lifted == (os.geteuid() == 0 or policy == os.SCHED_OTHER)
+    finally:
+        idle.kill()
+        idle.wait()
