@@ -110,7 +110,7 @@ def test_another_layout_is_decoded_by_rclpy_and_a_wrong_frame_refused():
     odometry = convert.state_to_msg(NS, (0.1, 0.2, 0.3), (1.0, 2.0, 3.0))
     odometry.pose.covariance[0] = 1.0                           # same length, other bytes
     data = bytes(serialize_message(odometry))
-    assert convert.STATE.read(data) is None
+    assert convert.state_template().read(data) is None
     assert convert.state_from_bytes(data) == convert.state_from_msg(odometry)
 
 

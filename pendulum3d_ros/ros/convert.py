@@ -183,40 +183,59 @@ def _get(msg, path):
     return msg
 
 
-STATE = Template(_prototype(Odometry(), **{'header.frame_id': WORLD_FRAME,
-                                           'child_frame_id': BODY_FRAME}),
-                 _STAMP + tuple(f'pose.pose.orientation.{c}' for c in 'wxyz')
-                 + tuple(f'twist.twist.angular.{c}' for c in _XYZ))
-TORQUE = Template(_prototype(WrenchStamped(), **{'header.frame_id': BODY_FRAME}),
-                  _STAMP + tuple(f'wrench.torque.{c}' for c in _XYZ))
-VECTOR = {frame: Template(_prototype(Vector3Stamped(), **{'header.frame_id': frame}),
-                          _STAMP + tuple(f'vector.{c}' for c in _XYZ))
-          for frame in (BODY_FRAME, WORLD_FRAME)}
+# The templates are built on first use, not at import: a process builds only those it uses.
+
+@functools.lru_cache(maxsize=None)
+def state_template() -> Template:
+    """Return the template of `state_to_msg`: stamp, orientation w x y z, angular rate."""
+    return Template(_prototype(Odometry(), **{'header.frame_id': WORLD_FRAME,
+                                              'child_frame_id': BODY_FRAME}),
+                    _STAMP + tuple(f'pose.pose.orientation.{c}' for c in 'wxyz')
+                    + tuple(f'twist.twist.angular.{c}' for c in _XYZ))
+
+
+@functools.lru_cache(maxsize=None)
+def torque_template() -> Template:
+    """Return the template of `torque_msg`: stamp, torque."""
+    return Template(_prototype(WrenchStamped(), **{'header.frame_id': BODY_FRAME}),
+                    _STAMP + tuple(f'wrench.torque.{c}' for c in _XYZ))
+
+
+@functools.lru_cache(maxsize=None)
+def vector_template(frame: str) -> Template:
+    """Return the template of `vector_msg` in `frame`: stamp, vector."""
+    return Template(_prototype(Vector3Stamped(), **{'header.frame_id': frame}),
+                    _STAMP + tuple(f'vector.{c}' for c in _XYZ))
+
+
+@functools.lru_cache(maxsize=None)
+def clock_template() -> Template:
+    """Return the template of a Clock: its stamp."""
+    return Template(ClockMsg(), ('clock.sec', 'clock.nanosec'))
+
+
 _POINT = ('time_from_start.sec', 'time_from_start.nanosec') + tuple(
     f'transforms[0].rotation.{c}' for c in 'wxyz') + tuple(
     f'velocities[0].angular.{c}' for c in _XYZ) + tuple(
     f'accelerations[0].angular.{c}' for c in _XYZ)
 
 
-_COMMAND_BY_LENGTH: Dict[int, Template] = {}     # the templates learned, by their length
+_COMMAND_BY_LENGTH: Dict[int, Template] = {}     # the templates built, by their length
 
 
 @functools.lru_cache(maxsize=None)
 def command_template(points: int) -> Template:
     """
-    Return the template of a command of `points` points (learned once per process).
+    Return the template of a command of `points` points (built once per process).
 
-    About 0.12 s per point (the padding search decodes the message once per byte): the
-    reference and the controller learn theirs (`command_batch`) as they start.
+    The reader knows a command by its length (`command_from_bytes`), so the reference and the
+    controller build theirs (`command_batch`) as they start.
     """
     template = Template(command_to_msg(0, [Command(p=(0.0, 0.0, 0.0))] * points, 0),
                         _STAMP + tuple(f'points[{j}].{field}' for j in range(points)
                                        for field in _POINT))
     _COMMAND_BY_LENGTH[len(template.base)] = template
     return template
-
-
-CLOCK = Template(ClockMsg(), ('clock.sec', 'clock.nanosec'))
 
 
 def _values(template: Template, data: bytes):
@@ -234,12 +253,12 @@ def _decode(data: bytes, msg_type):
 
 def state_bytes(ns: int, p, w) -> bytes:
     """Return the serialized `state_to_msg(ns, p, w)`."""
-    return STATE.write((ns // _NS, ns % _NS, *mrp_to_quat(p), *w))
+    return state_template().write((ns // _NS, ns % _NS, *mrp_to_quat(p), *w))
 
 
 def state_from_bytes(data: bytes):
     """Return (ns, p, w) of a serialized state; ValueError for a malformed one."""
-    values, msg = _values(STATE, data)
+    values, msg = _values(state_template(), data)
     if msg is not None:
         return state_from_msg(msg)
     sec, nanosec, qw, qx, qy, qz, wx, wy, wz = values
@@ -248,24 +267,24 @@ def state_from_bytes(data: bytes):
 
 
 def clock_bytes(ns: int) -> bytes:
-    return CLOCK.write((ns // _NS, ns % _NS))
+    return clock_template().write((ns // _NS, ns % _NS))
 
 
 def clock_from_bytes(data: bytes) -> int:
-    values, msg = _values(CLOCK, data)
+    values, msg = _values(clock_template(), data)
     return stamp_to_ns(msg.clock) if msg is not None else values[0] * _NS + values[1]
 
 
 def vector_bytes(ns: int, v, frame: str = BODY_FRAME) -> bytes:
     """Return the serialized `vector_msg(ns, v, frame)` (frame: body or world)."""
-    return VECTOR[frame].write((ns // _NS, ns % _NS, *v))
+    return vector_template(frame).write((ns // _NS, ns % _NS, *v))
 
 
 def vector_from_bytes(data: bytes):
     """Return (ns, (x, y, z)) of a serialized Vector3Stamped; ValueError if not finite."""
-    values = VECTOR[WORLD_FRAME].read(data)
+    values = vector_template(WORLD_FRAME).read(data)
     if values is None:
-        values, msg = _values(VECTOR[BODY_FRAME], data)
+        values, msg = _values(vector_template(BODY_FRAME), data)
         if msg is not None:
             return vector_from_msg(msg)
     return values[0] * _NS + values[1], _finite(values[2:], 'vector')
@@ -273,12 +292,12 @@ def vector_from_bytes(data: bytes):
 
 def torque_bytes(ns: int, u) -> bytes:
     """Return the serialized `torque_msg(ns, u)`."""
-    return TORQUE.write((ns // _NS, ns % _NS, *u))
+    return torque_template().write((ns // _NS, ns % _NS, *u))
 
 
 def torque_from_bytes(data: bytes):
     """Return (ns, u) of a serialized torque; ValueError for a non-finite one."""
-    values, msg = _values(TORQUE, data)
+    values, msg = _values(torque_template(), data)
     if msg is not None:
         return torque_from_msg(msg)
     return values[0] * _NS + values[1], _finite(values[2:], 'torque')
@@ -296,7 +315,7 @@ def command_bytes(ns: int, commands: Sequence[Command], dt_ns: int) -> bytes:
 def command_from_bytes(data: bytes) -> List[Tuple[int, Command]]:
     """Return [(ns, Command)] of a serialized command; ValueError for a malformed one."""
     template = _COMMAND_BY_LENGTH.get(len(data))
-    if template is None:                 # a number of points this process has not learned
+    if template is None:                 # a number of points this process has no template of
         return command_from_msg(_decode(data, MultiDOFJointTrajectory))
     values, msg = _values(template, data)
     if msg is not None:

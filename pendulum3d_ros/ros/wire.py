@@ -4,148 +4,151 @@ Serialized messages of the per-step topics, written and read without message obj
 rclpy spends most of a node's time turning Python message objects into C structures and back
 (`Publisher.publish`, the subscription's take). The nodes skip that: they publish bytes
 (`Publisher.publish(bytes)`) and subscribe with ``raw=True``. The bytes come from a
-`Template`: CDR lays out a message whose strings and sequence lengths are fixed at fixed
-offsets, so once the bytes of one message are known the next differs only in its numbers.
-The template learns where each number sits from rclpy's own serializer (it serializes a
-prototype, then the prototype with one field changed, and takes the bytes that differ), then
-writes a message by packing numbers into a copy of the prototype's bytes and reads one by
-unpacking them. Alignment padding (found as the bytes rclpy's deserializer ignores) is zeroed
-and not compared. Bytes that do not fit the template (another frame id, byte order or
-length) are decoded by rclpy instead (`Template.read` returns None for them). CDR itself is
-rclpy's: the tests check both directions against `serialize_message`/`deserialize_message`.
+`Template`: in CDR a message whose strings and sequence lengths are fixed has its numbers at
+fixed offsets, so once the bytes of one message are known the next differs only in its
+numbers. The template computes those bytes and offsets from the message definition (the
+class's field names and `SLOT_TYPES`), with the rules of classic CDR (XCDR1, what Fast DDS
+writes for ROS 2 Jazzy): a 4-byte encapsulation header (little endian), then each primitive
+aligned to its own size counted from the header's end; a string as a uint32 length counting
+its NUL, its UTF-8 bytes and the NUL; a sequence as a uint32 count then its elements; a fixed
+array as its elements alone; a nested message inline. Padding is zero, so a prototype always
+gives the same bytes. A message is written by packing numbers into a copy of them and read by
+unpacking, once the bytes other than numbers and padding (which rclpy leaves uninitialised)
+match. Bytes of another layout (another frame id, byte order or length) are left to rclpy
+(`Template.read` returns None for them). Each template checks as it is built that rclpy reads
+its bytes as the prototype; the tests compare them with rosbags' serializer byte for byte.
 """
 
-import contextlib
-import os
-import re
+import functools
 import struct
-import sys
-from typing import Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 from rclpy.serialization import deserialize_message, serialize_message
+from rosidl_parser.definition import (AbstractNestedType, AbstractSequence, Array, BasicType,
+                                     BoundedString, NamespacedType, UnboundedString)
 
-# rosidl field types of the numbers a template may hold -> struct codes.
-_CODES = {'double': 'd', 'float': 'f', 'int32': 'i', 'uint32': 'I', 'int64': 'q',
-          'uint64': 'Q', 'int16': 'h', 'uint16': 'H', 'int8': 'b', 'uint8': 'B'}
-_STEP = re.compile(r'^([a-z_][a-z0-9_]*)(?:\[(\d+)\])?$')
-
-
-def _parent_and_name(msg, path: str):
-    """Return (object holding the field, field name) of a dotted path like `a.b[0].c`."""
-    node = msg
-    steps = path.split('.')
-    for step in steps[:-1]:
-        match = _STEP.match(step)
-        if match is None:
-            raise ValueError(f'bad field path {path!r}')
-        node = getattr(node, match.group(1))
-        if match.group(2) is not None:
-            node = node[int(match.group(2))]
-    return node, steps[-1]
+# rosidl basic types a template may replace -> struct codes; then those it only lays out.
+_NUMBERS = {'double': 'd', 'float': 'f', 'int8': 'b', 'uint8': 'B', 'int16': 'h',
+            'uint16': 'H', 'int32': 'i', 'uint32': 'I', 'int64': 'q', 'uint64': 'Q'}
+_CODES = {**_NUMBERS, 'boolean': '?', 'octet': 'B'}
+_HEADER = b'\x00\x01\x00\x00'        # CDR_LE, no options: rclpy's on a little-endian host
+_COUNT = struct.Struct('<I')
 
 
-def _code(msg, path: str) -> str:
-    parent, name = _parent_and_name(msg, path)
-    kind = type(parent).get_fields_and_field_types().get(name)
-    if kind not in _CODES:
-        raise ValueError(f'{path} is a {kind}, not a number a template can hold')
-    return _CODES[kind]
+@functools.lru_cache(maxsize=None)
+def _members(cls) -> Tuple:
+    """Return ((field name, rosidl type), ...) of a message class, in wire order."""
+    names = tuple(cls.get_fields_and_field_types())
+    if len(names) != len(cls.SLOT_TYPES):
+        raise ValueError(f'{cls.__name__}: field names and SLOT_TYPES disagree')
+    return tuple(zip(names, cls.SLOT_TYPES))
 
 
-def _probe(code: str, index: int):
-    """Return a value of `code` with no zero byte, distinct per field."""
-    if code in 'df':
-        return -1.2345678901234567e-3 * (index + 1) - 7.0
-    size = struct.calcsize(code)
-    value = int.from_bytes(bytes([0x5A ^ (index & 0x0F)] * size), 'little')
-    return value - (1 << (8 * size - 1)) if code.islower() and value >= 1 << (8 * size - 1) \
-        else value
+class _Layout:
+    """The CDR bytes of a message (zero padding), where its primitives sit, its padding."""
 
+    def __init__(self, msg):
+        self.data = bytearray(_HEADER)
+        self.primitives: Dict[str, Tuple[int, str]] = {}    # path -> (offset, rosidl type)
+        self.padding: List[Tuple[int, int]] = []
+        self._message(msg, '')
 
-@contextlib.contextmanager
-def _quiet():
-    """Silence file descriptors 1 and 2: rclpy's C deserializer prints what it refuses."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = [os.dup(1), os.dup(2)]
-    with open(os.devnull, 'w') as null:
-        os.dup2(null.fileno(), 1)
-        os.dup2(null.fileno(), 2)
-        try:
-            yield
-        finally:
-            os.dup2(saved[0], 1)
-            os.dup2(saved[1], 2)
-            for fd in saved:
-                os.close(fd)
+    def _align(self, size: int) -> None:
+        pad = -(len(self.data) - len(_HEADER)) % size
+        if pad:
+            self.padding.append((len(self.data), len(self.data) + pad))
+            self.data += bytes(pad)
+
+    def _message(self, msg, prefix: str) -> None:
+        for name, kind in _members(type(msg)):
+            self._value(getattr(msg, name), kind, prefix + name)
+
+    def _value(self, value, kind, path: str) -> None:
+        if isinstance(kind, BasicType):
+            self._primitives(kind.typename, [value], [path])
+        elif isinstance(kind, (UnboundedString, BoundedString)):
+            encoded = value.encode('utf-8') + b'\x00'
+            self._align(4)
+            self.data += _COUNT.pack(len(encoded)) + encoded
+        elif isinstance(kind, NamespacedType):
+            self._message(value, path + '.')
+        elif isinstance(kind, AbstractNestedType):
+            if isinstance(kind, AbstractSequence):
+                self._align(4)
+                self.data += _COUNT.pack(len(value))
+            elif isinstance(kind, Array) and len(value) != kind.size:
+                raise ValueError(f'{path} holds {len(value)} elements, not {kind.size}')
+            inner = kind.value_type
+            if isinstance(inner, BasicType):
+                self._primitives(inner.typename, value,
+                                 [f'{path}[{i}]' for i in range(len(value))])
+            else:
+                for i, item in enumerate(value):
+                    self._value(item, inner, f'{path}[{i}]')
+        else:       # wide strings, char, long double: none on the topics here
+            raise ValueError(f'{path}: no CDR layout here for {type(kind).__name__}')
+
+    def _primitives(self, typename: str, values, paths: List[str]) -> None:
+        """Append primitives of one type; an empty run of them is not aligned."""
+        if typename not in _CODES:
+            raise ValueError(f'{paths[0] if paths else typename}: no CDR layout here for '
+                             f'{typename}')
+        if not paths:
+            return
+        code = _CODES[typename]
+        size = struct.calcsize(code)
+        self._align(size)
+        if typename == 'octet':          # rclpy holds an octet as a 1-byte bytes object
+            values = [v[0] if isinstance(v, bytes) else v for v in values]
+        start = len(self.data)
+        self.data += struct.pack(f'<{len(paths)}{code}', *values)
+        for i, path in enumerate(paths):
+            self.primitives[path] = (start + i * size, typename)
 
 
 class Template:
     """
-    The CDR bytes of `prototype` with the numbers at `fields` (dotted paths) replaceable.
+    The CDR bytes of `prototype` with the numbers at `fields` replaceable.
 
-    `find_padding` False skips the padding search (one decode per byte: 2.8 s for the viz
-    node's 2.8 kB MarkerArray): the padding keeps the bytes rclpy left there, so `read`
-    matches only bytes this template wrote (others are decoded by rclpy instead).
+    A field is a number's path as Python reaches it, with indices into sequences and arrays
+    (``points[0].time_from_start.sec``, ``pose.covariance[3]``); `offsets` are where the
+    fields sit in `base`. ValueError if a field is not a number of the prototype, or if rclpy
+    does not read `base` as the prototype.
     """
 
-    def __init__(self, prototype, fields: Sequence[str], find_padding: bool = True):
+    def __init__(self, prototype, fields: Sequence[str]):
         self.type = type(prototype)
         self.fields = tuple(fields)
-        self.base = bytes(serialize_message(prototype))
-        if self.base[:2] not in (b'\x00\x01', b'\x00\x00'):
-            raise ValueError(f'unexpected CDR encapsulation {self.base[:4]!r}')
-        self._order = '<' if self.base[1] == 1 else '>'
+        layout = _Layout(prototype)
+        self.base = bytes(layout.data)
         self._slots = []                     # (offset, struct) per field
-        for index, path in enumerate(self.fields):
-            code = _code(prototype, path)
-            self._slots.append((self._locate(prototype, path, code, index),
-                                struct.Struct(self._order + code)))
-        # rclpy leaves alignment padding as it finds it in memory: zero it, and let `read`
-        # ignore it, so that the same message always has the same bytes.
-        padding = self._padding(prototype) if find_padding else set()
-        self.base = bytes(0 if i in padding else b for i, b in enumerate(self.base))
-        self._fixed = self._fixed_ranges(padding)
+        for path in self.fields:
+            offset, typename = layout.primitives.get(path, (None, None))
+            if typename not in _NUMBERS:
+                raise ValueError(f'{path} is not a number a template can hold in a '
+                                 f'{self.type.__name__} (a {typename or "non-primitive"})')
+            self._slots.append((offset, struct.Struct('<' + _NUMBERS[typename])))
+        self.offsets = tuple(offset for offset, _ in self._slots)
+        self._fixed = self._fixed_ranges(layout.padding)
+        self._check(prototype)
 
-    def _locate(self, prototype, path: str, code: str, index: int) -> int:
-        parent, name = _parent_and_name(prototype, path)
-        original = getattr(parent, name)
-        probe = _probe(code, index)
-        setattr(parent, name, probe)
+    def _check(self, prototype) -> None:
+        # Against what rclpy makes of the prototype, not the prototype itself: a float32
+        # field holds a Python float until rclpy rounds it.
+        expected = bytes(serialize_message(prototype))
         try:
-            changed = bytes(serialize_message(prototype))
-        finally:
-            setattr(parent, name, original)
-        if len(changed) != len(self.base):
-            raise ValueError(f'{path}: changing it changes the message length')
-        # CDR aligns a number to its size, counted from the end of the 4-byte encapsulation.
-        packed = struct.pack(self._order + code, probe)
-        found = [p for p in range(4, len(changed) - len(packed) + 1, len(packed))
-                 if changed[p:p + len(packed)] == packed and self.base[p:p + len(packed)]
-                 != packed]
-        if len(found) != 1:
-            raise ValueError(f'{path}: cannot locate it in the serialized message')
-        return found[0]
+            same = (len(expected) == len(self.base) and deserialize_message(self.base, self.type)
+                    == deserialize_message(expected, self.type))
+        except Exception:                # rclpy raises bare errors for bytes it refuses
+            same = False
+        if not same:
+            raise ValueError(f'the CDR layout computed for a {self.type.__name__} is not the '
+                             f'one rclpy reads ({len(self.base)} bytes against rclpy\'s '
+                             f'{len(expected)})')
 
-    def _padding(self, prototype) -> set:
-        """Return the offsets of padding: bytes whose value the message does not depend on."""
-        padding = set()
-        data = bytearray(self.base)
-        with _quiet():
-            for i in range(4, len(data)):
-                data[i] ^= 0xFF
-                try:
-                    if deserialize_message(bytes(data), self.type) == prototype:
-                        padding.add(i)
-                except Exception:        # rclpy raises bare errors for broken bytes
-                    pass
-                data[i] ^= 0xFF
-        return padding
-
-    def _fixed_ranges(self, padding: set):
+    def _fixed_ranges(self, padding: List[Tuple[int, int]]):
         """Return the byte ranges no field or padding covers: `read` needs them to match."""
-        covered = sorted([(offset, offset + s.size) for offset, s in self._slots]
-                         + [(i, i + 1) for i in padding])
+        covered = sorted([(offset, offset + s.size) for offset, s in self._slots] + padding)
         ranges, position = [], 0
         for start, end in covered:
             if start > position:

@@ -85,7 +85,7 @@ class Controller(params.ExplainedRefusals, Node, DoneMixin):
         self.model = config.plant_from_values(values)
         self.dt_ns = dt_nanoseconds(config.time_step(values))
         self.plot_period = values['plot_period']
-        convert.command_template(values['command_batch'])     # learned now, not in the loop
+        convert.command_template(values['command_batch'])     # built now, not in the loop
         self.realtime_priority = values['realtime_priority']
         self.step = ControlStep(config.controller_from_values(values), self.model)
         self.last_answer = None     # (state bytes, torque bytes), for a re-sent state

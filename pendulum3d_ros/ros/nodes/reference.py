@@ -49,7 +49,7 @@ class Reference(params.ExplainedRefusals, Node, DoneMixin):
         self.dt_ns = dt_nanoseconds(config.time_step(values))
         self.plot_period = values['plot_period']
         self.batch = values['command_batch']
-        convert.command_template(self.batch)       # learned now, not at the first state
+        convert.command_template(self.batch)       # built now, not at the first state
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.command_pub = topics.create_publisher(self, 'command')
         self.mrp_pub = topics.create_publisher(self, 'command_mrp')

@@ -197,8 +197,7 @@ def scene_template(r_cm) -> Template:
     shapes = scene((0.1, 0.2, 0.3), (0.3, 0.2, 0.1), (1.0, 2.0, 3.0), r_cm)
     prototype = MarkerArray(markers=[marker(i, s, convert.ns_to_stamp(1)) for i, s in
                                      enumerate(shapes)])
-    return Template(prototype, [path for i, s in enumerate(shapes) for path in _paths(i, s)],
-                    find_padding=False)
+    return Template(prototype, [path for i, s in enumerate(shapes) for path in _paths(i, s)])
 
 
 def main(args=None) -> int:
