@@ -24,8 +24,8 @@ import struct
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from rclpy.serialization import deserialize_message, serialize_message
-from rosidl_parser.definition import (AbstractNestedType, AbstractSequence, Array, BasicType,
-                                     BoundedString, NamespacedType, UnboundedString)
+from rosidl_parser.definition import AbstractNestedType, AbstractSequence, AbstractString
+from rosidl_parser.definition import Array, BasicType, NamespacedType
 
 # rosidl basic types a template may replace -> struct codes; then those it only lays out.
 _NUMBERS = {'double': 'd', 'float': 'f', 'int8': 'b', 'uint8': 'B', 'int16': 'h',
@@ -66,7 +66,7 @@ class _Layout:
     def _value(self, value, kind, path: str) -> None:
         if isinstance(kind, BasicType):
             self._primitives(kind.typename, [value], [path])
-        elif isinstance(kind, (UnboundedString, BoundedString)):
+        elif isinstance(kind, AbstractString):         # not a wide string
             encoded = value.encode('utf-8') + b'\x00'
             self._align(4)
             self.data += _COUNT.pack(len(encoded)) + encoded
@@ -89,7 +89,7 @@ class _Layout:
             raise ValueError(f'{path}: no CDR layout here for {type(kind).__name__}')
 
     def _primitives(self, typename: str, values, paths: List[str]) -> None:
-        """Append primitives of one type; an empty run of them is not aligned."""
+        """Append primitives of one type, aligned to their size: an empty run not at all."""
         if typename not in _CODES:
             raise ValueError(f'{paths[0] if paths else typename}: no CDR layout here for '
                              f'{typename}')
@@ -134,17 +134,17 @@ class Template:
 
     def _check(self, prototype) -> None:
         # Against what rclpy makes of the prototype, not the prototype itself: a float32
-        # field holds a Python float until rclpy rounds it.
-        expected = bytes(serialize_message(prototype))
+        # field holds a Python float until rclpy rounds it. Not against the length of
+        # rclpy's bytes: `serialize_message` returns the size it estimated, which can end in
+        # slack (8 bytes more for a JointState with empty float64 sequences).
+        expected = deserialize_message(serialize_message(prototype), self.type)
         try:
-            same = (len(expected) == len(self.base) and deserialize_message(self.base, self.type)
-                    == deserialize_message(expected, self.type))
+            same = deserialize_message(self.base, self.type) == expected
         except Exception:                # rclpy raises bare errors for bytes it refuses
             same = False
         if not same:
-            raise ValueError(f'the CDR layout computed for a {self.type.__name__} is not the '
-                             f'one rclpy reads ({len(self.base)} bytes against rclpy\'s '
-                             f'{len(expected)})')
+            raise ValueError(f'the CDR layout computed for a {self.type.__name__} '
+                             f'({len(self.base)} bytes) is not the one rclpy reads')
 
     def _fixed_ranges(self, padding: List[Tuple[int, int]]):
         """Return the byte ranges no field or padding covers: `read` needs them to match."""

@@ -81,9 +81,7 @@ class Viz(Node, DoneMixin):
         # Messages as bytes from templates (wire.py): building a MarkerArray each time took
         # more of the node's time than anything else.
         self.scene = scene_template(self.r_cm)
-        transform = TransformStamped(child_frame_id=BODY_FRAME)
-        transform.header.frame_id = WORLD_FRAME
-        self.transform = Template(transform, _STAMP + [f'transform.rotation.{c}' for c in 'wxyz'])
+        self.transform = body_template()
         self.markers = topics.create_publisher(self, 'viz/markers')
         self.body = topics.create_publisher(self, 'viz/body')
         self.readers = [topics.create_subscription(
@@ -198,6 +196,13 @@ def scene_template(r_cm) -> Template:
     prototype = MarkerArray(markers=[marker(i, s, convert.ns_to_stamp(1)) for i, s in
                                      enumerate(shapes)])
     return Template(prototype, [path for i, s in enumerate(shapes) for path in _paths(i, s)])
+
+
+def body_template() -> Template:
+    """Return the TransformStamped template of world -> body: stamp, rotation w x y z."""
+    transform = TransformStamped(child_frame_id=BODY_FRAME)
+    transform.header.frame_id = WORLD_FRAME
+    return Template(transform, _STAMP + [f'transform.rotation.{c}' for c in 'wxyz'])
 
 
 def main(args=None) -> int:
