@@ -71,26 +71,25 @@ def _resolve(definitions: dict, type_name: str, path: list) -> str:
     return current
 
 
-def _layout_references(node, found):
-    """Collect the plot paths, 3D topics and frames of a layout's JSON tree."""
-    if isinstance(node, dict):
-        if node.get('panelType') == 'Plot':
-            found['paths'] += [s['value'] for s in node['config']['paths']]
-        if node.get('panelType') == 'ThreeDee':
-            found['topics'] += list(node['config']['topics'])
-            found['frames'] += [node['config']['followTf'], node['config']['fixedFrame']]
-        for value in node.values():
-            _layout_references(value, found)
-    elif isinstance(node, list):
-        for value in node:
-            _layout_references(value, found)
+def _layout_references(data: dict) -> dict:
+    """Collect the plot paths, 3D topics and frames (followed, fixed, set, grid) of a layout."""
+    found = {'paths': [], 'topics': [], 'followed': [], 'frames': set()}
+    for panel_id, config in data['configById'].items():
+        if panel_id.startswith('Plot!'):
+            found['paths'] += [s['value'] for s in config['paths']]
+        if panel_id.startswith('3D!'):
+            found['topics'] += list(config['topics'])
+            found['followed'].append(config['followTf'])
+            found['frames'] |= {config['followTf'], config['fixedFrame']}
+            found['frames'] |= {key.removeprefix('frame:') for key in config['transforms']}
+            found['frames'] |= {layer['frameId'] for layer in config['layers'].values()}
     return found
 
 
 def test_layout_paths_exist_in_the_recorded_schemas(recorded):
     text = (recorded / LAYOUT_NAME).read_text()
     assert text == (ROOT / 'foxglove' / LAYOUT_NAME).read_text() == layout_text()
-    refs = _layout_references(json.loads(text), {'paths': [], 'topics': [], 'frames': []})
+    refs = _layout_references(json.loads(text))
     assert len(refs['paths']) == 1 + 3 + 3 + 6 and refs['topics'] == ['/viz/markers']
     summary = {t.name: t for t in bag.summarize(recorded).topics}
     schemas = {}
@@ -105,7 +104,9 @@ def test_layout_paths_exist_in_the_recorded_schemas(recorded):
     for topic in refs['topics']:
         assert summary[topic].type_name == 'visualization_msgs/msg/MarkerArray'
     body = bag.decode_message(schemas['/viz/body'])
-    assert [body.child_frame_id, body.header.frame_id] == refs['frames']
+    # The view follows the world (the transform's parent): up stays up.
+    assert refs['followed'] == [body.header.frame_id] == ['world']
+    assert refs['frames'] == {body.child_frame_id, body.header.frame_id}
     markers = bag.decode_message(schemas['/viz/markers']).markers
     assert {m.header.frame_id for m in markers} == {'world'}
 

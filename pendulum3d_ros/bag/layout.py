@@ -1,63 +1,119 @@
 """
-The Foxglove layout of a run: a 3D view of the pendulum beside the paper's Figs. 2-5.
+The layout of a run for Foxglove and Lichtblick: a 3D view of the pendulum beside Figs. 2-5.
 
-Built with the SDK's typed layout classes (`foxglove.layouts`), so every key is one the app
-reads. The 3D panel shows `/viz/markers` in `world`, following the body (`/viz/body`); the
-plots: log10 ‖x1‖ (Fig. 3; Foxglove's Plot panel has no log axis, the `@log10` modifier of
-the message path takes its place), s (Fig. 4), u (Fig. 5), the attitude MRP against the
-command (Fig. 2). The recorder writes it next to every bag (`LAYOUT_NAME`); the package
-installs the same file under share/pendulum3d_ros/foxglove/ (`foxglove/` in the source tree;
-`test_viz.py` checks the two are equal).
+Plain JSON in the classic layout format, the one both apps import: `configById` (a panel's
+config by its id, `<panel type>!<name>`), `globalVariables`, `userNodes`, `playbackConfig` and
+`layout`, the panels' arrangement as a react-mosaic tree (binary splits: `first`, `second`,
+`direction`, `splitPercentage` of the first). Lichtblick refuses a file without the first four
+(`validateLayoutData`, `test_layout.py` mirrors it); foxglove-sdk's layout classes write
+another format (`version`, `content`), which Lichtblick does not import.
+
+The 3D panel renders `/viz/markers` in `world` and follows `world`: the camera keeps world up
+(n3) up. Following `body` would turn the view with the body (Foxglove), or freeze its
+orientation at the body's attitude when the frame first appears (Lichtblick). The apps' own
+axes and labels of `world` and `body` are off: both frames sit at the pivot, and the labelled
+axes hide the rod and, once it swings up, the body; the markers draw the body's axes. The
+plots: log10 ||x1|| (Fig. 3; the Plot panel has no log axis, the `@log10` modifier of the
+message path takes its place), s (Fig. 4), u (Fig. 5), the attitude MRP against the command
+(Fig. 2, the command lighter, and dashed where the app draws dashes), each legend in a narrow
+column on the left, where it takes width rather than height. A panel's title is under both
+apps' keys (Foxglove's `foxglovePanelTitle`, Lichtblick's `lichtblickPanelTitle`): each app
+keeps the key it does not read.
+
+The recorder writes it next to every bag (`LAYOUT_NAME`); the package installs the same file
+under share/pendulum3d_ros/foxglove/ (`foxglove/` in the source tree; `test_viz.py` checks
+the two are equal).
 """
 
 import json
 from pathlib import Path
 
-import foxglove.layouts as fl
+from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
 
 LAYOUT_NAME = 'pendulum3d.foxglove.json'
 _XYZ = 'xyz'
 _COLOURS = ('#e34a33', '#31a354', '#3182bd')
+_LIGHT = ('#fdbb84', '#a1d99b', '#9ecae1')     # the command's, lighter than the attitude's
+_LEGEND_WIDTH = 90                             # px: the left legend column (short labels)
 
 
-def _plot(title: str, series) -> fl.SplitItem:
-    """Return a plot of (path, label, colour, dashed) series against the header stamp."""
-    return fl.SplitItem(content=fl.PlotPanel(title=title, config=fl.PlotConfig(
-        paths=[fl.PlotSeries(value=path, label=label, color=colour, timestamp_method='headerStamp',
-                             line_style='dashed' if dashed else 'solid')
-               for path, label, colour, dashed in series],
-        show_legend=True, legend_display='top')))
+def _titled(title: str, config: dict) -> dict:
+    return {'foxglovePanelTitle': title, 'lichtblickPanelTitle': title, **config}
 
 
-def _components(topic: str, field: str, symbol: str):
-    return [(f'/{topic}.{field}.{c}', f'{symbol}{i + 1}', _COLOURS[i], False)
+def _series(path: str, label: str, colour: str, dashed: bool = False) -> dict:
+    return {'value': path, 'enabled': True, 'label': label, 'color': colour,
+            'timestampMethod': 'headerStamp', 'showLine': True,
+            'lineStyle': 'dashed' if dashed else 'solid'}
+
+
+def _plot(title: str, series: list) -> dict:
+    """Return a Plot panel's config: `series` against the header stamp, legend on the left."""
+    return _titled(title, {
+        'paths': series, 'xAxisVal': 'timestamp', 'isSynced': True,
+        'showLegend': True, 'legendDisplay': 'left', 'sidebarDimension': _LEGEND_WIDTH,
+        'showPlotValuesInLegend': False, 'showXAxisLabels': True, 'showYAxisLabels': True})
+
+
+def _components(topic: str, field: str, symbol: str) -> list:
+    return [_series(f'/{topic}.{field}.{c}', f'{symbol}{i + 1}', _COLOURS[i])
             for i, c in enumerate(_XYZ)]
 
 
-def layout() -> fl.Layout:
-    """Return the layout."""
-    view = fl.ThreeDeePanel(title='pendulum (ghost: command)', config=fl.ThreeDeeConfig(
-        follow_tf='body', fixed_frame='world', follow_mode='follow-position',
-        camera_state=fl.ThreeDeeCameraState(distance=1.6, perspective=True, phi=70.0,
-                                            theta_offset=30.0, target=(0.0, 0.0, 0.0)),
-        topics={'/viz/markers': fl.BaseRendererRosMarkerTopicSettings(visible=True)}))
-    attitude = [(f'/attitude_mrp.vector.{c}', f'p{i + 1}', _COLOURS[i], False)
+def _view() -> dict:
+    """Return the 3D panel's config."""
+    hidden = {'visible': False}
+    return _titled('pendulum (ghost: command)', {
+        'followTf': WORLD_FRAME, 'followMode': 'follow-pose', 'fixedFrame': WORLD_FRAME,
+        'cameraState': {'distance': 1.6, 'perspective': True, 'phi': 70.0, 'thetaOffset': 30.0,
+                        'target': [0.0, 0.0, 0.0], 'targetOffset': [0.0, 0.0, 0.0],
+                        'targetOrientation': [0.0, 0.0, 0.0, 1.0]},
+        # `visible` of all frames is Foxglove's; the per-frame entries below are both apps'.
+        'scene': {'transforms': {'showLabel': False, 'visible': False}},
+        'transforms': {f'frame:{WORLD_FRAME}': hidden, f'frame:{BODY_FRAME}': hidden},
+        'topics': {'/viz/markers': {'visible': True}},
+        # A floor of 0.1 m squares below the hanging body, level in world.
+        'layers': {'grid': {
+            'layerId': 'foxglove.Grid', 'instanceId': 'grid', 'label': 'Grid', 'visible': True,
+            'frameId': WORLD_FRAME, 'size': 1.5, 'divisions': 15, 'lineWidth': 1.0,
+            'color': '#248eff', 'position': [0.0, 0.0, -0.35], 'rotation': [0.0, 0.0, 0.0],
+            'order': 1}}})
+
+
+def _column(ids: list) -> object:
+    """Return the mosaic tree of `ids` stacked top to bottom with equal heights."""
+    if len(ids) == 1:
+        return ids[0]
+    return {'direction': 'column', 'first': ids[0], 'second': _column(ids[1:]),
+            'splitPercentage': round(100.0 / len(ids), 2)}
+
+
+def layout() -> dict:
+    """Return the classic layout data of a run."""
+    attitude = [_series(f'/attitude_mrp.vector.{c}', f'p{i + 1}', _COLOURS[i])
                 for i, c in enumerate(_XYZ)]
-    attitude += [(f'/command_mrp.vector.{c}', f'p{i + 1} command', _COLOURS[i], True)
+    attitude += [_series(f'/command_mrp.vector.{c}', f'p{i + 1} cmd', _LIGHT[i], dashed=True)
                  for i, c in enumerate(_XYZ)]
-    plots = fl.SplitContainer(direction='column', items=[
-        _plot('log10 ||x1|| (Fig. 3)', [('/error_norm.vector.x.@log10', 'log10 ||x1||',
-                                         _COLOURS[2], False)]),
-        _plot('sliding variable s (Fig. 4)', _components('s', 'vector', 's')),
-        _plot('torque u [N m] (Fig. 5)', _components('torque', 'wrench.torque', 'u')),
-        _plot('attitude MRP vs command (Fig. 2)', attitude)])
-    return fl.Layout(content=fl.SplitContainer(direction='row', items=[
-        fl.SplitItem(proportion=1.2, content=view), fl.SplitItem(proportion=1, content=plots)]))
+    plots = {
+        'Plot!x1': _plot('log10 ||x1|| (Fig. 3)', [
+            _series('/error_norm.vector.x.@log10', 'log ||x1||', _COLOURS[2])]),
+        'Plot!s': _plot('sliding variable s (Fig. 4)', _components('s', 'vector', 's')),
+        'Plot!u': _plot('torque u [N m] (Fig. 5)', _components('torque', 'wrench.torque', 'u')),
+        'Plot!p': _plot('attitude MRP vs command (Fig. 2)', attitude),
+    }
+    return {
+        'configById': {'3D!pendulum': _view(), **plots},
+        'globalVariables': {},
+        'userNodes': {},
+        'playbackConfig': {'speed': 1.0},
+        'layout': {'direction': 'row', 'first': '3D!pendulum', 'second': _column(list(plots)),
+                   'splitPercentage': 55.0},
+    }
 
 
 def layout_text() -> str:
     """Return the layout file's text (indented JSON)."""
-    return json.dumps(json.loads(layout().to_json()), indent=2) + '\n'
+    return json.dumps(layout(), indent=2) + '\n'
 
 
 def write_layout(folder) -> Path:
