@@ -25,6 +25,7 @@ import time
 from typing import Dict, List, Optional
 
 from pendulum3d_ros.core import config
+from pendulum3d_ros.core.controllers import flat_values
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.core.simulation import describe, dt_nanoseconds, step_count
 from pendulum3d_ros.core.summary import RunSummary
@@ -79,6 +80,18 @@ def _node_command(node: str, params_files: List[str]) -> List[str]:
     for path in params_files:
         command += ['--params-file', path]
     return command
+
+
+def _controller_values(scenario: config.Scenario, parameters: dict) -> dict:
+    """
+    Return the controller's overrides: the law and `parameters` as the scenario checked them.
+
+    Each value is of its parameter's type (`--set gptsmc.kappa=1` gives 1.0, which the node's
+    double parameter takes, and `gptsmc.delta=1e-6` the number, not the text YAML 1.1 reads).
+    """
+    checked = flat_values(scenario.controller)
+    return {'controller': scenario.controller.kind.value,
+            **{name: checked.get(name, value) for name, value in parameters.items()}}
 
 
 def _write_overrides(path: Path, scenario: config.Scenario, mode: str, recorders: int,
@@ -202,7 +215,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     if record is not None and os.path.exists(record):
         raise LaunchError(f'recording {record} already exists: refusing to overwrite it')
     recorders = int(record is not None)
-    controller_values = {'controller': scenario.controller.kind.value, **(parameters or {})}
+    controller_values = _controller_values(scenario, parameters or {})
     recorder_values = None
     if record is not None:
         custom = {'scenario': scenario.name, 'controller': scenario.controller.kind.value,

@@ -3,14 +3,17 @@ Declaring a node's parameters from one table, with descriptors, ranges and read-
 
 Each node lists its parameters once as `Spec`s; `declare` declares them all (rclpy enforces
 the ranges), `values` reads them back as a flat dict for the core's `*_from_values`.
-`ExplainedRefusals` makes rclpy's own refusals name the parameter and the value too.
+`ExplainedRefusals` makes rclpy's own refusals name the parameter and the value too;
+`numbers_from_text` lets `ros2 param load` set a small double.
 """
 
 from dataclasses import dataclass
-from typing import Optional, Sequence
+import re
+from typing import List, Optional, Sequence
 
 from pendulum3d_ros.core.exceptions import BadMessage
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.parameter import Parameter
 
 
 @dataclass(frozen=True)
@@ -82,6 +85,51 @@ def check_lead(node, ns: int, what: str) -> None:
 def declare(node, specs: Sequence[Spec]) -> None:
     """Declare every spec on `node` (values from a params file override the defaults)."""
     node.declare_parameters('', [(s.name, _default(s.default), descriptor(s)) for s in specs])
+    node.add_pre_set_parameters_callback(lambda changed: numbers_from_text(node, changed))
+
+
+# A decimal number as YAML 1.1 and 1.2 and Python's str() of a float write it.
+_NUMBER = re.compile(r'[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?')
+
+
+def _numbers(texts) -> Optional[List[float]]:
+    """Return the floats `texts` spell, or None if one of them is not a number."""
+    texts = [t.strip() for t in texts]
+    return [float(t) for t in texts] if all(_NUMBER.fullmatch(t) for t in texts) else None
+
+
+def numbers_from_text(node, changed: List[Parameter]) -> List[Parameter]:
+    """
+    Pre-set callback: a text that spells a number, for a double (array) parameter, is that number.
+
+    rclpy's params-file reader (`parameter_dict_from_yaml_file`, which `ros2 param load` calls)
+    writes each value it read back as text with str() and reads that text as YAML again; str()
+    writes a double below 1e-4 or from 1e16 in magnitude with an exponent and no point
+    (`1e-06`), which YAML 1.1 reads as a string, so `gptsmc.delta: 1.0e-6` arrives as the string
+    '1e-06' however the file spells it (ros2/rclpy#1672). Every other value passes unchanged.
+    """
+    fixed = []
+    for parameter in changed:
+        declared = (node.get_parameter(parameter.name).type_
+                    if node.has_parameter(parameter.name) else None)
+        value = _spelled(declared, parameter)
+        fixed.append(parameter if value is None else Parameter(parameter.name, declared, value))
+    return fixed
+
+
+def _spelled(declared, parameter: Parameter):
+    """Return the number(s) a text parameter spells for a `declared` double (array), or None."""
+    if parameter.type_ == Parameter.Type.STRING and declared == Parameter.Type.DOUBLE:
+        numbers = _numbers([parameter.value])
+        return None if numbers is None else numbers[0]
+    if declared == Parameter.Type.DOUBLE_ARRAY:
+        if parameter.type_ == Parameter.Type.STRING_ARRAY:
+            return _numbers(parameter.value)
+        if parameter.type_ == Parameter.Type.STRING:
+            # A list mixing str()'s two forms ([0.0, 1e-06]) arrives as one string.
+            return _numbers(parameter.value.strip().removeprefix('[').removesuffix(']')
+                            .split(','))
+    return None
 
 
 def _default(value):
