@@ -5,14 +5,16 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-# DDS on loopback only; AMENT_PREFIX_PATH lets ament_index find the wheels' share/ folder.
+AMENT := $(VENV)/.ament-prefix
+# DDS on loopback only; AMENT_PREFIX_PATH lets ament_index find the wheels' share/ folders and
+# this package (see $(AMENT)).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
 export MPLBACKEND := Agg
 
 .PHONY: setup demo test lint bench bench-batch clean
 
-setup: $(STAMP)
+setup: $(STAMP) $(AMENT)
 
 $(STAMP): requirements.txt constraints.txt setup.py
 	@# constraints.txt is a Python 3.11 freeze: refuse another interpreter with a clear reason.
@@ -27,10 +29,24 @@ $(STAMP): requirements.txt constraints.txt setup.py
 	for exe in $(VENV)/lib/pendulum3d_ros/*; do ln -sf "../lib/pendulum3d_ros/$${exe##*/}" $(VENV)/bin/; done
 	touch $(STAMP)
 
-demo: $(STAMP)
+# .venv as the package's ament prefix, as `colcon build` installs it (setup.py data_files, which
+# an editable install leaves out): the marker in the ament index and share/pendulum3d_ros, so
+# that `ros2 run`, `ros2 launch` and `ros2 pkg` find the package (and lib/pendulum3d_ros, where
+# setup.cfg puts the executables). Links into this checkout, so that edits show up.
+$(AMENT): $(STAMP) Makefile
+	mkdir -p $(VENV)/share/ament_index/resource_index/packages $(VENV)/share/pendulum3d_ros
+	ln -sf "$(CURDIR)/resource/pendulum3d_ros" \
+	  $(VENV)/share/ament_index/resource_index/packages/pendulum3d_ros
+	@# rm first: a `pip install .` leaves real folders there, which ln would link into.
+	for item in package.xml config launch foxglove; do \
+	  rm -rf "$(VENV)/share/pendulum3d_ros/$$item"; \
+	  ln -s "$(CURDIR)/$$item" "$(VENV)/share/pendulum3d_ros/$$item"; done
+	touch $(AMENT)
+
+demo: $(STAMP) $(AMENT)
 	$(VENV)/bin/pendulum3d demo
 
-test: $(STAMP)
+test: $(STAMP) $(AMENT)
 	$(PY) -m pytest -q test
 
 bench: $(STAMP)
