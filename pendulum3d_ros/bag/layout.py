@@ -9,14 +9,16 @@ config by its id, `<panel type>!<name>`), `globalVariables`, `userNodes`, `playb
 another format (`version`, `content`), which Lichtblick does not import.
 
 The 3D panel renders `/viz/markers` in `world` and follows `world`: the camera keeps world up
-(n3) up. Following `body` would turn the view with the body (Foxglove), or freeze its
-orientation at the body's attitude when the frame first appears (Lichtblick). The apps' own
+(n3) up. Following `body` ties the camera to the body's axes, upside down at the start
+(Lichtblick fixes the camera's orientation at the body's attitude when it first sees the frame,
+even in follow-position: CameraStateSettings.ts). The apps' own
 axes and labels of `world` and `body` are off: both frames sit at the pivot, and the labelled
 axes hide the rod and, once it swings up, the body; the markers draw the body's axes. The
 plots: log10 ||x1|| (Fig. 3; the Plot panel has no log axis, the `@log10` modifier of the
 message path takes its place), s (Fig. 4), u (Fig. 5), the attitude MRP against the command
 (Fig. 2, the command lighter, and dashed where the app draws dashes), each legend in a narrow
-column on the left, where it takes width rather than height. A panel's title is under both
+column on the left (`sidebarDimension` is its width there; on top it is its height, 240 px
+unless set, half a plot of the column). A panel's title is under both
 apps' keys (Foxglove's `foxglovePanelTitle`, Lichtblick's `lichtblickPanelTitle`): each app
 keeps the key it does not read.
 
@@ -34,7 +36,7 @@ LAYOUT_NAME = 'pendulum3d.foxglove.json'
 _XYZ = 'xyz'
 _COLOURS = ('#e34a33', '#31a354', '#3182bd')
 _LIGHT = ('#fdbb84', '#a1d99b', '#9ecae1')     # the command's, lighter than the attitude's
-_LEGEND_WIDTH = 90                             # px: the left legend column (short labels)
+_LEGEND_WIDTH = 110                            # px: the left legend column (short labels)
 
 
 def _titled(title: str, config: dict) -> dict:
