@@ -15,8 +15,10 @@ noisy: every round measures everything back to back, and the ratios are taken wi
     (the profile's effect; this process's monitor keeps the profile);
 (c) (b) / (a);
 (d) the loop with the recorder writing a bag, and the recorder's cost as the ratio of steps
-    per second with and without it; likewise the viz node's cost (with / without it, no
-    recorder, the two runs back to back in each round);
+    per second with and without it; the cost of back-pressure (`core.flow`: the loop waits for
+    its listeners) as the recorded loop with / without it (`listener_window` 0), and how often
+    and how long it held; likewise the viz node's cost (with / without it, no recorder, the
+    two runs back to back in each round);
 (e) real time at 1 kHz with the recorder on for `--realtime-seconds`: the fraction of steps
     whose torque was on time, late and missing counts, the state -> torque latency p99; as
     `pendulum3d run --mode realtime` runs it, composed, and with plant and controller under
@@ -49,7 +51,7 @@ from pendulum3d_ros.core.config import load_scenario, scenario_path
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.core.topics import TOPICS
 from pendulum3d_ros.ros import environment
-from pendulum3d_ros.ros.launch import REALTIME_PRIORITY, run_closed_loop
+from pendulum3d_ros.ros.launch import final_reports, REALTIME_PRIORITY, run_closed_loop
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -57,6 +59,7 @@ from pingpong import measure_round_trips  # noqa: E402, I100
 
 SCENARIO = 'upright'
 PATIENT = {'torque_timeout': 120.0}     # a stall on the shared machine must not change the run
+UNHELD = {'listener_window': 0}         # no back-pressure: the loop never waits for a listener
 # Topics the recorder must hold once per step.
 PER_STEP = tuple('/' + t.name.lstrip('/') for t in TOPICS if t.rate.startswith('per step'))
 
@@ -137,7 +140,8 @@ def _stock_dds(tmp: str) -> dict:
 
 def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool = False,
                 composed: bool = False, mode: str = 'lockstep', stock_dds: bool = False,
-                viz: bool = False, realtime_priority: int = 0) -> dict:
+                viz: bool = False, realtime_priority: int = 0,
+                plant_parameters: dict = None) -> dict:
     """Run the loop once as `pendulum3d run` does; return its rates and what went wrong."""
     with tempfile.TemporaryDirectory(prefix='lockstep-bench-') as tmp:
         logs = Path(tmp, 'logs')
@@ -146,7 +150,8 @@ def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool 
             outcome = run_closed_loop(SCENARIO, duration=sim_seconds, domain_id=domain_id,
                                       progress=False, log_dir=str(logs), mode=mode,
                                       record=str(bag) if record else None, composed=composed,
-                                      plant_parameters=PATIENT, viz=viz,
+                                      plant_parameters={**PATIENT, **(plant_parameters or {})},
+                                      viz=viz,
                                       realtime_priority=realtime_priority)
         summary = outcome.summary
         problems = list(outcome.messages)
@@ -155,8 +160,10 @@ def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool 
                 logs / ('composed.log' if composed else 'plant.log'))
             if record and not problems:
                 problems += _bag_problems(bag, summary)
+        plant = final_reports(logs / ('composed.log' if composed else 'plant.log')).get('plant')
     rate = summary['steps'] / summary['wall_time_s']
     return {'steps': summary['steps'], 'wall_time_s': summary['wall_time_s'],
+            'held': (plant or {}).get('held'), 'held_s': (plant or {}).get('held_s'),
             'steps_per_s': rate, 'real_time_factor': rate * summary['dt'],
             'realtime': summary.get('realtime'), 'summary': summary, 'problems': problems}
 
@@ -226,6 +233,8 @@ def main(argv=None) -> int:
              'viz': closed_loop(args.sim_seconds, domain, offline, viz=True),
              'composed': closed_loop(args.sim_seconds, domain, offline, composed=True),
              'recorded': closed_loop(args.sim_seconds, domain, offline, record=True),
+             'recorded_unheld': closed_loop(args.sim_seconds, domain, offline, record=True,
+                                            plant_parameters=UNHELD),
              'composed_recorded': closed_loop(args.sim_seconds, domain, offline, record=True,
                                               composed=True)}
         sim = simulate(load_scenario(SCENARIO, duration=args.sim_seconds)).summary
@@ -238,7 +247,8 @@ def main(argv=None) -> int:
               f"{r['loop_stock_dds']['steps_per_s']:.0f}, viz "
               f"{r['viz']['steps_per_s']:.0f}), composed "
               f"{r['composed']['steps_per_s']:.0f}, recorded {r['recorded']['steps_per_s']:.0f} "
-              f"(composed {r['composed_recorded']['steps_per_s']:.0f}),"
+              f"(no back-pressure {r['recorded_unheld']['steps_per_s']:.0f}, composed "
+              f"{r['composed_recorded']['steps_per_s']:.0f}),"
               f" offline {r['offline_steps_per_s']:.0f}, load {r['load_average']:.1f}",
               flush=True)
     realtime_run = closed_loop(args.realtime_seconds, domain, offline, record=True,
@@ -252,7 +262,7 @@ def main(argv=None) -> int:
     frt = fifo_realtime['realtime'] or {}
     problems = [f'{what}: {p}' for r in rounds
                 for what in ('loop', 'loop_stock_dds', 'viz', 'composed', 'recorded',
-                             'composed_recorded')
+                             'recorded_unheld', 'composed_recorded')
                 for p in r[what]['problems']]
     problems += [f'realtime: {p}' for p in realtime_run['problems']]
     problems += [f'composed realtime: {p}' for p in composed_realtime['problems']]
@@ -279,6 +289,8 @@ def main(argv=None) -> int:
     over = [a / b for a, b in zip(loop, ping)]
     composed_over = [a / b for a, b in zip(composed, ping)]
     rec_over = [a / b for a, b in zip(recorded, loop)]
+    unheld = column('recorded_unheld', 'steps_per_s')
+    held_over = [a / b for a, b in zip(recorded, unheld)]
     viz_over = [a / b for a, b in zip(column('viz', 'steps_per_s'), loop)]
     composed_recorded = column('composed_recorded', 'steps_per_s')
     composed_rec_over = [a / b for a, b in zip(composed_recorded, composed)]
@@ -295,6 +307,10 @@ def main(argv=None) -> int:
     print(f'(d) lockstep + recorder: {spread(recorded)} steps/s; with / without recorder '
           f'{spread(rec_over, 2)}; composed {spread(composed_recorded)} steps/s, with / without '
           f'{spread(composed_rec_over, 2)}; with / without the viz node {spread(viz_over, 3)}')
+    print(f'    back-pressure: recorded with / without (listener_window 0) '
+          f'{spread(held_over, 2)}; the loop held for its listeners '
+          f'{spread(column("recorded", "held"))} times, {spread(column("recorded", "held_s"), 3)}'
+          f' s in all')
     print(f'(e) real time at {1 / dt:.0f} Hz, recorder on, {args.realtime_seconds:g} s '
           f'(lockstep settles at {offline["settling_time_s"]} s):')
     for label, run in (('three processes', realtime_run), ('composed', composed_realtime),
@@ -320,6 +336,10 @@ def main(argv=None) -> int:
             'composed_over_pingpong': med(composed_over),
             'recorded_steps_per_s': med(recorded),
             'recorded_over_lockstep': med(rec_over),
+            'recorded_unheld_steps_per_s': med(unheld),
+            'backpressure_cost': med(held_over),
+            'recorded_held': med(column('recorded', 'held')),
+            'recorded_held_s': med(column('recorded', 'held_s')),
             'viz_steps_per_s': med(column('viz', 'steps_per_s')),
             'viz_over_lockstep': med(viz_over),
             'realtime_on_time_fraction': on_time_fraction(rt),

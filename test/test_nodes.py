@@ -9,6 +9,7 @@ SCHED_FIFO priority (granted and refused), the viz under SCHED_IDLE.
 from dataclasses import replace
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import threading
@@ -263,8 +264,14 @@ def thread_policies(pid: int) -> set:
 def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
     policies = {}
 
+    def scheduled(node: str) -> bool:
+        log = tmp_path / f'{node}.log'
+        return log.exists() and re.search(r'running SCHED_\w+|refused', log.read_text())
+
     def look(monitor, elapsed):
-        if elapsed > 1.0 and not policies:
+        # Once each node has said how it is scheduled (on a loaded machine a process may take
+        # seconds to get there).
+        if not policies and all(scheduled(n) for n in ('plant', 'controller', 'viz')):
             pids = node_pids(tmp_path)
             policies.update({node: thread_policies(pid) for node, pid in pids.items()})
 

@@ -75,7 +75,8 @@ SPECS = params.model_specs() + params.timing_specs() + [
                 'start once this many monitors (besides recorders) read the torque', 0, 100),
     params.Spec('listener_window', 500,
                 'lockstep: steps the loop may run ahead of its slowest listener (recorder, '
-                'monitor); within the history the writers keep', 1, qos.HISTORY * 2 // 3, True),
+                'monitor), within the history the writers keep; 0 never waits (a starved '
+                'listener may then lose messages)', 0, qos.HISTORY * 2 // 3, True),
     # /clock drives only the nodes' sim-time clocks (logs, the recorder's log time): every
     # step would cost one delivery to every node (measured in the README's Speed section).
     params.Spec('clock_period', 10, 'publish /clock every this many steps', 1, 1000000,
