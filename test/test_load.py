@@ -2,8 +2,9 @@
 The node set beside other work: what must hold whatever the load, asserted as outcomes only.
 
 A recorded lockstep run beside eight busy processes loses nothing and its bag equals the
-offline simulator (back-pressure, `core.flow`); Ctrl-C while the set starts is an interruption,
-not a failure; no node complains about /rosout as it shuts down.
+offline simulator; a recorder stopped for longer than the writers keep holds the loop back
+(back-pressure, `core.flow`) instead of losing messages; Ctrl-C while the set starts is an
+interruption, not a failure; no node complains about /rosout as it shuts down.
 """
 
 import os
@@ -18,7 +19,9 @@ from pendulum3d_ros.analysis.figures import bag_metrics
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 from pendulum3d_ros.ros.environment import executable, ros_environment
+from pendulum3d_ros.ros.launch import final_reports, node_pids, run_closed_loop
 from pendulum3d_ros.ros.node_main import normal_scheduling
+from pendulum3d_ros.ros.qos import HISTORY
 import pytest
 
 pytestmark = pytest.mark.dds
@@ -58,6 +61,50 @@ def test_a_recorded_lockstep_run_beside_eight_busy_processes_loses_nothing(
         stamps = [bag.leading_stamp_ns(m.data) for m in bag.read_messages(record, [topic])]
         assert set(stamps) == steps, topic
         assert len(stamps) - len(steps) == (stamps.count(0) - 1), topic
+
+
+@pytest.mark.parametrize('window', [500, 0], ids=['back-pressure', 'none'])
+def test_a_stopped_recorder_holds_the_lockstep_loop_back(domain_id, tmp_path, window):
+    """
+    SIGSTOP the recorder until the loop is further ahead than the writers keep, or held.
+
+    With back-pressure the loop waits at `listener_window` steps and the bag is complete;
+    without it (window 0) the loop runs on, and what the recorder missed is lost and counted.
+    """
+    stop = {}
+    ahead_ns = (HISTORY + 500) * 1_000_000          # past the writers' history, at dt = 1 ms
+    plant_log = tmp_path / 'logs' / 'plant.log'
+
+    def stop_the_recorder(monitor, elapsed):
+        if 'ns' not in stop and monitor.latest_ns > 300_000_000:
+            stop.update(ns=monitor.latest_ns, pid=node_pids(tmp_path / 'logs')['recorder'])
+            os.kill(stop['pid'], signal.SIGSTOP)
+        elif 'ns' in stop and 'resumed' not in stop and (
+                monitor.latest_ns - stop['ns'] > ahead_ns
+                or 'waiting for /recorder' in plant_log.read_text()):   # held for 1 s
+            stop['resumed'] = monitor.latest_ns
+            os.kill(stop['pid'], signal.SIGCONT)
+
+    record = tmp_path / 'bag'
+    outcome = run_closed_loop('upright', duration=5.0, domain_id=domain_id, progress=False,
+                              record=str(record), log_dir=str(tmp_path / 'logs'),
+                              during=stop_the_recorder,
+                              plant_parameters={'torque_timeout': 120.0,
+                                                'listener_window': window})
+    plant = final_reports(tmp_path / 'logs' / 'plant.log')['plant']
+    lost = final_reports(tmp_path / 'logs' / 'recorder.log')['recorder']['lost']
+    assert 'resumed' in stop
+    if window:
+        assert stop['resumed'] - stop['ns'] <= (window + 50) * 1_000_000, stop
+        assert plant['held'] >= 1 and lost == {}, (plant, lost)
+        assert outcome.messages == [] and outcome.exit_codes['recorder'] == 0
+        counts = bag.read_metadata(record)['topics_with_message_count']
+        assert {t['topic_metadata']['name']: t['message_count'] for t in counts
+                if t['topic_metadata']['name'] in ('/torque', '/x1', '/s')} == {
+            '/torque': 5000, '/x1': 5000, '/s': 5000}
+    else:
+        assert plant['held'] == 0 and sum(lost.values()) > 0, (plant, lost)
+        assert any('the recorder lost' in m for m in outcome.messages), outcome.messages
 
 
 def test_ctrl_c_while_the_set_starts_is_an_interruption(domain_id, tmp_path):
