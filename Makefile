@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
 export MPLBACKEND := Agg
 
-.PHONY: setup demo test lint bench bench-batch clean
+.PHONY: setup demo test check lint bench bench-batch clean
 
 setup: $(STAMP) $(AMENT)
 
@@ -46,8 +46,17 @@ $(AMENT): $(STAMP) Makefile
 demo: $(STAMP) $(AMENT)
 	$(VENV)/bin/pendulum3d demo
 
+# Everything, as CI runs it; the slowest tests listed at the end.
 test: $(STAMP) $(AMENT)
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q --durations=15 test
+
+# The quick tier: no DDS (core, bag, analysis, the offline command line, the linters).
+check: $(STAMP) $(AMENT)
+	$(PY) -m pytest -q -m 'not dds' test
+
+# The linters alone: flake8 and pep257 as ament configures them, the import floors.
+lint: $(STAMP)
+	$(PY) -m pytest -q test/test_flake8.py test/test_pep257.py test/test_import_contract.py
 
 bench: $(STAMP)
 	$(PY) benchmarks/lockstep.py
