@@ -1,48 +1,55 @@
 """
 Launch the node set on a Jazzy install: `ros2 launch pendulum3d_ros pendulum3d.launch.py`.
 
-Arguments: scenario (upright | tracking, the params file in share/pendulum3d_ros/config),
-controller (gptsmc | gsmc | gfntsmc), record (a bag folder; empty: no recorder), viz (true:
-the viz node, markers and transform for a 3D view).
-Every node reads the same params file, as `pendulum3d run` does on the pip path.
+The set `pendulum3d run` brings up, from the same description (`pendulum3d_ros.ros.node_set`,
+whose LAUNCH_ARGUMENTS `--show-args` lists): every node reads the scenario's params file, then
+a file of node-specific sections written at launch time (overrides.yaml in the launch's log
+folder), so that `controller:=gsmc` reaches the controller over the scenario file's own
+`controller:` section and the recorder is told the run (custom_data, which `pendulum3d bag
+metrics` reads). The set ends when the plant has finished, or as soon as any node exits.
+DDS stays on loopback unless the environment chose a range: every node sees to it itself
+(`environment.ros_environment`).
+
+Nothing here is a substitution but the LaunchConfigurations, read as text in an
+OpaqueFunction: launch 3.4.x and launch_ros 0.26.x, every Jazzy release, load it alike.
 """
 
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
+from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction,
+                            RegisterEventHandler)
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
+from launch.logging import launch_config
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from launch_ros.parameter_descriptions import ParameterValue
+from pendulum3d_ros.ros import node_set
+
+
+def _end_of(description, executable):
+    """Return the handler that ends the whole set when `executable` exits, saying why."""
+    def on_exit(event, context):
+        reason = description.ending(executable, event.returncode)
+        return [EmitEvent(event=Shutdown(reason=reason))]
+    return on_exit
+
+
+def _nodes(context):
+    """Return the set's nodes, each given the scenario file and then the run's overrides."""
+    description = node_set.from_launch_arguments(
+        {name: LaunchConfiguration(name).perform(context)
+         for name, _, _ in node_set.LAUNCH_ARGUMENTS})
+    params = description.params_files(description.write_overrides(launch_config.log_dir))
+    actions = []
+    for executable in description.executables():
+        node = Node(package=node_set.PACKAGE, executable=executable, output='screen',
+                    parameters=params, sigterm_timeout=str(node_set.STOP_TIMEOUT))
+        actions += [node, RegisterEventHandler(OnProcessExit(
+            target_action=node, on_exit=_end_of(description, executable)))]
+    return actions
 
 
 def generate_launch_description():
-    share = get_package_share_directory('pendulum3d_ros')
-    scenario = LaunchConfiguration('scenario')
-    controller = LaunchConfiguration('controller')
-    record = LaunchConfiguration('record')
-    params = PathJoinSubstitution([share, 'config', [scenario, '.yaml']])
-    recording = PythonExpression(["'", record, "' != ''"])
-    recorders = ParameterValue(PythonExpression(['1 if ', recording, ' else 0']),
-                               value_type=int)
-
-    def node(name, *extra, **kwargs):
-        return Node(package='pendulum3d_ros', executable=name, name=name, output='screen',
-                    parameters=[params, *extra], **kwargs)
-
-    return LaunchDescription([
-        DeclareLaunchArgument('scenario', default_value='upright',
-                              description='upright | tracking'),
-        DeclareLaunchArgument('controller', default_value='gptsmc',
-                              description='gptsmc | gsmc | gfntsmc'),
-        DeclareLaunchArgument('record', default_value='',
-                              description='bag folder to record to (empty: no recording)'),
-        DeclareLaunchArgument('viz', default_value='true',
-                              description='start the viz node (true | false)'),
-        SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
-        node('controller', {'controller': controller}),
-        node('reference'),
-        node('viz', condition=IfCondition(LaunchConfiguration('viz'))),
-        node('recorder', {'output': record}, condition=IfCondition(recording)),
-        node('plant', {'wait_for_recorders': recorders}),
-    ])
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=text)
+         for name, default, text in node_set.LAUNCH_ARGUMENTS]
+        + [OpaqueFunction(function=_nodes)])
