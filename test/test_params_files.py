@@ -13,9 +13,8 @@ through the same function and parameter service call as `ros2 param load /contro
 
 from pathlib import Path
 
-from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.ros import params
-from pendulum3d_ros.ros.launch import _controller_values, _write_overrides
+from pendulum3d_ros.ros.node_set import NodeSet
 from pendulum3d_ros.ros.nodes import controller, plant, reference, viz
 import pytest
 import rclpy
@@ -81,11 +80,9 @@ def test_every_double_in_the_params_files_is_a_float_to_pyyaml(path):
 def test_the_launchers_overrides_are_typed_for_pyyaml(tmp_path):
     # From the command line (`--set`, read as YAML 1.1): an integer and a text for doubles.
     given = {'gptsmc.kappa': 1, 'gptsmc.delta': '1e-6', 'gptsmc.variant': 'printed'}
-    scenario = load_scenario('upright', parameters=given)
-    path = tmp_path / 'overrides.yaml'
-    _write_overrides(path, scenario, 'lockstep', 1, False, _controller_values(scenario, given),
-                     {'output': '/tmp/x', 'max_bag_duration': 0.0}, {'torque_timeout': 5.0}, 0)
-    data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    nodes = NodeSet.load('upright', parameters=given, record=str(tmp_path / 'x'), monitor=True,
+                         plant_parameters={'torque_timeout': 5.0})
+    data = yaml.safe_load(nodes.write_overrides(tmp_path).read_text(encoding='utf-8'))
     problems = [p for section, block in data.items() if section in SPECS or section == '/**'
                 for p in _type_problems(section, block['ros__parameters'])]
     assert not problems, '\n'.join(problems)

@@ -8,6 +8,7 @@ from pendulum3d_ros.analysis.figures import bag_metrics
 from pendulum3d_ros.ros import convert, environment
 from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.launch import LaunchError, run_closed_loop
+from pendulum3d_ros.ros.node_set import NodeSet, OVERRIDES
 import pytest
 from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -41,6 +42,12 @@ def test_bag_metrics_equal_the_run_summary(domain_id, tmp_path):
         assert set(stamps) <= answered, topic
     metadata = bag.read_metadata(record)
     assert metadata['custom_data']['controller'] == 'gfntsmc'
+    # What every node was told is the shared description's (the launch file's too).
+    described = NodeSet.load('tracking', controller='gfntsmc', duration=1.5, record=str(record),
+                             monitor=True, monitor_samples=True,
+                             plant_parameters={'torque_timeout': 120.0})
+    assert (tmp_path / 'logs' / OVERRIDES).read_text() == described.overrides_text()
+    assert metadata['custom_data'] == described.custom_data()
 
 
 def test_run_refuses_to_overwrite_a_recording(tmp_path):

@@ -1,13 +1,15 @@
 """
 Bring the node set up as separate processes (as `ros2 launch` would) and watch the run.
 
-`run_closed_loop` starts the installed controller, reference and (optionally) recorder
-executables, waits until their topics are discovered, refuses to go on when another set is
-publishing on the same domain, then starts the plant, which waits for its own subscribers. The
-in-process monitor (`nodes/monitor.py`) summarizes what travels over DDS and shows progress
-(sim time, real-time factor). The run ends when the plant has finished its duration, on
-Ctrl-C (the summary of what ran), or as soon as any node exits early (named, with its log);
-the others are then ended with SIGINT.
+The set and what each node is told come from `ros/node_set.py`, which the launch file uses
+too. `run_node_set` starts the installed controller, reference and (optionally) viz and
+recorder executables (`_Processes`), waits until their topics are discovered, refuses to go on
+when another set is publishing on the same domain, then starts the plant, which waits for its
+own subscribers. The in-process monitor (`nodes/monitor.py`) summarizes what travels over DDS
+and shows progress (sim time, real-time factor). The run ends when the plant has finished its
+duration, on Ctrl-C (the summary of what ran), or as soon as any node exits early (named,
+with its log); the others are then ended with SIGINT (`_stop_all`), and `_judge_exits` says
+which exits fail the run.
 """
 
 import ctypes
@@ -24,26 +26,22 @@ import threading
 import time
 from typing import Dict, List, Optional
 
-from pendulum3d_ros.core import config
-from pendulum3d_ros.core.controllers import flat_values
 from pendulum3d_ros.core.exceptions import Interrupted, Pendulum3dError
 from pendulum3d_ros.core.simulation import describe, dt_nanoseconds, step_count
 from pendulum3d_ros.core.summary import RunSummary
 from pendulum3d_ros.core.topics import published_by
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.node_main import make_executor, normal_scheduling
+from pendulum3d_ros.ros.node_set import NodeSet, OVERRIDES, STOP_TIMEOUT
 from pendulum3d_ros.ros.nodes.monitor import Monitor
 import rclpy
 from rclpy.signals import SignalHandlerOptions
-import yaml
 
-STOP_TIMEOUT = 15.0          # [s] for a node to end after SIGINT before it is killed
 READY_TIMEOUT = 60.0         # [s] for the set to discover each other
 # [s] for the monitor to discover a set already running on the domain (2-2.5 s measured on
 # the loaded 2-core machine) before the plant starts.
 DISCOVERY_WINDOW = 3.0
 _PR_SET_PDEATHSIG = 1
-OVERRIDES = 'overrides.yaml'     # in the log folder: the run's own parameter values
 # The SCHED_FIFO priority of plant and controller the README's real-time figures were measured
 # with (`--realtime-priority`; off by default, see Speed): below the kernel's threads (50).
 REALTIME_PRIORITY = 10
@@ -66,6 +64,9 @@ class LaunchError(Pendulum3dError, RuntimeError):
 #: scheduling to stop, and one that still does not stop in time is killed without failing the
 #: run (it holds nothing the run needs).
 BACKGROUND = ('viz',)
+#: The order the set is ended in: the loop first, the recorder last (it takes what is still
+#: arriving before it closes the bag).
+STOP_ORDER = ('plant', 'composed', 'controller', 'reference', 'viz', 'recorder')
 #: Exit codes of a node ended by the interruption itself (its signal before rclpy's handlers).
 _INTERRUPTED_CODES = (0, -signal.SIGINT, -signal.SIGTERM)
 
@@ -91,36 +92,45 @@ def _node_command(node: str, params_files: List[str]) -> List[str]:
     return command
 
 
-def _controller_values(scenario: config.Scenario, parameters: dict) -> dict:
-    """
-    Return the controller's overrides: the law and `parameters` as the scenario checked them.
+class _Processes:
+    """The set's processes, each with the run's params files and a log file of its own."""
 
-    Each value is of its parameter's type (`--set gptsmc.kappa=1` gives 1.0, which the node's
-    double parameter takes, and `gptsmc.delta=1e-6` the number, not the text YAML 1.1 reads).
-    """
-    checked = flat_values(scenario.controller)
-    return {'controller': scenario.controller.kind.value,
-            **{name: checked.get(name, value) for name, value in parameters.items()}}
+    def __init__(self, logs: Path, env: dict, params_files: List[str], driver: str):
+        self.logs = logs
+        self.env = env
+        self.params_files = params_files
+        self.driver = driver                 # the process whose end (0) ends the run
+        self.running: Dict[str, subprocess.Popen] = {}
+        self._log_files = []
 
+    def log(self, node: str) -> Path:
+        return self.logs / f'{node}.log'
 
-def _write_overrides(path: Path, scenario: config.Scenario, mode: str, recorders: int,
-                     keep_samples: bool, controller_values: dict, recorder: Optional[dict],
-                     plant_values: dict, priority: int) -> None:
-    blocks = {
-        'plant': {'duration': scenario.duration, 'integrator': scenario.integrator.value,
-                  # A monitor keeping every sample reads every plant topic, as a recorder does.
-                  'mode': mode, 'wait_for_recorders': recorders + keep_samples,
-                  'wait_for_monitors': 1 - keep_samples, 'realtime_priority': priority,
-                  **plant_values},
-        '/**': {'dt': scenario.dt},
-        # Real time: answer the newest state (see qos.newest).
-        'controller': {**controller_values, 'realtime_priority': priority,
-                       **({'state_queue_depth': 1} if mode == 'realtime' else {})},
-    }
-    if recorder is not None:
-        blocks['recorder'] = recorder
-    path.write_text(yaml.safe_dump({node: {'ros__parameters': values}
-                                    for node, values in blocks.items()}))
+    def start(self, node: str) -> None:
+        command = _node_command(node, self.params_files)
+        log = open(self.log(node), 'w')
+        log.write('$ ' + ' '.join(command) + '\n')
+        log.flush()
+        self._log_files.append(log)
+        self.running[node] = subprocess.Popen(command, env=self.env, stdout=log,
+                                              stderr=subprocess.STDOUT,
+                                              preexec_fn=_end_with_parent)
+
+    def problem(self) -> Optional[str]:
+        """Describe the first process that has ended early (with its log's tail), if any."""
+        for node, proc in self.running.items():
+            if proc.poll() is not None and not (node == self.driver and proc.returncode == 0):
+                return (f'{node} exited with {proc.returncode}; see {self.log(node)}:'
+                        f'\n{_tail(self.log(node))}')
+        return None
+
+    def stop(self):
+        """End every process in STOP_ORDER (see `_stop_all`); return (exit codes, killed)."""
+        try:
+            return _stop_all(self.running, STOP_ORDER)
+        finally:
+            for log in self._log_files:
+                log.close()
 
 
 def _format_progress(t_sim: float, duration: float, wall: float) -> str:
@@ -203,42 +213,50 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     """
     Run one scenario through the real nodes over DDS and return its summary.
 
-    `duration` 0 runs until Ctrl-C (KeyboardInterrupt), then summarizes what ran.
-    `plant_parameters` are extra plant parameters (e.g. {'torque_timeout': 30.0}).
-    `composed` runs controller, reference and plant as one process (`nodes/composed.py`).
-    `keep_samples` keeps every sample the monitor sees (`RunOutcome.samples`; memory grows
-    with the run). `during(monitor, elapsed_wall)` is called about 20 times a second while the
-    plant runs (tests use it to switch the law mid-run). `max_bag_size` (bytes) and
+    The set is `NodeSet.load` of the scenario and these options (`ros/node_set.py`, which the
+    launch file builds its nodes from too); `run_node_set` runs it. `duration` 0 runs until
+    Ctrl-C (KeyboardInterrupt), then summarizes what ran. `plant_parameters` are extra plant
+    parameters (e.g. {'torque_timeout': 30.0}). `composed` runs controller, reference and plant
+    as one process (`nodes/composed.py`). `keep_samples` keeps every sample the monitor sees
+    (`RunOutcome.samples`; memory grows with the run). `max_bag_size` (bytes) and
     `max_bag_duration` (s) split the recording as ``ros2 bag record`` does (0: never).
-    `viz` starts the viz node (markers and transform for a 3D view, recorded like the rest);
-    `foxglove_port` serves the set's topics live to Foxglove on 127.0.0.1 (`ros/foxglove.py`,
-    0: a free port). `realtime_priority` > 0 runs plant and controller under SCHED_FIFO at
-    that priority (node_main.run_at_realtime_priority; 0: normal scheduling).
+    `viz` starts the viz node (markers and transform for a 3D view, recorded like the rest).
+    `realtime_priority` > 0 runs plant and controller under SCHED_FIFO at that priority
+    (node_main.run_at_realtime_priority; 0: normal scheduling). The other arguments are
+    `run_node_set`'s.
     """
-    scenario = config.load_scenario(scenario_name, controller=controller, integrator=integrator,
-                                    dt=dt, duration=duration, parameters=parameters)
+    nodes = NodeSet.load(scenario_name, controller=controller, integrator=integrator, dt=dt,
+                         duration=duration, parameters=parameters, mode=mode, record=record,
+                         viz=viz, composed=composed, settle_tol=settle_tol,
+                         compression=compression, max_bag_size=max_bag_size,
+                         max_bag_duration=max_bag_duration,
+                         realtime_priority=realtime_priority, monitor=True,
+                         monitor_samples=keep_samples,
+                         plant_parameters=dict(plant_parameters or {}))
+    return run_node_set(nodes, domain_id=domain_id, log_dir=log_dir, progress=progress,
+                        during=during, foxglove_port=foxglove_port)
+
+
+def run_node_set(nodes: NodeSet, *, domain_id: Optional[int] = None,
+                 log_dir: Optional[str] = None, progress: bool = True, during=None,
+                 foxglove_port: Optional[int] = None) -> RunOutcome:
+    """
+    Bring `nodes` up as processes, watch the run with the monitor, end the set; summarize.
+
+    `nodes` must have its `monitor` set: the plant waits for this process's monitor.
+    `during(monitor, elapsed_wall)` is called about 20 times a second while the plant runs
+    (tests use it to switch the law mid-run). `foxglove_port` serves the set's topics live to
+    Foxglove on 127.0.0.1 (`ros/foxglove.py`, 0: a free port). `log_dir` holds the node logs
+    and the run's overrides (default: a new temporary folder).
+    """
+    scenario, record = nodes.scenario, nodes.record
     domain = environment.apply_to_this_process(domain_id)     # the monitor's, too
-    env = dict(os.environ)
     logs = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='pendulum3d-run-'))
     logs.mkdir(parents=True, exist_ok=True)
     if record is not None and os.path.exists(record):
         raise LaunchError(f'recording {record} already exists: refusing to overwrite it')
-    recorders = int(record is not None)
-    controller_values = _controller_values(scenario, parameters or {})
-    recorder_values = None
-    if record is not None:
-        custom = {'scenario': scenario.name, 'controller': scenario.controller.kind.value,
-                  'integrator': scenario.integrator.value, 'dt': repr(scenario.dt),
-                  'duration': repr(scenario.duration), 'mode': mode,
-                  'T_c': repr(scenario.controller.gptsmc.T_c), 'settle_tol': repr(settle_tol)}
-        recorder_values = {'output': os.path.abspath(record), 'compression': compression,
-                           'custom_data': [f'{k}={v}' for k, v in custom.items()],
-                           'max_bag_size': int(max_bag_size),
-                           'max_bag_duration': float(max_bag_duration)}
-    overrides = logs / OVERRIDES
-    _write_overrides(overrides, scenario, mode, recorders, keep_samples, controller_values,
-                     recorder_values, plant_parameters or {}, realtime_priority)
-    params_files = [str(config.scenario_path(scenario_name)), str(overrides)]
+    processes = _Processes(logs, dict(os.environ), nodes.params_files(nodes.write_overrides(logs)),
+                           nodes.driver)
     stale = environment.remove_stale_shared_memory()      # left by killed nodes
     if progress:
         print(f'pendulum3d run: ROS_DOMAIN_ID={domain}, node logs in {logs}'
@@ -256,33 +274,13 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain,
                signal_handler_options=SignalHandlerOptions.NO)
-    summary = RunSummary(scenario.controller.gptsmc.T_c, settle_tol)
-    monitor = Monitor(context, summary, keep_samples)
+    summary = RunSummary(scenario.controller.gptsmc.T_c, nodes.settle_tol)
+    monitor = Monitor(context, summary, nodes.monitor_samples)
     executor = make_executor(context)        # the nodes' executor: see node_main.py
     executor.add_node(monitor)
-    processes: Dict[str, subprocess.Popen] = {}
-    driver = 'composed' if composed else 'plant'        # the process whose end ends the run
-    log_files = []
     messages: List[str] = []
     interrupted = False
     line = None                    # the progress line, while the plant runs
-
-    def start(node: str) -> None:
-        command = _node_command(node, params_files)
-        log = open(logs / f'{node}.log', 'w')
-        log.write('$ ' + ' '.join(command) + '\n')
-        log.flush()
-        log_files.append(log)
-        processes[node] = subprocess.Popen(command, env=env, stdout=log,
-                                           stderr=subprocess.STDOUT,
-                                           preexec_fn=_end_with_parent)
-
-    def exited() -> Optional[str]:
-        for node, proc in processes.items():
-            if proc.poll() is not None and not (node == driver and proc.returncode == 0):
-                return (f'{node} exited with {proc.returncode}; see {logs / (node + ".log")}:'
-                        f'\n{_tail(logs / (node + ".log"))}')
-        return None
 
     def turn() -> None:
         """One turn of the monitor: its callbacks, then the per-step messages waiting."""
@@ -292,7 +290,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     def spin_until(predicate, timeout: float, what: str) -> None:
         deadline = time.monotonic() + timeout
         while not predicate():
-            problem = exited()
+            problem = processes.problem()
             if problem:
                 raise LaunchError(f'{problem}\n(while {what})')
             if time.monotonic() > deadline:
@@ -311,17 +309,18 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
         monitor_start = time.monotonic()
 
         def no_other_set() -> bool:
-            foreign = _foreign_set(monitor, own_plant=composed)
+            foreign = _foreign_set(monitor, own_plant=nodes.composed)
             if foreign:
                 raise LaunchError(f'another node set is running on ROS_DOMAIN_ID={domain} '
                                   f'({foreign}): stop it, or run on another domain '
                                   '(--domain-id N or ROS_DOMAIN_ID)')
             return True
 
-        for node in (('composed',) if composed else ('controller', 'reference')) + (
-                ('viz',) if viz else ()):
-            start(node)
-        awaited = ('torque', 'x1', 's', 'command') + (_VIZ_TOPICS if viz else ())
+        executables = nodes.executables()
+        for node in executables:
+            if node not in ('recorder', 'plant'):
+                processes.start(node)
+        awaited = ('torque', 'x1', 's', 'command') + (_VIZ_TOPICS if nodes.viz else ())
         spin_until(lambda: no_other_set() and all(monitor.count_publishers(t) >= 1
                                                   for t in awaited),
                    READY_TIMEOUT, 'waiting for controller and reference')
@@ -329,27 +328,28 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
         # nodes (started after it, still importing) have heard of it.
         spin_until(lambda: no_other_set() and time.monotonic() - monitor_start
                    > DISCOVERY_WINDOW, READY_TIMEOUT, 'looking for another set on the domain')
-        if record is not None:
-            recorded = _CONTROLLER_TOPICS + (_VIZ_TOPICS if viz else ())
+        if 'recorder' in executables:
+            recorded = _CONTROLLER_TOPICS + (_VIZ_TOPICS if nodes.viz else ())
             base = {t: monitor.count_subscribers(t) for t in recorded}
-            start('recorder')
+            processes.start('recorder')
             spin_until(lambda: all(monitor.count_subscribers(t) > base[t] for t in recorded),
                        READY_TIMEOUT, 'waiting for the recorder to subscribe')
-        if not composed:
-            start('plant')
+        if 'plant' in executables:
+            processes.start('plant')
         wall_start = time.monotonic()
-        plant = processes[driver]
+        plant = processes.running[nodes.driver]
         line = ProgressLine() if progress else None
         while plant.poll() is None:
-            problem = exited()
+            problem = processes.problem()
             if problem:
                 messages.append(problem)
                 break
             turn()
             now = time.monotonic()
             if monitor.latest_ns < 0 and now - wall_start > READY_TIMEOUT:
+                log = processes.log('plant')
                 raise LaunchError(f'no torque within {READY_TIMEOUT:g} s of starting the plant; '
-                                  f'see {logs / "plant.log"}:\n{_tail(logs / "plant.log")}')
+                                  f'see {log}:\n{_tail(log)}')
             if during is not None:
                 during(monitor, now - wall_start)
             if line and monitor.latest_ns >= 0:
@@ -375,10 +375,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     finally:
         if line:
             line.close()
-        exit_codes, killed = _stop_all(processes, order=(
-            'plant', 'composed', 'controller', 'reference', 'viz', 'recorder'))
-        for log in log_files:
-            log.close()
+        exit_codes, killed = processes.stop()
         executor.shutdown()
         if bridge is not None:
             bridge.close()
@@ -388,20 +385,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
         for signum, handler in previous_handlers.items():
             signal.signal(signum, handler)
 
-    notes = []
-    for node, code in exit_codes.items():
-        if node in killed and node in BACKGROUND:
-            notes.append(f'{node} did not stop within {STOP_TIMEOUT:g} s (it runs on idle CPU '
-                         'time only, and the machine is busy): killed')
-        elif code != 0 and not (interrupted and code in _INTERRUPTED_CODES) and not any(
-                m.startswith(f'{node} exited') for m in messages):
-            messages.append(f'{node} exited with {code}; see {logs / (node + ".log")}')
-    if record is not None:
-        lost = (final_reports(logs / 'recorder.log').get('recorder') or {}).get('lost')
-        if lost:
-            messages.append(f'the recorder lost {sum(lost.values())} messages ('
-                            + ', '.join(f'{topic} {n}' for topic, n in sorted(lost.items()))
-                            + f'): the bag is not complete; see {logs / "recorder.log"}')
+    notes = _judge_exits(processes, exit_codes, killed, interrupted, messages)
     if not summary.steps and interrupted and not messages:
         raise Interrupted('interrupted before the run started: nothing ran')
     if not summary.steps:
@@ -411,13 +395,38 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     first, last = monitor.torque_wall
     wall = last - first if first is not None and last > first else wall_end - wall_start
     result = summary.summary(**describe(scenario), wall_time_s=wall)
-    if mode == 'realtime':
-        plant = final_reports(logs / f'{driver}.log').get('plant')
+    if nodes.mode == 'realtime':
+        plant = final_reports(processes.log(nodes.driver)).get('plant')
         result['realtime'] = plant and {key: plant[key] for key in REALTIME_KEYS}
     return RunOutcome(summary=result,
                       samples=monitor.samples, active_controllers=list(monitor.active),
                       exit_codes=exit_codes, log_dir=logs, interrupted=interrupted,
                       messages=messages, notes=notes)
+
+
+def _judge_exits(processes: _Processes, exit_codes: Dict[str, int], killed: List[str],
+                 interrupted: bool, messages: List[str]) -> List[str]:
+    """
+    Add to `messages` the exits and the recorder's losses that fail the run; return the notes.
+
+    A background node killed for not stopping in time is a note, and so is a node ended by
+    the interruption itself.
+    """
+    notes = []
+    for node, code in exit_codes.items():
+        if node in killed and node in BACKGROUND:
+            notes.append(f'{node} did not stop within {STOP_TIMEOUT:g} s (it runs on idle CPU '
+                         'time only, and the machine is busy): killed')
+        elif code != 0 and not (interrupted and code in _INTERRUPTED_CODES) and not any(
+                m.startswith(f'{node} exited') for m in messages):
+            messages.append(f'{node} exited with {code}; see {processes.log(node)}')
+    if 'recorder' in processes.running:
+        lost = (final_reports(processes.log('recorder')).get('recorder') or {}).get('lost')
+        if lost:
+            messages.append(f'the recorder lost {sum(lost.values())} messages ('
+                            + ', '.join(f'{topic} {n}' for topic, n in sorted(lost.items()))
+                            + f'): the bag is not complete; see {processes.log("recorder")}')
+    return notes
 
 
 def _stop_all(processes: Dict[str, subprocess.Popen], order):

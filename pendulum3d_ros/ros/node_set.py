@@ -34,14 +34,14 @@ STOP_TIMEOUT = 15.0               # [s] for a node to end after SIGINT before it
 #: (controller, integrator, dt, duration), no recording (record).
 LAUNCH_ARGUMENTS = (
     ('scenario', 'upright', 'upright | tracking, or a params file of the same layout'),
-    ('controller', '', 'gptsmc | gsmc | gfntsmc; empty: the scenario file\'s'),
+    ('controller', '', "gptsmc | gsmc | gfntsmc; empty: the scenario file's"),
     ('mode', 'lockstep', 'lockstep | realtime'),
     ('record', '', 'a new bag folder to record every topic to; empty: no recording'),
     ('viz', 'true', 'start the viz node, markers and transform for a 3D view (true | false)'),
     ('composed', 'false', 'controller, reference and plant in one process (true | false)'),
-    ('duration', '', 'sim time [s], 0: until Ctrl-C; empty: the scenario file\'s'),
-    ('integrator', '', 'euler | rk4; empty: the scenario file\'s'),
-    ('dt', '', 'step [s]; empty: the scenario file\'s'),
+    ('duration', '', "sim time [s], 0: until Ctrl-C; empty: the scenario file's"),
+    ('integrator', '', "euler | rk4; empty: the scenario file's"),
+    ('dt', '', "step [s]; empty: the scenario file's"),
     ('compression', 'none', 'chunk compression of the recording: none | zstd'),
     ('max_bag_size', '0', 'split the recording into files of this many bytes (0: one file)'),
     ('max_bag_duration', '0', 'split the recording every this many s of log time (0: never)'),
