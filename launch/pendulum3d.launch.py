@@ -15,7 +15,7 @@ OpaqueFunction: launch 3.4.x and launch_ros 0.26.x, every Jazzy release, load it
 """
 
 from launch import LaunchDescription
-from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction,
+from launch.actions import (DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction,
                             RegisterEventHandler)
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
@@ -28,8 +28,11 @@ from pendulum3d_ros.ros import node_set
 def _end_of(description, executable):
     """Return the handler that ends the whole set when `executable` exits, saying why."""
     def on_exit(event, context):
+        if context.is_shutdown:
+            return None                  # the set is being ended: this exit is part of it
+        # launch logs a shutdown's reason only at debug level.
         reason = description.ending(executable, event.returncode)
-        return [EmitEvent(event=Shutdown(reason=reason))]
+        return [LogInfo(msg=reason), EmitEvent(event=Shutdown(reason=reason))]
     return on_exit
 
 

@@ -118,8 +118,8 @@ class _LaunchConfiguration(_Given):
 def _stand_ins(log_dir: Path) -> dict:
     """Return modules named as launch's and launch_ros's, holding the names the file uses."""
     names = {'launch': ['LaunchDescription'],
-             'launch.actions': ['DeclareLaunchArgument', 'EmitEvent', 'OpaqueFunction',
-                                'RegisterEventHandler'],
+             'launch.actions': ['DeclareLaunchArgument', 'EmitEvent', 'LogInfo',
+                                'OpaqueFunction', 'RegisterEventHandler'],
              'launch.event_handlers': ['OnProcessExit'], 'launch.events': ['Shutdown'],
              'launch.logging': [], 'launch.substitutions': [], 'launch_ros': [],
              'launch_ros.actions': ['Node']}
@@ -151,7 +151,7 @@ def test_the_launch_file_gives_each_node_the_scenario_then_the_overrides(tmp_pat
         (name, default) for name, default, _ in LAUNCH_ARGUMENTS]
     configurations = {name: default for name, default, _ in LAUNCH_ARGUMENTS}
     configurations.update(ISSUE)
-    context = types.SimpleNamespace(launch_configurations=configurations)
+    context = types.SimpleNamespace(launch_configurations=configurations, is_shutdown=False)
     actions = opaque.kwargs['function'](context)
     nodes, handlers = actions[0::2], actions[1::2]
     expected = from_launch_arguments(ISSUE)
@@ -165,9 +165,11 @@ def test_the_launch_file_gives_each_node_the_scenario_then_the_overrides(tmp_pat
     for node, handler in zip(nodes, handlers):
         on_exit = handler.args[0]
         assert on_exit.kwargs['target_action'] is node
-        returned = on_exit.kwargs['on_exit'](types.SimpleNamespace(returncode=0), context)
-        reason = returned[0].kwargs['event'].kwargs['reason']
-        assert reason == expected.ending(node.kwargs['executable'], 0)
+        said, shutdown = on_exit.kwargs['on_exit'](types.SimpleNamespace(returncode=0), context)
+        reason = expected.ending(node.kwargs['executable'], 0)
+        assert said.kwargs['msg'] == shutdown.kwargs['event'].kwargs['reason'] == reason
+        ending = types.SimpleNamespace(launch_configurations=configurations, is_shutdown=True)
+        assert on_exit.kwargs['on_exit'](types.SimpleNamespace(returncode=-2), ending) is None
 
 
 def test_the_launch_file_uses_no_substitution_that_some_jazzy_release_refuses():
