@@ -9,8 +9,15 @@ Euler/RK4 steppers of `plant`, `error_dynamics.df1_dx1` and the laws' shared hel
 unchanged, in the same order of operations, on whole batches. Only what branches per value
 or calls `math` is written again here: the norm, eq. (10) with its quaternion fallback, the
 shadow-set switch, the quaternion round trip, g_p1 (eq. 24) and its Jacobian, P(t)
-(eq. 29-30), sat(s), sig() and the three laws' `output`. `test/test_batch.py` checks every
-state of full runs against the scalar core for all three laws and both integrators.
+(eq. 29-30), sat(s), sig() and the three laws' `output`.
+
+The results equal the scalar core's bit for bit where numpy's exp and power round as the C
+library's, and not always elsewhere: with AVX-512 numpy dispatches its own, one ulp off in
+about one result in twenty, and the laws that are not Lipschitz (GFNTSMC's |xi'|^(1/2), the
+exact GPTSMC's |x1|^-p1 once converged) amplify that bit. `test/test_batch.py` checks every
+series of full runs of all three laws and both integrators against the scalar core, to 1e-10
+of its scale while the law is Lipschitz and within bounds measured for the other regimes, and
+the metrics; its docstring states the claim.
 
 Arrays of shape (N, 3) go in and come out; inside, the (3, N) component layout keeps every
 operation on contiguous rows.
@@ -422,11 +429,13 @@ _EXPONENTS: Dict[tuple, np.ndarray] = {}
 
 def power(x: np.ndarray, a: float) -> np.ndarray:
     """
-    Return x ** a rounded as Python's float ** (libm pow) rounds it.
+    Return x ** a by numpy's elementwise pow, as Python's float ** computes it where it can.
 
     numpy computes ``x ** 0.5`` (and a stride-0 exponent) as a square root, which can differ
     from pow() in the last bit; through a fractional power near zero (GFNTSMC's
-    |xi'|^(2 - gamma2)) that bit would grow. An exponent array of x's own shape avoids it.
+    |xi'|^(2 - gamma2)) that bit would grow. An exponent array of x's own shape takes the C
+    library's pow, except where numpy dispatches a SIMD pow of its own (AVX-512), which is
+    one ulp off in about one result in twenty.
     """
     key = (x.shape, a)
     exponent = _EXPONENTS.get(key)
