@@ -1,15 +1,16 @@
 """
 The batch engine against the scalar core, its reference: what equal means, on every CPU.
 
-The engine does the scalar core's arithmetic in the same order on numpy arrays; +, -, *, /
-and sqrt round alike everywhere, but numpy's exp and power need not be the C library's (with
+The engine does the scalar core's arithmetic in the same order on numpy arrays; +, -, *, / and
+sqrt round alike everywhere, but numpy's exp and power need not be the C library's (with
 AVX-512, numpy's X86_V4 dispatch, about one result in twenty differs from CPython's `math` by
 one unit in the last place, ulp). A law that is Lipschitz along the run keeps that a last-bit
-difference; one that is not amplifies it. The claim, for full runs of the three laws with
-both integrators, the tracking command, the exact law, the printed variant and a 180 degree
-crossing, holds wherever exp and pow are within a couple of ulp of the C library's: every
-component of p, w, x1, x2, s and u equals the scalar core's to a fraction of the series'
-scale, max(1, peak |value| in the scalar run), that depends on the law's regime at the step:
+difference; one that is not amplifies it. The claim, for full runs of the three laws with both
+integrators, the tracking command, the exact law, the printed variant and a 180 degree
+crossing, with about ten times the margin measured here and on a model of exp and pow a couple
+of ulp off the C library's (below): every component of p, w, x1, x2, s and u equals the scalar
+core's to a fraction of the series' scale, max(1, peak |value| in the scalar run), that depends
+on the law's regime at the step:
 
 - Lipschitz: GSMC; GPTSMC with delta > 0; the exact GPTSMC (delta = 0) until the scalar run's
   |x1| first falls below the settling tolerance 1e-3. Every series to 1e-10.
@@ -17,23 +18,27 @@ scale, max(1, peak |value| in the scalar run), that depends on the law's regime 
   there (xi(t0) = xi'(t0) = 0) and holds it there. p, x1, s to 1e-9; w, x2 1e-6; u 1e-3.
 - The exact GPTSMC once converged (|x1| < 1e-3): g_p1's slope grows like |x1|^-p1 and the runs
   chatter apart within the converged band. p, x1 to 2e-6; w, x2 1e-2; s 2e-3; u within its
-  peak (1).
+  peak (1, five times the worst measured).
 
 The per-run metrics: crossings and reanchors equal; the settling time within one step; |x1|
 at T_c and at the end, max |s| and peak |u| within what those bounds allow at the steps that
 set them; the torque's total variation after settling within a factor 1 + 1e-9 where every
 step after settling is Lipschitz, 1 + 5e-2 for the GFNTSMC, 2 for the converged exact law (a
-chattering statistic). And the batch's metrics are those `core.summary` computes from the
-batch's own series, exactly.
+chattering statistic, measured up to 1.26). And the batch's metrics are those `core.summary`
+computes from the batch's own series, exactly.
 
 Worst cases behind the bounds (fraction of the scale; on this AVX-512 Xeon with numpy 2.4.6,
-then over 64 runs of a model of other CPUs, every exp and pow result of the engine moved by a
-random ulp or two): Lipschitz 3.0e-13 / 2.4e-12; GFNTSMC p 4.3e-12 / 1.7e-11, w 1.1e-8 /
-7.1e-8, s 1.9e-12 / 1.3e-11, u 3.5e-6 / 1.7e-5; converged exact law p 8.7e-8 / 2.1e-7, w 2.1e-4
-/ 7.5e-4, s 8.0e-5 / 1.6e-4, u 7.6e-2 / 0.18; torque variation 4.1e-4 / 1.6e-3 (GFNTSMC), 2.5e-3
-/ 0.26 (exact law). A gain off by 1e-6 relative fails the bounds of every law. Where numpy's
-exp and power round as the C library's (here: with NPY_DISABLE_CPU_FEATURES naming numpy's
-dispatched features, as the last test re-runs the cross-checks) the runs are equal bit for bit.
+then over 60 runs per case of a model of other CPUs, every result of the engine's exp and pow
+moved by a random -2..2 or -1..1 ulp): Lipschitz 3.0e-13 / 2.4e-12; GFNTSMC p 4.3e-12 /
+1.7e-11, w 1.1e-8 / 7.1e-8, s 1.9e-12 / 1.3e-11, u 3.5e-6 / 1.7e-5; converged exact law p
+8.5e-8 / 2.1e-7, w 3.2e-4 / 7.5e-4, s 8.0e-5 / 1.6e-4, u 7.6e-2 / 0.18; torque variation 4.1e-4
+/ 1.6e-3 (GFNTSMC), 2.5e-3 / 0.26 (exact law). A gain off by 1e-6 relative fails them: T_c, p1
+and kappa of the GPTSMC, exact or not, c and kappa of the GSMC, lam of the GFNTSMC. The
+GFNTSMC's k1, k2 and kappa act on xi alone, which the law holds at zero: off by 1e-6 they move
+the run about as much as other CPUs' last bits may (k2 and kappa fail from 1e-4 on; k1, even
+off by 1e-2, moves p by 2e-10). Where numpy's exp and power round as the C library's (here:
+with NPY_DISABLE_CPU_FEATURES naming every feature numpy dispatches, as the last test re-runs
+the cross-checks), the runs are equal bit for bit.
 """
 
 from dataclasses import dataclass, replace
@@ -197,7 +202,7 @@ def check_metrics(scenario, result, i: int, ref: Reference, regime: np.ndarray,
         settled = int(round(expected['settling_time_s'] / scenario.dt))
         factor = max(TV_FACTOR[r] for r in set(regime[settled:]))
         assert tv_expected > 0.0 and abs(math.log(tv / tv_expected)) <= math.log1p(factor), (
-            f'torque TV of run {i}: {tv!r} against {tv_expected!r}, beyond a factor 1 + {factor:g}')
+            f'torque TV of run {i}: {tv!r} against {tv_expected!r}, beyond 1 + {factor:g} times')
 
 
 def assert_matches_scalar(scenario, p0, w0, lift_limit=3.0):
