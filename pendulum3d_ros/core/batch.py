@@ -609,9 +609,13 @@ def simulate_batch(scenario: Scenario, p0, w0, settle_tol: float = 1e-3,
         if k == k_mark:
             at_mark = x1_norm
         if record:
+            # Component by component: stacking the three arrays (from_components) costs five
+            # times as much, 7 % of a recorded run of a small batch (N = 2).
             for name, value in (('p', x[0]), ('w', x[1]), ('x1', e.x1), ('x2', e.x2),
                                 ('s', s), ('u', u)):
-                series[name][k] = from_components(value)
+                row = series[name][k]
+                for c in range(3):
+                    row[:, c] = value[c]
         p_new, w_new = stepper(lambda ts, y: fast.dynamics(ts, y, u), t, x, dt)
         x = (batch_short_mrp(p_new), w_new)
         if progress is not None and k % 1000 == 0:
