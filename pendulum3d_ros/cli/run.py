@@ -12,15 +12,39 @@ from pendulum3d_ros.cli.simulate import (add_scenario_arguments, format_summary,
                                          parse_assignments, write_json)
 from pendulum3d_ros.core.config import SCENARIOS
 from pendulum3d_ros.core.controllers import ControllerKind
+from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.ros.launch import REALTIME_PRIORITY, run_closed_loop
 
 DEMO_ROOT = Path('runs/demo')
 RACE_CLIP = 'upright_race.gif'      # the three laws on upright, side by side (README)
 
 
+#: The rate of `run --foxglove` when neither --mode nor --rate is given: a person watching the
+#: run live sees the closed loop the offline simulator gives, at the pace of the wall clock.
+LIVE_RATE = 1.0
+MAX_RATE = 1e6          # the plant's bound on `rate`
+REALTIME_NOTE = ('real time degrades under load: on a busy machine (a browser drawing the live '
+                 'view is enough) torques come late and the loop is not the offline one; '
+                 f'--rate {LIVE_RATE:g} paces lockstep instead')
+
+
+def timing(args):
+    """Return (mode, rate) from --mode, --rate and --foxglove; refuse --rate in real time."""
+    if args.rate is not None and args.mode == 'realtime':
+        raise ParameterError(f'--rate {args.rate:g} paces lockstep; --mode realtime runs at '
+                             'the wall clock by itself (leave one of them out)')
+    mode = args.mode or 'lockstep'
+    if args.rate is not None:
+        return mode, args.rate
+    return mode, LIVE_RATE if args.foxglove and args.mode is None else 0.0
+
+
 def run_command(args) -> int:
+    mode, rate = timing(args)
+    if mode == 'realtime':
+        print(f'pendulum3d run: note: {REALTIME_NOTE}', file=sys.stderr)
     outcome = run_closed_loop(
-        args.scenario, controller=args.controller, mode=args.mode, duration=args.duration,
+        args.scenario, controller=args.controller, mode=mode, rate=rate, duration=args.duration,
         integrator=args.integrator, dt=args.dt, parameters=parse_assignments(args.parameters),
         record=args.record, domain_id=args.domain_id, log_dir=args.logs,
         settle_tol=args.settle_tol, compression=args.compression, composed=args.composed,
@@ -97,10 +121,28 @@ def _non_negative(kind):
     return parse
 
 
+def _positive_rate(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not 0.0 < value <= MAX_RATE:
+        raise argparse.ArgumentTypeError(f'{text} is not a real-time factor in (0, {MAX_RATE:g}]')
+    return value
+
+
 def register(subparsers) -> None:
     parser = subparsers.add_parser('run', help='run a scenario through the nodes over DDS')
     add_scenario_arguments(parser)
-    parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    parser.add_argument('--mode', choices=('lockstep', 'realtime'),
+                        help='lockstep (default): the plant waits for every torque, the '
+                        'offline result; realtime: steps on the wall clock with the newest '
+                        'torque (late and missing ones counted; degrades under load)')
+    parser.add_argument('--rate', type=_positive_rate, metavar='R',
+                        help='paced lockstep: sim time runs at most R x wall time (the '
+                        'real-time factor; the result stays the offline one, a busy machine '
+                        'only slows it down). Default: as fast as possible; with --foxglove '
+                        f'{LIVE_RATE:g} unless --mode is given')
     parser.add_argument('--realtime-priority', type=int, choices=range(100), metavar='0-99',
                         default=0, help='run plant and controller under SCHED_FIFO at this '
                         'priority, on one CPU (default 0: normal scheduling; Speed in the '
@@ -118,7 +160,9 @@ def register(subparsers) -> None:
     parser.add_argument('--no-viz', action='store_true',
                         help='do not start the viz node (markers and transform for a 3D view)')
     parser.add_argument('--foxglove', action='store_true',
-                        help='serve the topics live to Foxglove (WebSocket on 127.0.0.1)')
+                        help='serve the topics live to Foxglove (WebSocket on 127.0.0.1); '
+                        f'runs paced lockstep at --rate {LIVE_RATE:g} unless --mode or --rate '
+                        'is given')
     parser.add_argument('--foxglove-port', type=int, default=8765, metavar='P',
                         help='port of --foxglove (default %(default)s; 0: a free one)')
     parser.add_argument('--domain-id', type=int,

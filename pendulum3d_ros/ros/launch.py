@@ -26,7 +26,7 @@ from typing import Dict, List, Optional
 
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.controllers import flat_values
-from pendulum3d_ros.core.exceptions import Interrupted, Pendulum3dError
+from pendulum3d_ros.core.exceptions import Interrupted, ParameterError, Pendulum3dError
 from pendulum3d_ros.core.simulation import describe, dt_nanoseconds, step_count
 from pendulum3d_ros.core.summary import RunSummary
 from pendulum3d_ros.core.topics import published_by
@@ -105,11 +105,12 @@ def _controller_values(scenario: config.Scenario, parameters: dict) -> dict:
 
 def _write_overrides(path: Path, scenario: config.Scenario, mode: str, recorders: int,
                      keep_samples: bool, controller_values: dict, recorder: Optional[dict],
-                     plant_values: dict, priority: int) -> None:
+                     plant_values: dict, priority: int, rate: float = 0.0) -> None:
     blocks = {
         'plant': {'duration': scenario.duration, 'integrator': scenario.integrator.value,
                   # A monitor keeping every sample reads every plant topic, as a recorder does.
-                  'mode': mode, 'wait_for_recorders': recorders + keep_samples,
+                  'mode': mode, 'rate': float(rate),
+                  'wait_for_recorders': recorders + keep_samples,
                   'wait_for_monitors': 1 - keep_samples, 'realtime_priority': priority,
                   **plant_values},
         '/**': {'dt': scenario.dt},
@@ -199,7 +200,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                     during=None, max_bag_size: int = 0,
                     max_bag_duration: float = 0.0, viz: bool = False,
                     foxglove_port: Optional[int] = None,
-                    realtime_priority: int = 0) -> RunOutcome:
+                    realtime_priority: int = 0, rate: float = 0.0) -> RunOutcome:
     """
     Run one scenario through the real nodes over DDS and return its summary.
 
@@ -213,8 +214,16 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     `viz` starts the viz node (markers and transform for a 3D view, recorded like the rest);
     `foxglove_port` serves the set's topics live to Foxglove on 127.0.0.1 (`ros/foxglove.py`,
     0: a free port). `realtime_priority` > 0 runs plant and controller under SCHED_FIFO at
-    that priority (node_main.run_at_realtime_priority; 0: normal scheduling).
+    that priority (node_main.run_at_realtime_priority; 0: normal scheduling). `rate` > 0 paces
+    lockstep to at most `rate` x wall time (the plant's `rate`, `core.pacing`; 0: as fast as
+    possible); real time refuses it.
     """
+    if rate and mode != 'lockstep':
+        raise ParameterError(f'rate = {rate:g} paces lockstep; {mode} runs at the wall clock '
+                             'by itself (leave the rate out, or run lockstep)')
+    if not (rate >= 0.0 and rate < float('inf')):
+        raise ParameterError(f'rate must be a finite number >= 0 (0: as fast as possible), '
+                             f'not {rate}')
     scenario = config.load_scenario(scenario_name, controller=controller, integrator=integrator,
                                     dt=dt, duration=duration, parameters=parameters)
     domain = environment.apply_to_this_process(domain_id)     # the monitor's, too
@@ -229,7 +238,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     if record is not None:
         custom = {'scenario': scenario.name, 'controller': scenario.controller.kind.value,
                   'integrator': scenario.integrator.value, 'dt': repr(scenario.dt),
-                  'duration': repr(scenario.duration), 'mode': mode,
+                  'duration': repr(scenario.duration), 'mode': mode, 'rate': repr(float(rate)),
                   'T_c': repr(scenario.controller.gptsmc.T_c), 'settle_tol': repr(settle_tol)}
         recorder_values = {'output': os.path.abspath(record), 'compression': compression,
                            'custom_data': [f'{k}={v}' for k, v in custom.items()],
@@ -237,7 +246,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                            'max_bag_duration': float(max_bag_duration)}
     overrides = logs / OVERRIDES
     _write_overrides(overrides, scenario, mode, recorders, keep_samples, controller_values,
-                     recorder_values, plant_parameters or {}, realtime_priority)
+                     recorder_values, plant_parameters or {}, realtime_priority, rate)
     params_files = [str(config.scenario_path(scenario_name)), str(overrides)]
     stale = environment.remove_stale_shared_memory()      # left by killed nodes
     if progress:

@@ -9,6 +9,13 @@ Back-pressure (`core.flow`): the state of step k is held back while a listener (
 run monitor) on the graph has reported less than step k - `listener_window` on `_progress`,
 so a loaded machine slows the run down instead of losing recorded messages.
 
+Paced lockstep (`rate` > 0, the real-time factor): lockstep whose state of step k is also held
+until its wall-clock deadline (`core.pacing`: absolute deadlines t0 + k dt / rate from the
+first answered step, the schedule restarted rather than caught up when more than
+`pacing.CATCH_UP` behind). The spin loop waits for the deadline as it does in real time; a
+state goes out once the listeners allow it and its deadline has passed. The trajectory is the
+lockstep one at any rate and load: only the wall time it takes changes.
+
 Real time: step at absolute wall-clock deadlines t0 + k dt (callbacks run in between, so a
 late step does not push the following ones back) with the newest torque. The clock starts
 (t0) when the first torque has come, as the lockstep loop does (the first state is re-sent
@@ -28,8 +35,9 @@ import time
 
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.controllers import parse_enum
-from pendulum3d_ros.core.exceptions import BadMessage
+from pendulum3d_ros.core.exceptions import BadMessage, ParameterError
 from pendulum3d_ros.core.flow import ProgressWindow
+from pendulum3d_ros.core.pacing import Pacer
 from pendulum3d_ros.core.plant import step
 from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
 from pendulum3d_ros.core.summary import LatencyHistogram
@@ -58,6 +66,9 @@ SPECS = params.model_specs() + params.timing_specs() + [
     params.Spec('integrator', 'euler', 'euler | rk4', read_only=True),
     params.Spec('duration', 20.0, 'sim time to run [s]; 0 runs until shut down', 0.0, 1e7),
     params.Spec('mode', 'lockstep', 'lockstep | realtime', read_only=True),
+    params.Spec('rate', 0.0, 'lockstep: real-time factor, sim time paced to at most rate x wall '
+                'time (deterministic, as without it); 0 runs as fast as possible', 0.0, 1e6,
+                True),
     params.Spec('initial.euler123_deg', (0.0, 0.0, 0.0), 'initial Euler 1-2-3 angles [deg]',
                 read_only=True),
     params.Spec('initial.rate', (0.0, 0.0, 0.0), 'initial body rate [rad/s]', read_only=True),
@@ -130,6 +141,11 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         lockstep = self.mode is Mode.LOCKSTEP
         self.window = ProgressWindow(values['listener_window'] * self.dt_ns if lockstep else 0)
         self.held_since = None             # wall time the next state was held back
+        if values['rate'] and not lockstep:
+            raise ParameterError(f'rate = {values["rate"]:g} paces lockstep; real time runs '
+                                 'at 1 x wall time by itself (rate must be 0 there)')
+        self.pacer = Pacer(values['rate'], self.dt_ns) if values['rate'] else None
+        self.paced_until = None            # paced lockstep: wall time the next state is due
         self.graph_checked = 0.0           # wall time the listeners were last looked for
 
         self.clock_pub = topics.create_publisher(self, '/clock')
@@ -184,16 +200,29 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         if self.steps and self.k >= self.steps:
             self.finish()
         elif self.window.allows(self.stamp()):
-            self.publish_state()
+            self.publish_when_due()
         else:
             self.held_since = time.monotonic()
             self.stats['held'] += 1
         if params.plot_step(ns, self.dt_ns, self.plot_period):      # after the critical path
             self.applied_pub.publish(convert.vector_bytes(ns, u))
 
+    def publish_when_due(self) -> None:
+        """Publish the next state now, or (paced lockstep) note when it is due."""
+        if self.pacer is None:
+            self.publish_state()
+            return
+        now = time.monotonic()
+        due = self.pacer.due(self.k, now)
+        if due > now:
+            self.paced_until = due          # the spin loop publishes it then
+        else:
+            self.publish_state()
+
     def finish(self) -> None:
         self.waiting_since = None
         self.deadline = None
+        self.paced_until = None
         self.report(final=True)
         if not self.done.done():
             self.done.set_result(True)
@@ -260,7 +289,7 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         """Publish the state that was held back for a listener."""
         self.stats['held_s'] += time.monotonic() - self.held_since
         self.held_since = None
-        self.publish_state()
+        self.publish_when_due()
 
     def wait_for_listeners(self) -> None:
         """While the next state is held back: forget listeners gone from the graph; say so."""
@@ -323,8 +352,16 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
     # --- real time ---------------------------------------------------------------------------
 
     def spin(self, executor) -> None:
-        """Run callbacks until done; in real time, step at each absolute deadline."""
+        """Run callbacks until done; step (real time) or publish (paced) at each deadline."""
         while not self.done.done():
+            if self.paced_until is not None:
+                wait = self.paced_until - time.monotonic()
+                if wait > 0.0:
+                    executor.spin_once(timeout_sec=wait)
+                else:
+                    self.paced_until = None
+                    self.publish_state()
+                continue
             if self.deadline is None:
                 executor.spin_once(timeout_sec=0.01)
                 continue
@@ -369,6 +406,8 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
                    'scheduling': scheduling()}
         if self.started and self.mode is Mode.REALTIME:
             figures.update(self.realtime_report())
+        if self.pacer is not None:
+            figures['paced'] = self.pacer.report()
         return figures
 
     def close(self) -> None:
@@ -396,6 +435,10 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
                       f'missing {s["missing"]}')
         else:
             counts = f'timeouts {s["timeouts"]}, stale {s["stale"]}'
+            if self.pacer is not None:
+                pacer = self.pacer
+                counts += (f', paced at {pacer.rate:g} x wall time (fell behind '
+                           f'{pacer.fell_behind} times, {pacer.lost_s:.2f} s)')
         self.get_logger().info(f'{"final: " if final else ""}t = {self.stamp() * 1e-9:.3f} s, '
                                f'{s["steps"]} steps, {counts}, bad {s["bad"]}{latency}')
         if (self.mode is Mode.REALTIME and s['steps'] > 100
