@@ -1,9 +1,9 @@
 """
 The node set over real DDS.
 
-Lockstep equals the offline simulator; run-time switching; refusals and bad messages leave the
-loop untouched; signals end every node with 0; the timeout fallback; real-time mode and its
-SCHED_FIFO priority (granted and refused), the viz under SCHED_IDLE.
+Lockstep equals the offline simulator, paced (`rate`) too; run-time switching; refusals and
+bad messages leave the loop untouched; signals end every node with 0; the timeout fallback;
+real-time mode and its SCHED_FIFO priority (granted and refused), the viz under SCHED_IDLE.
 """
 
 from dataclasses import replace
@@ -83,6 +83,25 @@ def test_lockstep_matches_offline_simulator(domain_id, tmp_path):
         assert outcome.summary[key] == (expected if expected is None else pytest.approx(
             expected, rel=1e-6, abs=1e-12)), key
     assert outcome.active_controllers == ['gptsmc']
+
+
+def test_paced_lockstep_matches_offline_simulator_at_its_rate(domain_id, tmp_path):
+    rate = 1.0
+    outcome = run_closed_loop('upright', duration=DURATION, rate=rate, domain_id=domain_id,
+                              keep_samples=True, log_dir=str(tmp_path), progress=False,
+                              plant_parameters=PATIENT)
+    assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
+    assert outcome.messages == []
+    offline = offline_states(load_scenario('upright', duration=DURATION))
+    assert max_state_difference(outcome.samples, offline) < 1e-9
+    # Pacing can only slow the loop down: an upper bound on its speed, which no load breaks.
+    # wall_time_s spans the first to the last torque, (steps - 1) dt of sim time.
+    summary = outcome.summary
+    sim_span = (summary['steps'] - 1) * summary['dt']
+    print(f'paced at {rate:g}: {sim_span:.3f} s sim in {summary["wall_time_s"]:.3f} s wall')
+    assert sim_span / summary['wall_time_s'] <= rate * 1.05
+    paced = final_reports(tmp_path / 'plant.log')['plant']['paced']
+    assert paced['rate'] == rate and paced['fell_behind'] >= 0
 
 
 def test_switch_mid_run_reanchors_and_keeps_converging(domain_id, tmp_path):

@@ -2,7 +2,8 @@
 `pendulum3d run` and `demo` as a user drives them, each the installed script in a process.
 
 From a second terminal, until Ctrl-C, when a node dies, beside another set on the same
-domain, and a second demo; all over loopback DDS.
+domain, and a second demo; all over loopback DDS. The timing a run gets from --mode, --rate
+and --foxglove.
 """
 
 import fcntl
@@ -14,8 +15,11 @@ import signal
 import subprocess
 import time
 
+from pendulum3d_ros.cli.main import build_parser
+from pendulum3d_ros.cli.run import LIVE_RATE, timing
+from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.ros.environment import executable, ros_environment
-from pendulum3d_ros.ros.launch import node_pids, ProgressLine
+from pendulum3d_ros.ros.launch import node_pids, ProgressLine, run_closed_loop
 import pytest
 
 pytestmark = pytest.mark.dds
@@ -195,3 +199,28 @@ def test_a_progress_line_stuck_in_a_full_pipe_holds_nothing_up():
     lines = drained[filler:].decode().splitlines(keepends=True)
     assert lines and all(text.startswith('  t = ') and text.endswith(' s sim\n')
                          for text in lines), lines
+
+
+@pytest.mark.parametrize('given, expected', [
+    ([], ('lockstep', 0.0)),
+    (['--rate', '2.5'], ('lockstep', 2.5)),
+    (['--foxglove'], ('lockstep', LIVE_RATE)),          # the live view: paced lockstep
+    (['--foxglove', '--rate', '0.5'], ('lockstep', 0.5)),
+    (['--foxglove', '--mode', 'lockstep'], ('lockstep', 0.0)),
+    (['--foxglove', '--mode', 'realtime'], ('realtime', 0.0)),
+])
+def test_the_timing_a_run_gets(given, expected):
+    assert timing(build_parser().parse_args(['run', *given])) == expected
+
+
+def test_rate_with_real_time_is_refused_before_anything_starts(tmp_path, domain_id):
+    with pytest.raises(ParameterError, match='--rate 2 paces lockstep'):
+        timing(build_parser().parse_args(['run', '--mode', 'realtime', '--rate', '2']))
+    code, out, err = finish(pendulum3d('run', '--mode', 'realtime', '--rate', '2', '--logs',
+                                       str(tmp_path / 'logs'), env=ros_environment(domain_id)))
+    assert code == 2 and 'error: --rate 2 paces lockstep' in err, err
+    assert not (tmp_path / 'logs').exists()
+    with pytest.raises(ParameterError, match='rate = 1 paces lockstep; realtime'):
+        run_closed_loop(mode='realtime', rate=1.0, domain_id=domain_id)
+    code, out, err = finish(pendulum3d('run', '--rate', '0', env=ros_environment(domain_id)))
+    assert code == 2 and 'not a real-time factor' in err, err
