@@ -31,7 +31,7 @@ from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.core.simulation import simulate
-from pendulum3d_ros.core.summary import summarize_series, SUMMARY_KEYS
+from pendulum3d_ros.core.summary import summarize_series, SUMMARY_KEYS, unjoined_steps
 from pendulum3d_ros.ros.environment import executable, ros_environment
 from pendulum3d_ros.ros.nodes.recorder import parse_custom_data
 import pytest
@@ -233,7 +233,8 @@ def simulated(tmp_path_factory):
 
 def test_metrics_of_a_recorded_run_equal_the_simulators_summary(simulated):
     for bag_dir, expected in simulated.values():
-        assert bag_metrics(bag_dir) == expected
+        # These bags hold no /state: how many states the plant published is not known.
+        assert bag_metrics(bag_dir) == {**expected, 'unjoined': unjoined_steps(None, {})}
 
 
 def run_cli(argv) -> int:

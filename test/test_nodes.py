@@ -17,6 +17,7 @@ import time
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
+from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.core.config import load_scenario, scenario_path
 from pendulum3d_ros.core.controllers import ControllerKind
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
@@ -83,6 +84,10 @@ def test_lockstep_matches_offline_simulator(domain_id, tmp_path):
         assert outcome.summary[key] == (expected if expected is None else pytest.approx(
             expected, rel=1e-6, abs=1e-12)), key
     assert outcome.active_controllers == ['gptsmc']
+    assert outcome.summary['laws'] == [{'controller': 'gptsmc', 'from_s': 0.0}]
+    # Lockstep: every state the plant published is a step of the summary.
+    assert outcome.summary['unjoined'] == {'plant_steps': len(offline), 'reasons': {},
+                                           'why': {}}
 
 
 def test_paced_lockstep_matches_offline_simulator_at_its_rate(domain_id, tmp_path):
@@ -125,6 +130,11 @@ def test_switch_mid_run_reanchors_and_keeps_converging(domain_id, tmp_path):
     anchored = sorted(ns for ns, v in s.items() if ns > 0 and v == (0.0, 0.0, 0.0))
     assert len(anchored) == 1, 'the new law is anchored at exactly one step'
     switch_ns = anchored[0]
+    # The summary says which law ran from when: the step each answered first, exactly.
+    assert outcome.summary['laws'] == [{'controller': 'gptsmc', 'from_s': 0.0},
+                                       {'controller': 'gsmc', 'from_s': switch_ns / 1e9}]
+    assert f'gptsmc from 0 s, gsmc from {switch_ns / 1e9:.6g} s (' in format_summary(
+        outcome.summary).splitlines()[0]
     dt_ns = dt_nanoseconds(0.001)
     before = s[switch_ns - dt_ns]
     assert 0.0 < np.linalg.norm(before) < 1e-3
@@ -314,6 +324,12 @@ def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
     assert report['on_time'] + report['late'] + report['missing'] == report['steps']
     assert 0.0 < report['latency_p50_ms'] <= report['latency_p99_ms']
     assert report['steps_per_s_wall'] > 0.0
+    # Every state of the plant is a step of the summary or counted, with its reason, as not.
+    unjoined = outcome.summary['unjoined']
+    assert unjoined['plant_steps'] == 3000
+    assert sum(unjoined['reasons'].values()) == 3000 - outcome.summary['steps']
+    assert set(unjoined['why']) == set(unjoined['reasons'])
+    print(f"{outcome.summary['steps']} steps joined; unjoined {unjoined['reasons']}")
     log = (tmp_path / 'plant.log').read_text()
     final = [line for line in log.splitlines() if 'final:' in line][-1]
     assert (f"on time {report['on_time']}, late {report['late']}, missing "

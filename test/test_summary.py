@@ -2,8 +2,9 @@
 
 import math
 
-from pendulum3d_ros.core.summary import (LatencyHistogram, METRIC_KEYS, RunSummary, StampJoin,
-                                         summarize_series)
+from pendulum3d_ros.core.summary import (explain_unjoined, format_laws, LatencyHistogram,
+                                         law_list, METRIC_KEYS, RunSummary, StampJoin,
+                                         summarize_series, SUMMARY_KEYS, UNJOINED_WHY)
 import pytest
 
 ZERO = (0.0, 0.0, 0.0)
@@ -138,6 +139,69 @@ def test_join_far_behind_drops_exactly_the_incomplete_steps():
                 join.add('s', ns, value[ns])
     assert join.dropped == len(range(0, steps, 7))
     assert joined.metrics() == direct.metrics() and joined.steps == direct.steps
+
+
+def test_unjoined_steps_are_counted_by_what_they_lack():
+    summary = RunSummary(T_c=0.0)
+    join = StampJoin(summary)
+    join.add('u', 0, ZERO)                           # a torque without x1 and s
+    join.add('x1', 1, ZERO)
+    join.add('u', 1, ZERO)                           # its s never comes
+    join.add('s', 2, ZERO)                           # s only
+    for ns in (3, 4):
+        for part in ('x1', 's', 'u'):
+            join.add(part, ns, ZERO)
+    join.add('x1', 5, ZERO)                          # the run ends with 5 and 6 half in
+    join.add('u', 6, ZERO)
+    unjoined = join.unjoined(plant_states=10)
+    # 10 states: 2 joined, 3 dropped, 2 in flight, 3 (7, 8, 9) no part came for.
+    assert summary.steps == 2 and join.dropped == 3 and join.seen() == 7
+    assert unjoined['plant_steps'] == 10
+    assert unjoined['reasons'] == {'no answer': 3, 'no s': 1, 'no x1, torque': 1,
+                                   'no x1, s': 1, 'in flight': 2}
+    assert sum(unjoined['reasons'].values()) == 10 - summary.steps
+    assert unjoined['why']['no answer'] == UNJOINED_WHY['no answer']
+    assert unjoined['why']['no s'] == UNJOINED_WHY['lost']
+    assert join.unjoined()['reasons'] == {'no s': 1, 'no x1, s': 1, 'no x1, torque': 1,
+                                          'in flight': 2}
+
+
+def test_states_the_controller_never_answered_are_no_answer():
+    """Real time: the controller answers the newest state, so whole stamps never come."""
+    summary = RunSummary(T_c=0.0)
+    join = StampJoin(summary)
+    answered = [k for k in range(3000) if k % 3 == 0 or k % 7 == 0]
+    for k in answered:
+        for part in ('u', 'x1', 's'):
+            join.add(part, k, ZERO)
+    unjoined = join.unjoined(plant_states=3000)
+    assert unjoined['reasons'] == {'no answer': 3000 - len(answered)}
+    assert summary.steps == len(answered)
+    lines = explain_unjoined(unjoined, summary.steps)
+    assert lines[0] == f'{3000 - len(answered)} of 3000 plant states not in the ' \
+        f'{len(answered)} steps:'
+    assert lines[1].startswith(f'{3000 - len(answered)} no answer: the controller answered')
+    # Nothing to explain: no lines.
+    full = StampJoin(RunSummary(T_c=0.0))
+    for part in ('u', 'x1', 's'):
+        full.add(part, 0, ZERO)
+    assert explain_unjoined(full.unjoined(plant_states=1), 1) == []
+
+
+def test_laws_say_which_ran_from_when():
+    laws = law_list([(0, 'gptsmc'), (731_000_000, 'gsmc'), (900_000_000, 'gsmc'),
+                     (None, 'gfntsmc')])
+    assert laws == [{'controller': 'gptsmc', 'from_s': 0.0},
+                    {'controller': 'gsmc', 'from_s': 0.731},
+                    {'controller': 'gfntsmc', 'from_s': None}]
+    assert format_laws(laws) == 'gptsmc from 0 s, gsmc from 0.731 s, gfntsmc from ?'
+    summary = RunSummary(T_c=0.0)
+    summary.add(0.0, ZERO, ZERO, ZERO)
+    described = summary.summary(scenario='upright', controller='gsmc', integrator='euler',
+                                dt=0.001, duration=1.0, wall_time_s=1.0)
+    assert list(described) == list(SUMMARY_KEYS)
+    assert described['laws'] == [{'controller': 'gsmc', 'from_s': 0.0}]
+    assert described['unjoined'] == {'plant_steps': None, 'reasons': {}, 'why': {}}
 
 
 def test_latency_percentiles_to_one_bin():

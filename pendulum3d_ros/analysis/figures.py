@@ -12,7 +12,8 @@ recorded in a namespace reads too):
 
 - ``x1``, ``x2``, ``s``, ``attitude_mrp``, ``command_mrp``, ``error_norm``: Vector3Stamped;
 - ``torque``: WrenchStamped, ``wrench.torque`` is u;
-- ``active_controller``: String, in log time order (the law in use; it changes when switched).
+- ``active_controller``: String, in log time order (the law in use; it changes when switched);
+- ``state``: Odometry, its stamps only (how many states the plant published, for ``unjoined``).
 
 ``custom_data`` keys read (values are strings): ``scenario``, ``controller``, ``integrator``,
 ``dt`` [s], ``duration`` [s], ``T_c`` [s], ``settle_tol``, ``wall_time_s`` [s]. Without them:
@@ -46,7 +47,7 @@ import numpy as np
 from pendulum3d_ros import bag
 from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.summary import RunSummary, StampJoin
+from pendulum3d_ros.core.summary import law_list, RunSummary, StampJoin
 from pendulum3d_ros.core.topics import topic
 
 #: T_c [s] assumed when a bag's custom_data has none (the paper's value).
@@ -70,6 +71,8 @@ _WRENCH = topic('torque').type_name
 TOPIC_TYPES = {name: topic(name).type_name for name in (
     'x1', 'x2', 's', 'attitude_mrp', 'command_mrp', 'error_norm', 'torque', 'active_controller')}
 _METRIC_TOPICS = ('x1', 's', 'torque', 'active_controller')
+# Read for the number of states the plant published (`unjoined`), by stamp only.
+_STATE_TYPE = topic('state').type_name
 # First figure number of each scenario (upright: Fig. 2-5, tracking: Fig. 6-9).
 _FIRST_FIGURE = {'tracking': 6}
 _CONTROLLER_COLOURS = {'gptsmc': 'C0', 'gsmc': 'C1', 'gfntsmc': 'C2'}
@@ -248,6 +251,17 @@ class Recording:
         if named is not None:
             return named
         return self.controllers[0][1] if self.controllers else None
+
+    def laws(self) -> list:
+        """
+        Return the summary's `laws`: the names on /active_controller from their log times.
+
+        The first law runs from 0 s (the latched name comes before the first step); without
+        /active_controller, custom_data's controller from 0 s.
+        """
+        if not self.controllers:
+            return law_list([(0, self.controller)] if self.controller else [])
+        return law_list([(0, self.controllers[0][1])] + self.controllers[1:])
 
     @property
     def scenario(self) -> str:
@@ -434,7 +448,12 @@ def bag_metrics(bag_dir, settle_tol=None, note=_stderr_note) -> dict:
 
     x1 from /x1, s from /s and u from /torque, joined by header stamp (ns), stream through
     the run summary (`pendulum3d_ros.core.summary`) as they are read, so memory stays flat
-    whatever the bag's length; only control steps present in all three count (``steps``).
+    whatever the bag's length; only control steps present in all three count (``steps``);
+    ``unjoined`` counts the others by reason, against the states on /state (stamps
+    0 ... n - 1; None without it). ``laws``: each name on /active_controller from its log
+    time (the recorder's sim clock when it received it: with the launcher's `clock_period`
+    of 10 steps, within about 10 ms of the step the law answered first; the run summary's
+    times are the controller's own), the first from the first step.
     The rest comes from custom_data, with the fallbacks of the module docstring.
 
     :param settle_tol: |x1| below which the run counts as settled; default custom_data's
@@ -454,8 +473,15 @@ def bag_metrics(bag_dir, settle_tol=None, note=_stderr_note) -> dict:
         if name not in topics:
             raise BagError(f'bag {recording.path} has no /{name} messages')
     parts = {topics['x1']: 'x1', topics['s']: 's', topics['torque']: 'u'}
+    state = find_topics(source, ('state',)).get('state')
     x1_stamps = []           # the first few, for dt when custom_data has none
-    for message in bag.read_messages(source, topics=sorted(topics.values())):
+    newest_state = -1
+    wanted = sorted(set(topics.values()) | ({state} if state else set()))
+    for message in bag.read_messages(source, topics=wanted):
+        if message.topic == state:
+            if message.type_name == _STATE_TYPE:
+                newest_state = max(newest_state, bag.leading_stamp_ns(message.data))
+            continue
         part = parts.get(message.topic)
         if part is None:
             recording.controllers.append(
@@ -480,9 +506,13 @@ def bag_metrics(bag_dir, settle_tol=None, note=_stderr_note) -> dict:
     if recording.controller is None:
         note(f'bag {recording.path} names no controller (no custom_data controller, no '
              '/active_controller)')
+    plant_states = None
+    if newest_state >= 0 and dt:
+        plant_states = round(newest_state / (dt * 1e9)) + 1
     return run.summary(scenario=recording.text('scenario'), controller=recording.controller,
                        integrator=recording.text('integrator'), dt=dt, duration=duration,
-                       wall_time_s=wall)
+                       wall_time_s=wall, laws=recording.laws(), unjoined=join.unjoined(
+                           plant_states))
 
 
 # --------------------------------------------------------------------------------------------

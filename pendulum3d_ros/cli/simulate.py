@@ -9,6 +9,7 @@ from pendulum3d_ros.core.controllers import ControllerKind
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.plant import Integrator
 from pendulum3d_ros.core.simulation import simulate
+from pendulum3d_ros.core.summary import explain_unjoined, format_laws
 import yaml
 
 TABLE_COLUMNS = (('scenario', 'scenario', '{}'), ('controller', 'controller', '{}'),
@@ -58,12 +59,22 @@ def scenario_from_args(args):
 
 def format_summary(summary: dict) -> str:
     """Return a readable block of one run's summary."""
-    lines = [f'{summary["scenario"]} / {summary["controller"]} ({summary["integrator"]}, '
+    laws = summary.get('laws') or []
+    # One law: its name; after a switch, each law and when it took over.
+    named = format_laws(laws) if len(laws) > 1 else summary['controller']
+    lines = [f'{summary["scenario"]} / {named} ({summary["integrator"]}, '
              f'dt = {summary["dt"]:g} s, {summary["steps"]} steps, '
              f'{summary["wall_time_s"]:.2f} s wall)']
     for key, label, fmt in TABLE_COLUMNS[2:]:
         value = summary[key]
         lines.append(f'  {label:<16} {"never" if value is None else fmt.format(value)}')
+    for i, line in enumerate(explain_unjoined(summary.get('unjoined') or {}, summary['steps'])):
+        lines.append(f'  {"unjoined" if i == 0 else "":<16} {line}')
+    paced = summary.get('paced')
+    if paced:
+        lines.append(f'  paced            at most {paced["rate"]:g} x wall time; fell behind '
+                     f'{paced["fell_behind"]} times, {paced["lost_s"]:.2f} s (the loop or a '
+                     'listener was slower than the rate)')
     realtime = summary.get('realtime')
     if realtime:
         steps = max(realtime['steps'], 1)

@@ -19,7 +19,7 @@ from pendulum3d_ros.core.controllers import ControllerConfig
 from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.plant import step
-from pendulum3d_ros.core.summary import RunSummary
+from pendulum3d_ros.core.summary import law_list, RunSummary, unjoined_steps
 from pendulum3d_ros.core.vec3 import Vec
 
 
@@ -108,6 +108,10 @@ def simulate(scenario: Scenario, settle_tol: float = 1e-3,
         if progress is not None and k % 1000 == 0:
             progress(t)
     wall = time.perf_counter() - start
-    return RunResult(series=series, summary=summary.summary(**describe(scenario),
-                                                            wall_time_s=wall),
-                     final_state=x, crossings=control.crossings, reanchors=control.reanchors)
+    anchors = [(0, scenario.controller.kind.value)] + [
+        (k * dt_ns, config.kind.value) for k, config in sorted((switches or {}).items())
+        if k < steps]
+    described = summary.summary(**describe(scenario), wall_time_s=wall, laws=law_list(anchors),
+                                unjoined=unjoined_steps(steps, {}))
+    return RunResult(series=series, summary=described, final_state=x,
+                     crossings=control.crossings, reanchors=control.reanchors)

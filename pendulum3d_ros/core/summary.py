@@ -4,14 +4,17 @@ The run summary (the metric keys of `pendulum3d simulate --json`), computed samp
 One `RunSummary` is fed every control step's (t, x1, s, u) in time order by whoever has them:
 the offline simulator, the `run` monitor over DDS and `bag metrics` reading a recording. It
 keeps a fixed handful of numbers, so a run of any length summarizes in constant memory.
-`StampJoin` pairs x1, s and u that arrive on separate topics, keyed by their stamp.
+`StampJoin` pairs x1, s and u that arrive on separate topics, keyed by their stamp, and counts
+the steps it could not join and why (`unjoined`). `controller` names the law a run started with,
+`laws` every law and the sim time it took over from.
 """
 
 from __future__ import annotations
 
 import heapq
 import math
-from typing import Dict, Optional, Sequence
+from collections import Counter
+from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 from pendulum3d_ros.core.vec3 import norm, sub, Vec
 
@@ -21,8 +24,18 @@ METRIC_KEYS = ('settling_time_s', 'attitude_error_at_tc', 'final_attitude_error'
                'torque_tv_after_settle')
 
 #: The keys of a run's whole summary (`simulate --json`, `run --json`, `bag metrics`).
-SUMMARY_KEYS = ('scenario', 'controller', 'integrator', 'dt', 'duration', 'steps',
-                'wall_time_s') + METRIC_KEYS
+SUMMARY_KEYS = ('scenario', 'controller', 'laws', 'integrator', 'dt', 'duration', 'steps',
+                'unjoined', 'wall_time_s') + METRIC_KEYS
+
+#: Why a state of the plant has no step in the summary (the reasons of `StampJoin.unjoined`;
+#: 'no x1', 'no torque', 'no x1, s', ... name the parts a step lost).
+UNJOINED_WHY = {
+    'no answer': 'the controller answered a newer state (in real time it takes the newest; '
+                 'the plant held the previous torque), or the run stopped first',
+    'lost': 'lost on the way (the reader fell further behind than the publishers keep)',
+    'in flight': 'not all of it had come when the run ended',
+}
+_PART_NAMES = {'x1': 'x1', 's': 's', 'u': 'torque'}
 
 # Initial x1 components smaller than this are left out of the overshoot (no sign to keep).
 OVERSHOOT_MIN_INITIAL = 1e-6
@@ -106,11 +119,61 @@ class RunSummary:
             'torque_tv_after_settle': tv,
         }
 
-    def summary(self, *, scenario, controller, integrator, dt, duration, wall_time_s) -> dict:
-        """Return the run's `SUMMARY_KEYS`: its description, its step count, `metrics()`."""
-        return {'scenario': scenario, 'controller': controller, 'integrator': integrator,
-                'dt': dt, 'duration': duration, 'steps': self.steps, 'wall_time_s': wall_time_s,
-                **self.metrics()}
+    def summary(self, *, scenario, controller, integrator, dt, duration, wall_time_s,
+                laws: Optional[List[dict]] = None, unjoined: Optional[dict] = None) -> dict:
+        """
+        Return the run's `SUMMARY_KEYS`: its description, its step count, `metrics()`.
+
+        `laws` defaults to `controller` from 0 s; `unjoined` (`StampJoin.unjoined`) to none.
+        """
+        if laws is None:
+            laws = [] if controller is None else law_list([(0, controller)])
+        if unjoined is None:
+            unjoined = unjoined_steps(None, {})
+        return {'scenario': scenario, 'controller': controller, 'laws': laws,
+                'integrator': integrator, 'dt': dt, 'duration': duration, 'steps': self.steps,
+                'unjoined': unjoined, 'wall_time_s': wall_time_s, **self.metrics()}
+
+
+def law_list(anchors: Iterable[Tuple[int, str]]) -> List[dict]:
+    """
+    Return the `laws` of a summary from (stamp ns, law name) in time order.
+
+    Each entry is {'controller': name, 'from_s': t}; a name equal to the law in use (a gain
+    change, re-anchored but the same law) is left out. A time may be None (not known).
+    """
+    laws = []
+    for ns, name in anchors:
+        if not laws or laws[-1]['controller'] != name:
+            laws.append({'controller': name, 'from_s': None if ns is None else ns / 1e9})
+    return laws
+
+
+def unjoined_steps(plant_steps: Optional[int], reasons: Dict[str, int]) -> dict:
+    """Return a summary's `unjoined`: the plant's state count, counts and why by reason."""
+    return {'plant_steps': plant_steps, 'reasons': reasons,
+            'why': {r: UNJOINED_WHY.get(r, UNJOINED_WHY['lost']) for r in reasons}}
+
+
+def format_laws(laws: List[dict]) -> str:
+    """Return 'gptsmc from 0 s, gsmc from 0.731 s'."""
+    return ', '.join(f'{law["controller"]} from '
+                     + ('?' if law['from_s'] is None else f'{law["from_s"]:.6g} s')
+                     for law in laws)
+
+
+def explain_unjoined(unjoined: dict, steps: int) -> List[str]:
+    """Return lines on the plant's states without a step in the summary (none: [])."""
+    reasons = unjoined.get('reasons') or {}
+    if not reasons:
+        return []
+    total = sum(reasons.values())
+    plant = unjoined.get('plant_steps')
+    head = (f'{total} of {plant} plant states not in the {steps} steps'
+            if plant is not None else f'{total} steps with a part missing')
+    why = unjoined.get('why') or {}
+    return [head + ':'] + [f'{count} {reason}: {why.get(reason, UNJOINED_WHY["lost"])}'
+                           for reason, count in reasons.items()]
 
 
 def summarize_series(t: Sequence[float], x1: Sequence, s: Sequence, u: Sequence, T_c: float,
@@ -139,6 +202,7 @@ class StampJoin:
     def __init__(self, summary: RunSummary):
         self.summary = summary
         self.dropped = 0
+        self.lost: Counter = Counter()   # dropped steps by the parts they lacked
         self._pending: Dict[int, dict] = {}
         self._stamps: list = []          # heap of the pending stamps
         self.newest = -1
@@ -155,12 +219,36 @@ class StampJoin:
         if len(sample) < 3:
             return
         while self._stamps[0] < ns:      # older and incomplete: a sample was lost
-            del self._pending[heapq.heappop(self._stamps)]
+            self.lost[missing(self._pending.pop(heapq.heappop(self._stamps)))] += 1
             self.dropped += 1
         heapq.heappop(self._stamps)
         del self._pending[ns]
         self.newest = ns
         self.summary.add(ns * 1e-9, sample['x1'], sample['s'], sample['u'])
+
+    def seen(self) -> int:
+        """Return the number of stamps any part came for: joined, dropped or pending."""
+        return self.summary.steps + self.dropped + len(self._pending)
+
+    def unjoined(self, plant_states: Optional[int] = None) -> dict:
+        """
+        Return the steps not joined, by reason (`UNJOINED_WHY`), as a summary's `unjoined`.
+
+        `plant_states`: how many states the plant published (stamps 0 ... n - 1; None when not
+        known): those no part came for count as 'no answer'. Steps still pending count as
+        'in flight'; the dropped ones by the parts they lacked ('no x1', 'no s, torque', ...).
+        """
+        reasons = dict(sorted(self.lost.items()))
+        if self._pending:
+            reasons['in flight'] = len(self._pending)
+        if plant_states is not None and plant_states > self.seen():
+            reasons = {'no answer': plant_states - self.seen(), **reasons}
+        return unjoined_steps(plant_states, reasons)
+
+
+def missing(sample: dict) -> str:
+    """Return 'no x1', 'no s, torque', ... for a step that holds only the parts in `sample`."""
+    return 'no ' + ', '.join(_PART_NAMES[p] for p in StampJoin.PARTS if p not in sample)
 
 
 class LatencyHistogram:

@@ -28,7 +28,7 @@ from pendulum3d_ros.core import config
 from pendulum3d_ros.core.controllers import flat_values
 from pendulum3d_ros.core.exceptions import Interrupted, ParameterError, Pendulum3dError
 from pendulum3d_ros.core.simulation import describe, dt_nanoseconds, step_count
-from pendulum3d_ros.core.summary import RunSummary
+from pendulum3d_ros.core.summary import law_list, RunSummary
 from pendulum3d_ros.core.topics import published_by
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.node_main import make_executor, normal_scheduling
@@ -419,14 +419,38 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
             f'see the node logs in {logs}']))
     first, last = monitor.torque_wall
     wall = last - first if first is not None and last > first else wall_end - wall_start
-    result = summary.summary(**describe(scenario), wall_time_s=wall)
+    reports = {**final_reports(logs / 'controller.log'), **final_reports(logs / f'{driver}.log')}
+    plant = reports.get('plant')
+    result = summary.summary(**describe(scenario), wall_time_s=wall,
+                             laws=_laws(reports.get('controller'), monitor.active),
+                             unjoined=monitor.join.unjoined(_plant_states(plant, scenario)))
     if mode == 'realtime':
-        plant = final_reports(logs / f'{driver}.log').get('plant')
         result['realtime'] = plant and {key: plant[key] for key in REALTIME_KEYS}
+    if rate and plant and plant.get('paced'):
+        result['paced'] = plant['paced']
     return RunOutcome(summary=result,
                       samples=monitor.samples, active_controllers=list(monitor.active),
                       exit_codes=exit_codes, log_dir=logs, interrupted=interrupted,
                       messages=messages, notes=notes)
+
+
+def _laws(controller: Optional[dict], names: List[str]) -> List[dict]:
+    """
+    Return the summary's `laws`: the controller's (the step each law answered first), exact.
+
+    Without its final report (it was killed) the names the monitor saw on active_controller,
+    the first from 0 s and the others from an unknown time (None).
+    """
+    if controller and controller.get('laws'):
+        return law_list((ns, name) for ns, name in controller['laws'])
+    return law_list((0 if i == 0 else None, name) for i, name in enumerate(names))
+
+
+def _plant_states(plant: Optional[dict], scenario: config.Scenario) -> Optional[int]:
+    """Return how many states the plant published (stamps 0 ... n - 1), None if unknown."""
+    if not plant or plant.get('last_state_ns', -1) < 0:
+        return None
+    return plant['last_state_ns'] // dt_nanoseconds(scenario.dt) + 1
 
 
 def _stop_all(processes: Dict[str, subprocess.Popen], order):

@@ -6,7 +6,8 @@ computes the torque, and publishes it stamped t_k with x1, x2, s and their norms
 every gain are parameters: a change is checked in the on-set callback (a refusal names the
 parameter, the value and the bound) and takes effect at the next control step, where the new
 law is re-anchored so that its s starts at zero. The active law's name is latched on
-`active_controller`. A state or command that is not finite, not a rotation, in another frame,
+`active_controller`, and the final report lists each law with the stamp of the step it
+answered first (`laws`: the run summary's). A state or command that is not finite, not a rotation, in another frame,
 undecodable or stamped more than 1 s after the node's sim time is refused and counted; so is
 an answer whose output is not finite (no torque is published for it). The counts go into the
 `final report: {JSON}` line logged at the end.
@@ -93,6 +94,7 @@ class Controller(params.ExplainedRefusals, Node, DoneMixin):
         self.rejected = Counter()     # refused states and commands by reason
         self.max_torque = 0.0         # the largest |u| published [N m]
         self.lost_commands = 0
+        self.laws = []                # [stamp ns, law] of the first step each law answered
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
         self.torque_pub = topics.create_publisher(self, 'torque')
@@ -147,18 +149,20 @@ class Controller(params.ExplainedRefusals, Node, DoneMixin):
             throttle_duration_sec=1.0)
 
     def figures(self) -> dict:
-        """Return the final report: refused messages by reason, dropped, lost, peak torque."""
+        """Return the final report: refusals by reason, dropped, lost, peak torque, laws."""
         step = self.step
         return {'rejected': {**self.rejected, 'not finite output': step.nonfinite},
                 'lost_commands': step.lost_commands, 'dropped_states': step.dropped_states,
                 'dropped_commands': step.dropped_commands, 'waiting_states': len(step.states),
-                'max_torque': self.max_torque}
+                'max_torque': self.max_torque, 'laws': self.laws}
 
     def publish(self, answers) -> None:
         """Publish each answer's torque and diagnostics; say what changed."""
         for answer in answers:
             if answer.switched_to is not None:
                 self.switched(answer)
+            elif not self.laws:
+                self.laws.append([answer.ns, self.active_kind])
             ns, out = answer.ns, answer.output
             self.max_torque = max(self.max_torque, norm(out.u))
             torque = convert.torque_bytes(ns, out.u)
@@ -180,6 +184,8 @@ class Controller(params.ExplainedRefusals, Node, DoneMixin):
     def switched(self, answer) -> None:
         """Say that a new law was anchored at this step; latch its name."""
         kind = answer.switched_to.kind.value
+        if kind != self.active_kind or not self.laws:
+            self.laws.append([answer.ns, kind])
         if kind != self.active_kind:
             self.active_kind = kind
             self.active_pub.publish(String(data=kind))
