@@ -17,6 +17,7 @@ import time
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
+from pendulum3d_ros.analysis.figures import bag_metrics
 from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.core.config import load_scenario, scenario_path
 from pendulum3d_ros.core.controllers import ControllerKind
@@ -120,7 +121,7 @@ def test_switch_mid_run_reanchors_and_keeps_converging(domain_id, tmp_path):
 
     # Long enough for the parameter client (a new process) to find the node while it runs.
     outcome = run_closed_loop('upright', duration=SWITCH_RUN, domain_id=domain_id,
-                              progress=False, keep_samples=True,
+                              progress=False, keep_samples=True, record=str(tmp_path / 'bag'),
                               log_dir=str(tmp_path), during=switch_when_due,
                               plant_parameters=PATIENT)
     results['thread'].join()
@@ -135,6 +136,14 @@ def test_switch_mid_run_reanchors_and_keeps_converging(domain_id, tmp_path):
                                        {'controller': 'gsmc', 'from_s': switch_ns / 1e9}]
     assert f'gptsmc from 0 s, gsmc from {switch_ns / 1e9:.6g} s (' in format_summary(
         outcome.summary).splitlines()[0]
+    # The bag's: the same laws, each from the recorder's sim clock when the name came (a
+    # /clock every 10 steps; the recorder is at most listener_window = 500 steps off the loop).
+    from_bag = bag_metrics(tmp_path / 'bag')
+    assert [law['controller'] for law in from_bag['laws']] == ['gptsmc', 'gsmc']
+    assert from_bag['laws'][0]['from_s'] == 0.0
+    assert abs(from_bag['laws'][1]['from_s'] - switch_ns / 1e9) < 0.6
+    print(f"switched at {switch_ns / 1e9} s; the bag says {from_bag['laws'][1]['from_s']} s")
+    assert from_bag['unjoined'] == outcome.summary['unjoined']
     dt_ns = dt_nanoseconds(0.001)
     before = s[switch_ns - dt_ns]
     assert 0.0 < np.linalg.norm(before) < 1e-3
