@@ -4,7 +4,8 @@
 The client (the `websockets` package, not the SDK; subprotocol `SUBPROTOCOL`) reads the server
 info and the advertised channels, subscribes to every one, and decodes what comes with rclpy's
 deserializer. The values are checked against independent truth: the states and torques against
-the offline simulator (a lockstep run equals it bit for bit), the viz node's transform and rod
+the offline simulator (a lockstep run, paced at rate 1 as `--foxglove` runs by default, equals
+it bit for bit), the viz node's transform and rod
 against scipy's rotation (of r_cm) from the offline attitude at the same stamp, its torque
 arrow against the offline torque of a recent plot step, the broadcast
 time against the /clock period.
@@ -32,6 +33,7 @@ from scipy.spatial.transform import Rotation
 from visualization_msgs.msg import MarkerArray
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
+import yaml
 
 pytestmark = pytest.mark.dds
 # foxglove-sdk 0.30 speaks the WebSocket protocol under this name (the older servers'
@@ -103,6 +105,11 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
             run.kill()
     assert run.returncode == 0, output
     assert f'ws://127.0.0.1:{port}' in output
+    # --foxglove alone runs paced lockstep at rate 1: the offline loop (below), watched live.
+    assert 'paced            at most 1 x wall time' in output, output
+    plant = yaml.safe_load((tmp_path / 'logs' / 'overrides.yaml').read_text())['plant']
+    assert plant['ros__parameters']['mode'] == 'lockstep'
+    assert plant['ros__parameters']['rate'] == 1.0
 
     offline = simulate(load_scenario('upright', duration=DURATION)).series
     states = 0

@@ -451,9 +451,10 @@ def bag_metrics(bag_dir, settle_tol=None, note=_stderr_note) -> dict:
     whatever the bag's length; only control steps present in all three count (``steps``);
     ``unjoined`` counts the others by reason, against the states on /state (stamps
     0 ... n - 1; None without it). ``laws``: each name on /active_controller from its log
-    time (the recorder's sim clock when it received it: with the launcher's `clock_period`
-    of 10 steps, within about 10 ms of the step the law answered first; the run summary's
-    times are the controller's own), the first from the first step.
+    time, the recorder's sim clock when it received it (a /clock every `clock_period` = 10
+    steps: a few ms before or after the step the law answered first, which the run summary
+    gives exactly from the controller; in lockstep at most the plant's `listener_window`
+    steps off), the first from 0 s.
     The rest comes from custom_data, with the fallbacks of the module docstring.
 
     :param settle_tol: |x1| below which the run counts as settled; default custom_data's

@@ -11,9 +11,9 @@ the steps it could not join and why (`unjoined`). `controller` names the law a r
 
 from __future__ import annotations
 
+from collections import Counter
 import heapq
 import math
-from collections import Counter
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 from pendulum3d_ros.core.vec3 import norm, sub, Vec

@@ -6,11 +6,11 @@ computes the torque, and publishes it stamped t_k with x1, x2, s and their norms
 every gain are parameters: a change is checked in the on-set callback (a refusal names the
 parameter, the value and the bound) and takes effect at the next control step, where the new
 law is re-anchored so that its s starts at zero. The active law's name is latched on
-`active_controller`, and the final report lists each law with the stamp of the step it
-answered first (`laws`: the run summary's). A state or command that is not finite, not a rotation, in another frame,
+`active_controller`. A state or command that is not finite, not a rotation, in another frame,
 undecodable or stamped more than 1 s after the node's sim time is refused and counted; so is
 an answer whose output is not finite (no torque is published for it). The counts go into the
-`final report: {JSON}` line logged at the end.
+`final report: {JSON}` line logged at the end, with each law and the stamp of the step it
+answered first (`laws`, which the run summary gives).
 """
 
 from collections import Counter
