@@ -110,6 +110,8 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
     plant = yaml.safe_load((tmp_path / 'logs' / 'overrides.yaml').read_text())['plant']
     assert plant['ros__parameters']['mode'] == 'lockstep'
     assert plant['ros__parameters']['rate'] == 1.0
+    # The bridge is a listener: the loop runs at most 0.1 s of sim time ahead of it.
+    assert plant['ros__parameters']['listener_window'] == 100
 
     offline = simulate(load_scenario('upright', duration=DURATION)).series
     states = 0

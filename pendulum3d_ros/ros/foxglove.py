@@ -2,30 +2,40 @@
 The set's topics, live in Foxglove: a WebSocket server (foxglove-sdk) on 127.0.0.1.
 
 `FoxgloveBridge` is a node of the launcher's process (`pendulum3d run --foxglove`): one raw
-subscription per topic of the table, each message forwarded as it came, CDR bytes untouched,
-on a channel whose schema is the one the recorder writes (`bag.schema_for`: ``ros2msg``, the
-type name as ``pkg/msg/Type``). Log times are sim time (the message's leading stamp, else the
-newest /clock), and /clock is broadcast as the server's time (capability ``time``), so the
-app's clock runs with the simulation. Foxglove app: Open connection → Foxglove WebSocket →
-the printed ``ws://127.0.0.1:PORT``.
+reader per topic of the table, each message forwarded with its CDR bytes untouched, on a
+channel whose schema is the one the recorder writes (`bag.schema_for`: ``ros2msg``, the type
+name as ``pkg/msg/Type``). Log times are sim time (the message's leading stamp, else the newest
+/clock), and /clock is broadcast as the server's time (capability ``time``), so the app's clock
+runs with the simulation. Foxglove app: Open connection → Foxglove WebSocket → the printed
+``ws://127.0.0.1:PORT``.
+
+The readers are emptied in batches (`take`, between the launcher's turns, as the run monitor's
+are), /clock last so that the server's time never runs ahead of what it has sent; a callback
+per message would forward one message per turn of the launcher, which fell 0.5 s behind the
+loop under load. After each batch the bridge reports its progress on the per-step topics like
+the recorder: a lockstep plant holds the loop within `listener_window` steps of what the live
+view has been sent (`run_closed_loop` sets that to `launch.LIVE_WINDOW_S`, 0.1 s of sim time).
 """
 
 import foxglove
 from foxglove.websocket import Capability
 from pendulum3d_ros.bag.schema import has_leading_stamp, leading_stamp_ns, schema_for
 from pendulum3d_ros.core.exceptions import Pendulum3dError
-from pendulum3d_ros.core.topics import TOPICS
-from pendulum3d_ros.ros import topics
+from pendulum3d_ros.core.topics import PER_STEP, TOPICS
+from pendulum3d_ros.ros import qos, topics
+from pendulum3d_ros.ros.node_main import PolledReaders, take_waiting
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 HOST = '127.0.0.1'
 
 
-class FoxgloveBridge(Node):
+class FoxgloveBridge(PolledReaders, Node):
     """Forwards every topic of the table to a Foxglove WebSocket server on `HOST`."""
 
     def __init__(self, context, port: int):
+        self.polled = {}                     # topic name -> reader, /clock last (PolledReaders)
+        self.routes = {}                     # topic name -> (channel, stamped, clock)
         super().__init__('foxglove_bridge', context=context,
                          parameter_overrides=[Parameter('use_sim_time', value=False)])
         try:
@@ -36,16 +46,30 @@ class FoxgloveBridge(Node):
             raise Pendulum3dError(f'cannot serve Foxglove on {HOST}:{port}: {error}') from None
         self.url = f'ws://{HOST}:{self.server.port}'
         self.now_ns = 0
-        for entry in TOPICS:
+        for entry in sorted(TOPICS, key=lambda t: t.name == '/clock'):
             encoding, text = schema_for(entry.type_name)
             channel = foxglove.Channel(
                 self.resolve_topic_name(entry.name), message_encoding='cdr',
                 schema=foxglove.Schema(name=entry.type_name, encoding=encoding,
                                        data=text.encode()))
-            stamped = has_leading_stamp(entry.type_name)
-            topics.create_subscription(
-                self, entry.name, lambda data, c=channel, s=stamped, n=entry.name:
-                self.forward(c, data, s, n == '/clock'), raw=True)
+            self.routes[entry.name] = (channel, has_leading_stamp(entry.type_name),
+                                       entry.name == '/clock')
+            # A listener's readers of the per-step topics keep all, as the monitor's do.
+            self.polled[entry.name] = topics.create_subscription(
+                self, entry.name, lambda data: None,
+                qos.LISTENER if entry.name in PER_STEP else None, raw=True)
+        self.init_progress(PER_STEP)
+
+    def take(self) -> None:
+        """Forward every message waiting in the readers; report the progress."""
+        for name, reader in self.polled.items():
+            data = None
+            channel, stamped, clock = self.routes[name]
+            for data, _ in take_waiting(reader):
+                self.forward(channel, data, stamped, clock)
+            if data is not None:
+                self.took(name, data)
+        self.report_progress()
 
     def forward(self, channel, data: bytes, stamped: bool, clock: bool) -> None:
         if stamped:

@@ -43,6 +43,12 @@ READY_TIMEOUT = 60.0         # [s] for the set to discover each other
 # the loaded 2-core machine) before the plant starts.
 DISCOVERY_WINDOW = 3.0
 _PR_SET_PDEATHSIG = 1
+# [s] the monitor's turn waits for a callback before it takes the per-step messages; shorter
+# with the live view, whose batches go out each turn (its lag behind the loop, up to a turn).
+TURN = 0.05
+LIVE_TURN = 0.01
+#: [s] of sim time a lockstep loop may run ahead of what the live view has been sent.
+LIVE_WINDOW_S = 0.1
 OVERRIDES = 'overrides.yaml'     # in the log folder: the run's own parameter values
 # The SCHED_FIFO priority of plant and controller the README's real-time figures were measured
 # with (`--realtime-priority`; off by default, see Speed): below the kernel's threads (50).
@@ -213,7 +219,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     `max_bag_duration` (s) split the recording as ``ros2 bag record`` does (0: never).
     `viz` starts the viz node (markers and transform for a 3D view, recorded like the rest);
     `foxglove_port` serves the set's topics live to Foxglove on 127.0.0.1 (`ros/foxglove.py`,
-    0: a free port). `realtime_priority` > 0 runs plant and controller under SCHED_FIFO at
+    0: a free port; in lockstep the loop then stays within `LIVE_WINDOW_S` of it). `realtime_priority` > 0 runs plant and controller under SCHED_FIFO at
     that priority (node_main.run_at_realtime_priority; 0: normal scheduling). `rate` > 0 paces
     lockstep to at most `rate` x wall time (the plant's `rate`, `core.pacing`; 0: as fast as
     possible); real time refuses it.
@@ -244,9 +250,14 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                            'custom_data': [f'{k}={v}' for k, v in custom.items()],
                            'max_bag_size': int(max_bag_size),
                            'max_bag_duration': float(max_bag_duration)}
+    plant_values = dict(plant_parameters or {})
+    if foxglove_port is not None and mode == 'lockstep':
+        # The live view is a listener too (ros/foxglove.py): the loop stays this close to it.
+        plant_values.setdefault('listener_window',
+                                max(1, int(round(LIVE_WINDOW_S / scenario.dt))))
     overrides = logs / OVERRIDES
     _write_overrides(overrides, scenario, mode, recorders, keep_samples, controller_values,
-                     recorder_values, plant_parameters or {}, realtime_priority, rate)
+                     recorder_values, plant_values, realtime_priority, rate)
     params_files = [str(config.scenario_path(scenario_name)), str(overrides)]
     stale = environment.remove_stale_shared_memory()      # left by killed nodes
     if progress:
@@ -295,8 +306,10 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
 
     def turn() -> None:
         """One turn of the monitor: its callbacks, then the per-step messages waiting."""
-        executor.spin_once(timeout_sec=0.05)
+        executor.spin_once(timeout_sec=TURN if bridge is None else LIVE_TURN)
         monitor.take()
+        if bridge is not None:
+            bridge.take()
 
     def spin_until(predicate, timeout: float, what: str) -> None:
         deadline = time.monotonic() + timeout
