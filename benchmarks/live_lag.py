@@ -32,7 +32,8 @@ import sys
 import tempfile
 import time
 
-PER_STEP = ('/state', '/torque', '/x1', '/s')
+from pendulum3d_ros.core.topics import TOPICS
+
 SUBPROTOCOL = 'foxglove.sdk.v1'
 
 
@@ -99,13 +100,12 @@ def client(url: str, run: subprocess.Popen):
                 if isinstance(data, str):
                     message = json.loads(data)
                     if message['op'] == 'advertise':
-                        fresh = [c for c in message['channels'] if c['topic'] not in channels]
-                        channels.update({c['topic']: c for c in fresh})
-                        ids = {len(subscribed) + i: c['topic'] for i, c in enumerate(fresh)}
-                        subscribed.update(ids)
+                        fresh = [c for c in message['channels'] if c['id'] not in channels]
+                        channels.update({c['id']: c for c in fresh})
+                        ids = {len(subscribed) + i: c for i, c in enumerate(fresh)}
+                        subscribed.update({i: c['topic'] for i, c in ids.items()})
                         ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-                            {'id': i, 'channelId': channels[t]['id']}
-                            for i, t in ids.items()]}))
+                            {'id': i, 'channelId': c['id']} for i, c in ids.items()]}))
                 elif data[0] == 1:
                     sub, log_time = struct.unpack_from('<IQ', data, 1)
                     got.append((now, subscribed[sub], log_time))
@@ -173,6 +173,10 @@ def main(argv=None) -> int:
             run.kill()
         probe_proc.send_signal(signal.SIGINT)
         probe_proc.wait(timeout=60)
+    counts = {}
+    for _, topic, _ in got:
+        counts[topic] = counts.get(topic, 0) + 1
+    missing = sorted({'/' + t.name.lstrip('/') for t in TOPICS} - set(counts))
     states = [tuple(x) for x in json.loads((work / 'probe.json').read_text())]
     result = lags(got, states)
     plant = (work / 'logs' / 'plant.log').read_text()
@@ -187,6 +191,8 @@ def main(argv=None) -> int:
           f'average at start {load:.2f}; run exit {run.returncode}')
     print(f'  wall time {figures["wall_time_s"]} s; pacing {paced}; the client got '
           f'{len(got)} messages, the probe {len(states)} states')
+    if missing:
+        print(f'  not received: {", ".join(missing)}')
     print(f'  {"topic":<22}{"n":>7}  behind the loop p50 / p99 / max [ms]   '
           'behind the server clock p50 / p99 / max [ms]')
     everything = {'loop': [], 'clock': []}
