@@ -219,10 +219,11 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     `max_bag_duration` (s) split the recording as ``ros2 bag record`` does (0: never).
     `viz` starts the viz node (markers and transform for a 3D view, recorded like the rest);
     `foxglove_port` serves the set's topics live to Foxglove on 127.0.0.1 (`ros/foxglove.py`,
-    0: a free port; in lockstep the loop then stays within `LIVE_WINDOW_S` of it). `realtime_priority` > 0 runs plant and controller under SCHED_FIFO at
-    that priority (node_main.run_at_realtime_priority; 0: normal scheduling). `rate` > 0 paces
-    lockstep to at most `rate` x wall time (the plant's `rate`, `core.pacing`; 0: as fast as
-    possible); real time refuses it.
+    0: a free port; in lockstep the loop then stays within `LIVE_WINDOW_S` of it).
+    `realtime_priority` > 0 runs plant and controller under SCHED_FIFO at that priority
+    (node_main.run_at_realtime_priority; 0: normal scheduling). `rate` > 0 paces lockstep to
+    at most `rate` x wall time (the plant's `rate`, `core.pacing`; 0: as fast as possible);
+    real time refuses it.
     """
     if rate and mode != 'lockstep':
         raise ParameterError(f'rate = {rate:g} paces lockstep; {mode} runs at the wall clock '

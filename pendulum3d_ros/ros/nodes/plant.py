@@ -349,7 +349,7 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
                 'applying zero torque (fallback)', throttle_duration_sec=1.0)
             self.advance((0.0, 0.0, 0.0))
 
-    # --- real time ---------------------------------------------------------------------------
+    # --- deadlines: real time, paced lockstep ------------------------------------------------
 
     def spin(self, executor) -> None:
         """Run callbacks until done; step (real time) or publish (paced) at each deadline."""
