@@ -224,3 +224,12 @@ def test_rate_with_real_time_is_refused_before_anything_starts(tmp_path, domain_
         run_closed_loop(mode='realtime', rate=1.0, domain_id=domain_id)
     code, out, err = finish(pendulum3d('run', '--rate', '0', env=ros_environment(domain_id)))
     assert code == 2 and 'not a real-time factor' in err, err
+
+
+def test_real_time_says_it_degrades_under_load(tmp_path, domain_id):
+    code, out, err = finish(pendulum3d('run', '--mode', 'realtime', '--duration', '0.5',
+                                       '--no-viz', '--logs', str(tmp_path / 'logs'),
+                                       env=ros_environment(domain_id)))
+    assert code == 0, err
+    assert 'pendulum3d run: note: real time degrades under load' in err
+    assert '--rate 1 paces lockstep instead' in err
