@@ -112,6 +112,10 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
     assert plant['ros__parameters']['rate'] == 1.0
     # The bridge is a listener: the loop runs at most 0.1 s of sim time ahead of it.
     assert plant['ros__parameters']['listener_window'] == 100
+    # The viz draws at normal scheduling for a paced live view: the 3D view keeps up.
+    viz = yaml.safe_load((tmp_path / 'logs' / 'overrides.yaml').read_text())['viz']
+    assert viz['ros__parameters']['background'] is False
+    assert 'SCHED_IDLE' not in (tmp_path / 'logs' / 'viz.log').read_text()
 
     offline = simulate(load_scenario('upright', duration=DURATION)).series
     states = 0
@@ -153,7 +157,7 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
             applied.append(np.zeros(3))
         assert min(np.abs(arrow - a).max() for a in applied) < 1e-12, k
         shown.append(k)
-    # The viz draws on idle CPU only (SCHED_IDLE) and lockstep leaves little: in 3 s of sim
-    # time 58-67 of the 150 frames at 50 Hz on the quiet 2-core machine. Enough of them, and
-    # over most of the run, not only its start.
+    # Under SCHED_IDLE (as fast as possible lockstep leaves little idle CPU) the viz drew 58-67
+    # of the 150 frames of 3 s at 50 Hz on the quiet 2-core machine; paced at rate 1 and at
+    # normal scheduling, more. Enough of them, and over most of the run, not only its start.
     assert len(shown) >= 20 and max(shown) - min(shown) >= 0.5 * DURATION * 1000, shown

@@ -111,7 +111,8 @@ def _controller_values(scenario: config.Scenario, parameters: dict) -> dict:
 
 def _write_overrides(path: Path, scenario: config.Scenario, mode: str, recorders: int,
                      keep_samples: bool, controller_values: dict, recorder: Optional[dict],
-                     plant_values: dict, priority: int, rate: float = 0.0) -> None:
+                     plant_values: dict, priority: int, rate: float = 0.0,
+                     viz: Optional[dict] = None) -> None:
     blocks = {
         'plant': {'duration': scenario.duration, 'integrator': scenario.integrator.value,
                   # A monitor keeping every sample reads every plant topic, as a recorder does.
@@ -126,6 +127,8 @@ def _write_overrides(path: Path, scenario: config.Scenario, mode: str, recorders
     }
     if recorder is not None:
         blocks['recorder'] = recorder
+    if viz:
+        blocks['viz'] = viz
     path.write_text(yaml.safe_dump({node: {'ros__parameters': values}
                                     for node, values in blocks.items()}))
 
@@ -252,13 +255,16 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                            'max_bag_size': int(max_bag_size),
                            'max_bag_duration': float(max_bag_duration)}
     plant_values = dict(plant_parameters or {})
+    viz_values = {}
     if foxglove_port is not None and mode == 'lockstep':
         # The live view is a listener too (ros/foxglove.py): the loop stays this close to it.
         plant_values.setdefault('listener_window',
                                 max(1, int(round(LIVE_WINDOW_S / scenario.dt))))
+        if rate:
+            viz_values['background'] = False     # the 3D view keeps up (nodes/viz.py)
     overrides = logs / OVERRIDES
     _write_overrides(overrides, scenario, mode, recorders, keep_samples, controller_values,
-                     recorder_values, plant_values, realtime_priority, rate)
+                     recorder_values, plant_values, realtime_priority, rate, viz_values)
     params_files = [str(config.scenario_path(scenario_name)), str(overrides)]
     stale = environment.remove_stale_shared_memory()      # left by killed nodes
     if progress:

@@ -12,7 +12,10 @@ Foxglove's 3D panel reads transforms from either, and tf2_msgs has no wheel on t
 Off the critical path. Its process runs under SCHED_IDLE (`background`): only on CPU time
 the loop leaves, so its wake-ups never preempt the loop's processes (pairs of 5 s lockstep runs
 with / without it: 0.996 median against 0.972 at normal scheduling, six pairs each,
-alternating). Every reader a writer has costs its `publish`, so it reads only plot-rate topics
+alternating). A live view of paced lockstep (`pendulum3d run --foxglove`) runs it at normal
+scheduling instead (`background` false): there the loop waits for every torque anyway and has
+time to spare at its rate, and under SCHED_IDLE the 3D view fell up to 0.67 s behind the loop
+on the busy 2-core machine. Every reader a writer has costs its `publish`, so it reads only plot-rate topics
 (one step in `plot_period`; the rate shown is at most theirs), the torque too: the plant's
 applied_torque rather than the per-step torque. The readers are newest-only and best effort
 (`qos.VIEWER`: no acknowledgements owed to the writers), and no executor dispatches them: the
@@ -46,6 +49,9 @@ from visualization_msgs.msg import Marker, MarkerArray
 SPECS = params.model_specs() + [
     params.Spec('rate', 50.0, 'markers and transform per second of sim time [Hz]', 0.01, 1e4),
     params.Spec('poll_rate', 100.0, 'readers polled per wall second [Hz]', 0.1, 1e4),
+    params.Spec('background', True, 'run under SCHED_IDLE, on CPU time the loop leaves; false: '
+                'normal scheduling (a live view of a paced lockstep loop on a busy machine)',
+                read_only=True),
 ]
 _AXIS_COLOURS = ((0.9, 0.2, 0.2), (0.2, 0.8, 0.2), (0.2, 0.4, 0.95))
 _GHOST = 0.3        # alpha of the commanded attitude
@@ -76,6 +82,7 @@ class Viz(Node, DoneMixin):
         self.r_cm = tuple(config.plant_from_values(values).r_cm)
         self.period_ns = max(1, round(1e9 / values['rate']))
         self.poll_s = 1.0 / values['poll_rate']
+        self.background = values['background']
         self.next_ns = 0
         self.newest = {}
         # Messages as bytes from templates (wire.py): building a MarkerArray each time took
