@@ -13,9 +13,10 @@ Off the critical path. Its process runs under SCHED_IDLE (`background`): only on
 the loop leaves, so its wake-ups never preempt the loop's processes (pairs of 5 s lockstep runs
 with / without it: 0.996 median against 0.972 at normal scheduling, six pairs each,
 alternating). A live view of paced lockstep (`pendulum3d run --foxglove`) runs it at normal
-scheduling instead (`background` false): there the loop waits for every torque anyway and has
-time to spare at its rate, and under SCHED_IDLE the 3D view fell up to 0.67 s behind the loop
-on the busy 2-core machine. Every reader a writer has costs its `publish`, so it reads only plot-rate topics
+scheduling instead (`background` false): there the CPU it takes changes the loop's pace, never
+its result, and under SCHED_IDLE the 3D view fell behind the loop by up to 0.67 s (p99 0.38 s)
+on the busy 2-core machine, at normal scheduling by 52 ms at most (benchmarks/live_lag.py).
+Every reader a writer has costs its `publish`, so it reads only plot-rate topics
 (one step in `plot_period`; the rate shown is at most theirs), the torque too: the plant's
 applied_torque rather than the per-step torque. The readers are newest-only and best effort
 (`qos.VIEWER`: no acknowledgements owed to the writers), and no executor dispatches them: the
