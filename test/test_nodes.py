@@ -302,7 +302,9 @@ def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
     policies = {}
 
     def look(monitor, elapsed):
-        if elapsed > 1.0 and not policies:
+        # Once torques flow: node_main sets a node's scheduling before it spins, and on the
+        # loaded machine a plant took more than the 1 s this waited before to get there.
+        if monitor.latest_ns >= 0 and not policies:
             pids = node_pids(tmp_path)
             policies.update({node: thread_policies(pid) for node, pid in pids.items()})
 
