@@ -4,7 +4,8 @@
 The client (the `websockets` package, not the SDK; subprotocol `SUBPROTOCOL`) reads the server
 info and the advertised channels, subscribes to every one, and decodes what comes with rclpy's
 deserializer. The values are checked against independent truth: the states and torques against
-the offline simulator (a lockstep run equals it bit for bit), the viz node's transform and rod
+the offline simulator (a lockstep run, paced at rate 1 as `--foxglove` runs by default, equals
+it bit for bit), the viz node's transform and rod
 against scipy's rotation (of r_cm) from the offline attitude at the same stamp, its torque
 arrow against the offline torque of a recent plot step, the broadcast
 time against the /clock period.
@@ -32,6 +33,7 @@ from scipy.spatial.transform import Rotation
 from visualization_msgs.msg import MarkerArray
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
+import yaml
 
 pytestmark = pytest.mark.dds
 # foxglove-sdk 0.30 speaks the WebSocket protocol under this name (the older servers'
@@ -103,6 +105,17 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
             run.kill()
     assert run.returncode == 0, output
     assert f'ws://127.0.0.1:{port}' in output
+    # --foxglove alone runs paced lockstep at rate 1: the offline loop (below), watched live.
+    assert 'paced            at most 1 x wall time' in output, output
+    plant = yaml.safe_load((tmp_path / 'logs' / 'overrides.yaml').read_text())['plant']
+    assert plant['ros__parameters']['mode'] == 'lockstep'
+    assert plant['ros__parameters']['rate'] == 1.0
+    # The bridge is a listener: the loop runs at most 0.1 s of sim time ahead of it.
+    assert plant['ros__parameters']['listener_window'] == 100
+    # The viz draws at normal scheduling for a paced live view: the 3D view keeps up.
+    viz = yaml.safe_load((tmp_path / 'logs' / 'overrides.yaml').read_text())['viz']
+    assert viz['ros__parameters']['background'] is False
+    assert 'SCHED_IDLE' not in (tmp_path / 'logs' / 'viz.log').read_text()
 
     offline = simulate(load_scenario('upright', duration=DURATION)).series
     states = 0
@@ -144,7 +157,7 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
             applied.append(np.zeros(3))
         assert min(np.abs(arrow - a).max() for a in applied) < 1e-12, k
         shown.append(k)
-    # The viz draws on idle CPU only (SCHED_IDLE) and lockstep leaves little: in 3 s of sim
-    # time 58-67 of the 150 frames at 50 Hz on the quiet 2-core machine. Enough of them, and
-    # over most of the run, not only its start.
+    # Under SCHED_IDLE (as fast as possible lockstep leaves little idle CPU) the viz drew 58-67
+    # of the 150 frames of 3 s at 50 Hz on the quiet 2-core machine; paced at rate 1 and at
+    # normal scheduling, more. Enough of them, and over most of the run, not only its start.
     assert len(shown) >= 20 and max(shown) - min(shown) >= 0.5 * DURATION * 1000, shown

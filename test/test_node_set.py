@@ -38,8 +38,8 @@ def test_the_launch_arguments_reach_each_nodes_own_section(tmp_path, monkeypatch
     assert sections['recorder']['output'] == str(tmp_path / 'B')
     custom = dict(item.split('=', 1) for item in sections['recorder']['custom_data'])
     assert custom == {'scenario': 'tracking', 'controller': 'gsmc', 'integrator': 'euler',
-                      'dt': '0.001', 'duration': '20.0', 'mode': 'lockstep', 'T_c': '4.0',
-                      'settle_tol': '0.001'}
+                      'dt': '0.001', 'duration': '20.0', 'mode': 'lockstep', 'rate': '0.0',
+                      'T_c': '4.0', 'settle_tol': '0.001'}
     assert nodes.executables() == ('controller', 'reference', 'viz', 'recorder', 'plant')
     assert nodes.params_files('o.yaml') == [str(scenario_path('tracking')), 'o.yaml']
 
@@ -216,3 +216,17 @@ def test_rcl_gives_each_node_its_override_over_the_scenario_file(
             assert got == value
     finally:
         ros.destroy_node()
+
+
+def test_the_rate_and_the_live_view_reach_the_plant_and_the_viz():
+    live = NodeSet.load('upright', rate=1.0, live_view=True, viz=True).overrides()
+    assert live['plant']['rate'] == 1.0
+    assert live['plant']['listener_window'] == 100          # 0.1 s of the live view at 1 ms
+    assert live['viz'] == {'background': False}
+    free = NodeSet.load('upright').overrides()
+    assert free['plant']['rate'] == 0.0 and 'listener_window' not in free['plant']
+    assert 'viz' not in free
+    with pytest.raises(ParameterError, match='paces lockstep'):
+        NodeSet.load('upright', mode='realtime', rate=1.0)
+    with pytest.raises(ParameterError, match='finite number'):
+        NodeSet.load('upright', rate=float('inf'))

@@ -1,9 +1,9 @@
 """
 The node set over real DDS.
 
-Lockstep equals the offline simulator; run-time switching; refusals and bad messages leave the
-loop untouched; signals end every node with 0; the timeout fallback; real-time mode and its
-SCHED_FIFO priority (granted and refused), the viz under SCHED_IDLE.
+Lockstep equals the offline simulator, paced (`rate`) too; run-time switching; refusals and
+bad messages leave the loop untouched; signals end every node with 0; the timeout fallback;
+real-time mode and its SCHED_FIFO priority (granted and refused), the viz under SCHED_IDLE.
 """
 
 from dataclasses import replace
@@ -18,6 +18,8 @@ import time
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
+from pendulum3d_ros.analysis.figures import bag_metrics
+from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.core.config import load_scenario, scenario_path
 from pendulum3d_ros.core.controllers import ControllerKind
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
@@ -84,6 +86,29 @@ def test_lockstep_matches_offline_simulator(domain_id, tmp_path):
         assert outcome.summary[key] == (expected if expected is None else pytest.approx(
             expected, rel=1e-6, abs=1e-12)), key
     assert outcome.active_controllers == ['gptsmc']
+    assert outcome.summary['laws'] == [{'controller': 'gptsmc', 'from_s': 0.0}]
+    # Lockstep: every state the plant published is a step of the summary.
+    assert outcome.summary['unjoined'] == {'plant_steps': len(offline), 'reasons': {},
+                                           'why': {}}
+
+
+def test_paced_lockstep_matches_offline_simulator_at_its_rate(domain_id, tmp_path):
+    rate = 1.0
+    outcome = run_closed_loop('upright', duration=DURATION, rate=rate, domain_id=domain_id,
+                              keep_samples=True, log_dir=str(tmp_path), progress=False,
+                              plant_parameters=PATIENT)
+    assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
+    assert outcome.messages == []
+    offline = offline_states(load_scenario('upright', duration=DURATION))
+    assert max_state_difference(outcome.samples, offline) < 1e-9
+    # Pacing can only slow the loop down: an upper bound on its speed, which no load breaks.
+    # wall_time_s spans the first to the last torque, (steps - 1) dt of sim time.
+    summary = outcome.summary
+    sim_span = (summary['steps'] - 1) * summary['dt']
+    print(f'paced at {rate:g}: {sim_span:.3f} s sim in {summary["wall_time_s"]:.3f} s wall')
+    assert sim_span / summary['wall_time_s'] <= rate * 1.05
+    paced = final_reports(tmp_path / 'plant.log')['plant']['paced']
+    assert paced['rate'] == rate and paced['fell_behind'] >= 0
 
 
 def test_switch_mid_run_reanchors_and_keeps_converging(domain_id, tmp_path):
@@ -97,7 +122,7 @@ def test_switch_mid_run_reanchors_and_keeps_converging(domain_id, tmp_path):
 
     # Long enough for the parameter client (a new process) to find the node while it runs.
     outcome = run_closed_loop('upright', duration=SWITCH_RUN, domain_id=domain_id,
-                              progress=False, keep_samples=True,
+                              progress=False, keep_samples=True, record=str(tmp_path / 'bag'),
                               log_dir=str(tmp_path), during=switch_when_due,
                               plant_parameters=PATIENT)
     results['thread'].join()
@@ -107,6 +132,19 @@ def test_switch_mid_run_reanchors_and_keeps_converging(domain_id, tmp_path):
     anchored = sorted(ns for ns, v in s.items() if ns > 0 and v == (0.0, 0.0, 0.0))
     assert len(anchored) == 1, 'the new law is anchored at exactly one step'
     switch_ns = anchored[0]
+    # The summary says which law ran from when: the step each answered first, exactly.
+    assert outcome.summary['laws'] == [{'controller': 'gptsmc', 'from_s': 0.0},
+                                       {'controller': 'gsmc', 'from_s': switch_ns / 1e9}]
+    assert f'gptsmc from 0 s, gsmc from {switch_ns / 1e9:.6g} s (' in format_summary(
+        outcome.summary).splitlines()[0]
+    # The bag's: the same laws, each from the recorder's sim clock when the name came (a
+    # /clock every 10 steps; the recorder is at most listener_window = 500 steps off the loop).
+    from_bag = bag_metrics(tmp_path / 'bag')
+    assert [law['controller'] for law in from_bag['laws']] == ['gptsmc', 'gsmc']
+    assert from_bag['laws'][0]['from_s'] == 0.0
+    assert abs(from_bag['laws'][1]['from_s'] - switch_ns / 1e9) < 0.6
+    print(f"switched at {switch_ns / 1e9} s; the bag says {from_bag['laws'][1]['from_s']} s")
+    assert from_bag['unjoined'] == outcome.summary['unjoined']
     dt_ns = dt_nanoseconds(0.001)
     before = s[switch_ns - dt_ns]
     assert 0.0 < np.linalg.norm(before) < 1e-3
@@ -302,6 +340,12 @@ def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
     assert report['on_time'] + report['late'] + report['missing'] == report['steps']
     assert 0.0 < report['latency_p50_ms'] <= report['latency_p99_ms']
     assert report['steps_per_s_wall'] > 0.0
+    # Every state of the plant is a step of the summary or counted, with its reason, as not.
+    unjoined = outcome.summary['unjoined']
+    assert unjoined['plant_steps'] == 3000
+    assert sum(unjoined['reasons'].values()) == 3000 - outcome.summary['steps']
+    assert set(unjoined['why']) == set(unjoined['reasons'])
+    print(f"{outcome.summary['steps']} steps joined; unjoined {unjoined['reasons']}")
     log = (tmp_path / 'plant.log').read_text()
     final = [line for line in log.splitlines() if 'final:' in line][-1]
     assert (f"on time {report['on_time']}, late {report['late']}, missing "

@@ -28,7 +28,7 @@ from typing import Dict, List, Optional
 
 from pendulum3d_ros.core.exceptions import Interrupted, Pendulum3dError
 from pendulum3d_ros.core.simulation import describe, dt_nanoseconds, step_count
-from pendulum3d_ros.core.summary import RunSummary
+from pendulum3d_ros.core.summary import law_list, RunSummary
 from pendulum3d_ros.core.topics import published_by
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.node_main import make_executor, normal_scheduling
@@ -42,6 +42,10 @@ READY_TIMEOUT = 60.0         # [s] for the set to discover each other
 # the loaded 2-core machine) before the plant starts.
 DISCOVERY_WINDOW = 3.0
 _PR_SET_PDEATHSIG = 1
+# [s] the monitor's turn waits for a callback before it takes the per-step messages; shorter
+# with the live view, whose batches go out each turn (its lag behind the loop, up to a turn).
+TURN = 0.05
+LIVE_TURN = 0.01
 # The SCHED_FIFO priority of plant and controller the README's real-time figures were measured
 # with (`--realtime-priority`; off by default, see Speed): below the kernel's threads (50).
 REALTIME_PRIORITY = 10
@@ -209,7 +213,7 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                     during=None, max_bag_size: int = 0,
                     max_bag_duration: float = 0.0, viz: bool = False,
                     foxglove_port: Optional[int] = None,
-                    realtime_priority: int = 0) -> RunOutcome:
+                    realtime_priority: int = 0, rate: float = 0.0) -> RunOutcome:
     """
     Run one scenario through the real nodes over DDS and return its summary.
 
@@ -222,15 +226,18 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
     `max_bag_duration` (s) split the recording as ``ros2 bag record`` does (0: never).
     `viz` starts the viz node (markers and transform for a 3D view, recorded like the rest).
     `realtime_priority` > 0 runs plant and controller under SCHED_FIFO at that priority
-    (node_main.run_at_realtime_priority; 0: normal scheduling). The other arguments are
-    `run_node_set`'s.
+    (node_main.run_at_realtime_priority; 0: normal scheduling). `rate` > 0 paces lockstep to
+    at most `rate` x wall time (the plant's `rate`, `core.pacing`; 0: as fast as possible);
+    real time refuses it. With `foxglove_port` the loop stays in lockstep within
+    `node_set.LIVE_WINDOW_S` of the live view. The other arguments are `run_node_set`'s.
     """
     nodes = NodeSet.load(scenario_name, controller=controller, integrator=integrator, dt=dt,
                          duration=duration, parameters=parameters, mode=mode, record=record,
                          viz=viz, composed=composed, settle_tol=settle_tol,
                          compression=compression, max_bag_size=max_bag_size,
                          max_bag_duration=max_bag_duration,
-                         realtime_priority=realtime_priority, monitor=True,
+                         realtime_priority=realtime_priority, rate=rate,
+                         live_view=foxglove_port is not None, monitor=True,
                          monitor_samples=keep_samples,
                          plant_parameters=dict(plant_parameters or {}))
     return run_node_set(nodes, domain_id=domain_id, log_dir=log_dir, progress=progress,
@@ -284,8 +291,10 @@ def run_node_set(nodes: NodeSet, *, domain_id: Optional[int] = None,
 
     def turn() -> None:
         """One turn of the monitor: its callbacks, then the per-step messages waiting."""
-        executor.spin_once(timeout_sec=0.05)
+        executor.spin_once(timeout_sec=TURN if bridge is None else LIVE_TURN)
         monitor.take()
+        if bridge is not None:
+            bridge.take()
 
     def spin_until(predicate, timeout: float, what: str) -> None:
         deadline = time.monotonic() + timeout
@@ -394,10 +403,16 @@ def run_node_set(nodes: NodeSet, *, domain_id: Optional[int] = None,
             f'see the node logs in {logs}']))
     first, last = monitor.torque_wall
     wall = last - first if first is not None and last > first else wall_end - wall_start
-    result = summary.summary(**describe(scenario), wall_time_s=wall)
+    reports = {**final_reports(processes.log('controller')),
+               **final_reports(processes.log(nodes.driver))}
+    plant = reports.get('plant')
+    result = summary.summary(**describe(scenario), wall_time_s=wall,
+                             laws=_laws(reports.get('controller'), monitor.active),
+                             unjoined=monitor.join.unjoined(_plant_states(plant, scenario)))
     if nodes.mode == 'realtime':
-        plant = final_reports(processes.log(nodes.driver)).get('plant')
         result['realtime'] = plant and {key: plant[key] for key in REALTIME_KEYS}
+    if nodes.rate and plant and plant.get('paced'):
+        result['paced'] = plant['paced']
     return RunOutcome(summary=result,
                       samples=monitor.samples, active_controllers=list(monitor.active),
                       exit_codes=exit_codes, log_dir=logs, interrupted=interrupted,
@@ -427,6 +442,25 @@ def _judge_exits(processes: _Processes, exit_codes: Dict[str, int], killed: List
                             + ', '.join(f'{topic} {n}' for topic, n in sorted(lost.items()))
                             + f'): the bag is not complete; see {processes.log("recorder")}')
     return notes
+
+
+def _laws(controller: Optional[dict], names: List[str]) -> List[dict]:
+    """
+    Return the summary's `laws`: the controller's (the step each law answered first), exact.
+
+    Without its final report (it was killed) the names the monitor saw on active_controller,
+    the first from 0 s and the others from an unknown time (None).
+    """
+    if controller and controller.get('laws'):
+        return law_list((ns, name) for ns, name in controller['laws'])
+    return law_list((0 if i == 0 else None, name) for i, name in enumerate(names))
+
+
+def _plant_states(plant: Optional[dict], scenario) -> Optional[int]:
+    """Return how many states the plant published (stamps 0 ... n - 1), None if unknown."""
+    if not plant or plant.get('last_state_ns', -1) < 0:
+        return None
+    return plant['last_state_ns'] // dt_nanoseconds(scenario.dt) + 1
 
 
 def _stop_all(processes: Dict[str, subprocess.Popen], order):

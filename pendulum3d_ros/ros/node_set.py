@@ -62,6 +62,10 @@ def controller_values(scenario: config.Scenario, parameters: Mapping) -> dict:
             **{name: checked.get(name, value) for name, value in parameters.items()}}
 
 
+#: [s] of sim time a lockstep loop may run ahead of what the live view has been sent.
+LIVE_WINDOW_S = 0.1
+
+
 @dataclass(frozen=True)
 class NodeSet:
     """One run's nodes and what each is told beyond the scenario file (see the module)."""
@@ -77,6 +81,8 @@ class NodeSet:
     max_bag_size: int = 0                # [bytes] 0: one file
     max_bag_duration: float = 0.0        # [s] of log time, 0: one file
     realtime_priority: int = 0           # SCHED_FIFO of plant and controller, 0: normal
+    rate: float = 0.0                    # lockstep paced to at most rate x wall time; 0: free
+    live_view: bool = False              # a Foxglove bridge listens (ros/foxglove.py)
     # `pendulum3d run`'s run monitor, a listener the plant waits for; keeping every sample it
     # reads every plant topic, as a recorder does.
     monitor: bool = False
@@ -87,6 +93,12 @@ class NodeSet:
     def __post_init__(self):
         if self.mode not in MODES:
             raise ParameterError(f'mode {self.mode!r} is none of {" | ".join(MODES)}')
+        if not (self.rate >= 0.0 and self.rate < float('inf')):
+            raise ParameterError(f'rate must be a finite number >= 0 (0: as fast as '
+                                 f'possible), not {self.rate}')
+        if self.rate and self.mode != 'lockstep':
+            raise ParameterError(f'rate = {self.rate:g} paces lockstep; {self.mode} runs at the '
+                                 'wall clock by itself (leave the rate out, or run lockstep)')
         if self.record is not None:
             # The nodes may run in another folder than the one that describes them.
             object.__setattr__(self, 'record', os.path.abspath(self.record))
@@ -119,24 +131,30 @@ class NodeSet:
         s = self.scenario
         return {'scenario': s.name, 'controller': s.controller.kind.value,
                 'integrator': s.integrator.value, 'dt': repr(s.dt),
-                'duration': repr(s.duration), 'mode': self.mode,
+                'duration': repr(s.duration), 'mode': self.mode, 'rate': repr(float(self.rate)),
                 'T_c': repr(s.controller.gptsmc.T_c), 'settle_tol': repr(self.settle_tol)}
 
     def overrides(self) -> Dict[str, dict]:
         """Return {section: values}: each node's own values, and the run's dt for all."""
         s = self.scenario
         recorders = int(self.record is not None) + int(self.monitor and self.monitor_samples)
+        plant = {'duration': s.duration, 'integrator': s.integrator.value,
+                 'mode': self.mode, 'rate': float(self.rate), 'wait_for_recorders': recorders,
+                 'wait_for_monitors': int(self.monitor and not self.monitor_samples),
+                 'realtime_priority': self.realtime_priority}
+        if self.live_view and self.mode == 'lockstep':
+            # The live view is a listener too (ros/foxglove.py): the loop stays this close to it.
+            plant['listener_window'] = max(1, int(round(LIVE_WINDOW_S / s.dt)))
         sections = {
-            'plant': {'duration': s.duration, 'integrator': s.integrator.value,
-                      'mode': self.mode, 'wait_for_recorders': recorders,
-                      'wait_for_monitors': int(self.monitor and not self.monitor_samples),
-                      'realtime_priority': self.realtime_priority, **self.plant_parameters},
+            'plant': {**plant, **self.plant_parameters},
             '/**': {'dt': s.dt},
             # Real time: answer the newest state (see qos.newest).
             'controller': {**controller_values(s, self.parameters),
                            'realtime_priority': self.realtime_priority,
                            **({'state_queue_depth': 1} if self.mode == 'realtime' else {})},
         }
+        if self.live_view and self.rate and self.viz:
+            sections['viz'] = {'background': False}     # the 3D view keeps up (nodes/viz.py)
         if self.record is not None:
             sections['recorder'] = {
                 'output': self.record, 'compression': self.compression,
