@@ -4,12 +4,13 @@ Conversions between ROS messages and the core's plain tuples; stamps as integer 
 Each per-step topic comes two ways: as a message object (`state_to_msg`, `state_from_msg`,
 ...) and as its serialized bytes (`state_bytes`, `state_from_bytes`, ...), which the nodes
 publish and take without building message objects (see `wire.py`). Both give the same bytes
-and the same values; the reading side refuses what is not finite or not a rotation.
+and the same values; the reading side refuses what is not finite or not a rotation. The
+readings of message objects are the core's (`core.messages`), which the offline replay of a
+recording uses too.
 """
 
 import functools
 import importlib
-import math
 from typing import Dict, List, Sequence, Tuple
 
 from builtin_interfaces.msg import Duration, Time
@@ -19,15 +20,15 @@ from pendulum3d_ros.bag.schema import split_type_name
 from pendulum3d_ros.core.attitude import checked_quat_to_mrp, mrp_to_quat
 from pendulum3d_ros.core.error_dynamics import Command
 from pendulum3d_ros.core.exceptions import BadMessage, BagError
+# The readings of message objects, here for the nodes (convert.reason, convert.stamp_to_ns).
+from pendulum3d_ros.core.messages import (command_from_msg, finite as _finite,  # noqa: F401
+                                          get_field as _get, reason, stamp_to_ns,
+                                          state_from_msg, torque_from_msg, vector_from_msg)
 from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
 from pendulum3d_ros.ros.wire import Template
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
-
-
-def stamp_to_ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def ns_to_stamp(ns: int) -> Time:
@@ -47,38 +48,6 @@ def state_to_msg(ns: int, p, w) -> Odometry:
     return msg
 
 
-def _mrp_of(q, what: str):
-    """Return the MRP of a Quaternion message; ValueError if it is not a rotation."""
-    return checked_quat_to_mrp((q.w, q.x, q.y, q.z), what)
-
-
-def reason(error: ValueError) -> str:
-    """Return the short name a node counts a refused message under."""
-    return getattr(error, 'reason', 'malformed')
-
-
-def _frame(msg, expected: str, what: str, field: str = 'header.frame_id') -> None:
-    """Refuse a message whose frame id is not the one the topic table gives (ValueError)."""
-    frame = _get(msg, field)
-    if frame != expected:
-        raise BadMessage('wrong frame', f'{what} {field} is {frame!r}, expected {expected!r}')
-
-
-def _finite(v, what: str):
-    if not all(math.isfinite(x) for x in v):
-        raise BadMessage('not finite', f'{what} is not finite: {tuple(v)}')
-    return v
-
-
-def state_from_msg(msg: Odometry):
-    """Return (ns, p, w) from an Odometry state; ValueError for a malformed one."""
-    _frame(msg, WORLD_FRAME, 'state')
-    _frame(msg, BODY_FRAME, 'state', 'child_frame_id')
-    a = msg.twist.twist.angular
-    return (stamp_to_ns(msg.header.stamp), _mrp_of(msg.pose.pose.orientation, 'state'),
-            _finite((a.x, a.y, a.z), 'state angular velocity'))
-
-
 def vector_msg(ns: int, v, frame: str = BODY_FRAME) -> Vector3Stamped:
     msg = Vector3Stamped()
     msg.header.stamp = ns_to_stamp(ns)
@@ -87,27 +56,12 @@ def vector_msg(ns: int, v, frame: str = BODY_FRAME) -> Vector3Stamped:
     return msg
 
 
-def vector_from_msg(msg: Vector3Stamped):
-    """Return (ns, (x, y, z)); ValueError for a non-finite vector or another frame."""
-    if msg.header.frame_id not in (BODY_FRAME, WORLD_FRAME):
-        _frame(msg, BODY_FRAME, 'vector')
-    v = msg.vector
-    return stamp_to_ns(msg.header.stamp), _finite((v.x, v.y, v.z), 'vector')
-
-
 def torque_msg(ns: int, u) -> WrenchStamped:
     msg = WrenchStamped()
     msg.header.stamp = ns_to_stamp(ns)
     msg.header.frame_id = BODY_FRAME
     msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = u
     return msg
-
-
-def torque_from_msg(msg: WrenchStamped):
-    """Return (ns, u); ValueError for a non-finite torque or another frame."""
-    _frame(msg, BODY_FRAME, 'torque')
-    t = msg.wrench.torque
-    return stamp_to_ns(msg.header.stamp), _finite((t.x, t.y, t.z), 'torque')
 
 
 def command_to_msg(ns: int, commands: Sequence[Command], dt_ns: int) -> MultiDOFJointTrajectory:
@@ -134,25 +88,6 @@ def command_to_msg(ns: int, commands: Sequence[Command], dt_ns: int) -> MultiDOF
     return msg
 
 
-def command_from_msg(msg: MultiDOFJointTrajectory) -> List[Tuple[int, Command]]:
-    """Return [(ns, Command)] of each point; raises ValueError for a malformed command."""
-    _frame(msg, WORLD_FRAME, 'command')
-    if not msg.points:
-        raise BadMessage('malformed', 'command holds no point')
-    start = stamp_to_ns(msg.header.stamp)
-    commands = []
-    for point in msg.points:
-        if not point.transforms or not point.velocities or not point.accelerations:
-            raise BadMessage('malformed', 'a command point must carry a transform, a velocity '
-                             'and an acceleration')
-        w, w_dot = point.velocities[0].angular, point.accelerations[0].angular
-        commands.append((start + stamp_to_ns(point.time_from_start), Command(
-            p=_mrp_of(point.transforms[0].rotation, 'command'),
-            w=_finite((w.x, w.y, w.z), 'command rate'),
-            w_dot=_finite((w_dot.x, w_dot.y, w_dot.z), 'command acceleration'))))
-    return commands
-
-
 @functools.lru_cache(maxsize=None)
 def message_class(type_name: str):
     """Return the installed Python message class of ``pkg/msg/Type`` (BagError if absent)."""
@@ -174,12 +109,6 @@ def _prototype(msg, **frames):
     for name, value in frames.items():
         obj, _, field = name.rpartition('.')
         setattr(_get(msg, obj) if obj else msg, field, value)
-    return msg
-
-
-def _get(msg, path):
-    for step in path.split('.'):
-        msg = getattr(msg, step)
     return msg
 
 
