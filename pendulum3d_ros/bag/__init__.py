@@ -26,14 +26,18 @@ period, so a process killed hard loses at most that much; `reindex` rebuilds the
 (`info`), `export_csv`, `decode_message` and `flatten` (`export`) read any rosbag2 MCAP bag,
 split or not, as one bag in log time order, in memory bounded by a chunk; messages are decoded
 by mcap_ros2 from the ros2msg schema text the file stores, so types not installed here read
-too.
+too. `convert_bag` (`convert`) copies a bag into a new one as ``ros2 bag convert`` does:
+topics kept or dropped, a log-time window, merged or split, compression changed;
+`bag_topics` (`topics`) tells each topic's type, schema, offered QoS and count, for it and
+for the player (`pendulum3d_ros.ros.player`).
 """
 
+from pendulum3d_ros.bag.convert import convert_bag, select_topics
 from pendulum3d_ros.bag.export import decode, decode_message, export_csv, flatten
 from pendulum3d_ros.bag.info import BagSummary, info, summarize, TopicSummary
 from pendulum3d_ros.bag.metadata import (dump_qos_profiles, INFINITE_DURATION_NS,
                                          load_qos_profiles, METADATA_VERSION,
-                                         qos_profile_dict, read_metadata,
+                                         normalize_qos_profile, qos_profile_dict, read_metadata,
                                          SERIALIZATION_FORMAT, STORAGE_ID)
 from pendulum3d_ros.bag.reader import (bag_files, bag_folder, BagMessage, BagSchema, find_mcap,
                                        McapFile, open_files, read_messages)
@@ -41,15 +45,18 @@ from pendulum3d_ros.bag.reindex import reindex
 from pendulum3d_ros.bag.schema import (has_leading_stamp, installed_type_hash,
                                        leading_stamp_ns, message_definition, schema_for,
                                        share_directory)
+from pendulum3d_ros.bag.topics import bag_topics, BagTopic
 from pendulum3d_ros.bag.writer import (BagWriter, COMPRESSIONS, DEFAULT_CHUNK_SIZE,
                                        DEFAULT_FLUSH_PERIOD)
 
 __all__ = [
-    'bag_files', 'bag_folder', 'BagMessage', 'BagSchema', 'BagSummary', 'BagWriter',
-    'COMPRESSIONS', 'DEFAULT_CHUNK_SIZE', 'DEFAULT_FLUSH_PERIOD', 'decode', 'decode_message',
+    'bag_files', 'bag_folder', 'bag_topics', 'BagMessage', 'BagSchema', 'BagSummary',
+    'BagTopic', 'BagWriter', 'COMPRESSIONS', 'convert_bag', 'DEFAULT_CHUNK_SIZE',
+    'DEFAULT_FLUSH_PERIOD', 'decode', 'decode_message',
     'dump_qos_profiles', 'export_csv', 'find_mcap', 'McapFile', 'open_files',
     'flatten', 'has_leading_stamp', 'INFINITE_DURATION_NS', 'info', 'installed_type_hash',
     'leading_stamp_ns', 'load_qos_profiles', 'message_definition', 'METADATA_VERSION',
-    'qos_profile_dict', 'read_messages', 'read_metadata', 'reindex', 'schema_for',
+    'normalize_qos_profile', 'qos_profile_dict', 'read_messages', 'read_metadata', 'reindex',
+    'schema_for', 'select_topics',
     'SERIALIZATION_FORMAT', 'share_directory', 'STORAGE_ID', 'summarize', 'TopicSummary',
 ]

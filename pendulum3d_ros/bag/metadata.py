@@ -79,6 +79,80 @@ def load_qos_profiles(text: str) -> list:
     return profiles
 
 
+# The rmw policy enums by value (rmw/types.h, Jazzy), as bags before metadata version 9 wrote
+# them (``history: 3``), and their names, as version 9 writes them.
+_POLICY_NAMES = {
+    'history': ('system_default', 'keep_last', 'keep_all', 'unknown'),
+    'reliability': ('system_default', 'reliable', 'best_effort', 'unknown', 'best_available'),
+    'durability': ('system_default', 'transient_local', 'volatile', 'unknown',
+                   'best_available'),
+    'liveliness': ('system_default', 'automatic', 'manual_by_node', 'manual_by_topic',
+                   'unknown', 'best_available'),
+}
+_DEFAULT_POLICIES = {'history': 'keep_last', 'reliability': 'reliable',
+                     'durability': 'volatile', 'liveliness': 'automatic'}
+# RMW_DURATION_INFINITE as rosbag2 before Humble wrote it (a 32-bit sec and nsec).
+_OLD_INFINITE = (2 ** 31 - 1, 2 ** 32 - 1)
+
+
+def _policy(profile: dict, key: str) -> str:
+    value = profile.get(key, _DEFAULT_POLICIES[key])
+    names = _POLICY_NAMES[key]
+    if isinstance(value, bool) or not isinstance(value, (int, str)):
+        raise BagError(f'offered QoS {key} {value!r} is neither a policy name nor a number')
+    if isinstance(value, int):
+        if not 0 <= value < len(names):
+            raise BagError(f'offered QoS {key} {value} is not one of the rmw values 0-'
+                           f'{len(names) - 1}')
+        return names[value]
+    name = value.strip().lower()
+    if name not in names:
+        raise BagError(f'offered QoS {key} {value!r} is not one of {", ".join(names)}')
+    return name
+
+
+def _duration_ns(profile: dict, key: str) -> int:
+    value = profile.get(key)
+    if value is None:
+        return INFINITE_DURATION_NS
+    try:
+        sec, nsec = int(value.get('sec', 0)), int(value.get('nsec', 0))
+    except (AttributeError, TypeError, ValueError):
+        raise BagError(f'offered QoS {key} {value!r} is not a {{sec, nsec}} mapping') from None
+    if (sec, nsec) == _OLD_INFINITE or sec * 1_000_000_000 + nsec >= INFINITE_DURATION_NS:
+        return INFINITE_DURATION_NS
+    return sec * 1_000_000_000 + nsec
+
+
+def normalize_qos_profile(profile) -> dict:
+    """
+    Return an offered QoS profile of any metadata version in the version 9 form.
+
+    Bags before version 9 (rosbag2 before Jazzy, and the bags of other writers that copy
+    them) give the policies as the rmw enum numbers and an infinite duration as
+    2147483647 s 4294967295 ns; version 9 gives names and 9223372036 s 854775807 ns
+    (`qos_profile_dict`). A missing key takes rclcpp's default.
+
+    :raises BagError: naming the key, for a value that is neither.
+    """
+    if not isinstance(profile, dict):
+        raise BagError(f'an offered QoS profile must be a mapping, not {profile!r}')
+    try:
+        depth = int(profile.get('depth', 10))
+    except (TypeError, ValueError):
+        raise BagError(f'offered QoS depth {profile.get("depth")!r} is not a number') from None
+    return qos_profile_dict(
+        history=_policy(profile, 'history'), depth=depth,
+        reliability=_policy(profile, 'reliability'),
+        durability=_policy(profile, 'durability'),
+        deadline_ns=_duration_ns(profile, 'deadline'),
+        lifespan_ns=_duration_ns(profile, 'lifespan'),
+        liveliness=_policy(profile, 'liveliness'),
+        liveliness_lease_duration_ns=_duration_ns(profile, 'liveliness_lease_duration'),
+        avoid_ros_namespace_conventions=bool(
+            profile.get('avoid_ros_namespace_conventions', False)))
+
+
 class _Dumper(yaml.SafeDumper):
     """YAML in yaml-cpp's layout: sequences indented under their key, null as ``~``."""
 

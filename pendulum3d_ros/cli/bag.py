@@ -24,6 +24,7 @@ The work is done by `pendulum3d_ros.bag` and `pendulum3d_ros.analysis.figures`; 
 
 import argparse
 import sys
+import textwrap
 
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis import animate, figures
@@ -107,7 +108,87 @@ def register(subparsers) -> argparse.ArgumentParser:
     clip.add_argument('--at', type=float, metavar='T',
                       help='.png: the sim time of the frame [s] (default: the end)')
     clip.set_defaults(func=run_animate)
+    _register_convert(commands)
     return parser
+
+
+def _paragraphs(*texts) -> str:
+    """Return help paragraphs filled to 79 columns (for a RawDescriptionHelpFormatter)."""
+    return '\n\n'.join(textwrap.fill(text, 79) for text in texts)
+
+
+def _exit_codes(*codes) -> str:
+    """Return the ``exit codes:`` block of a subcommand's help."""
+    return 'exit codes:\n' + '\n'.join(
+        textwrap.fill(text, 79, initial_indent=f'  {code:<4}', subsequent_indent=' ' * 6)
+        for code, text in codes)
+
+
+def _non_negative(kind, what: str):
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+        if not value >= 0 or value == float('inf'):
+            raise argparse.ArgumentTypeError(f'{text} is negative or infinite ({what})')
+        return value
+    return parse
+
+
+def _register_convert(commands) -> None:
+    convert = commands.add_parser(
+        'convert', help='copy a bag: keep or drop topics, cut a window, merge, split, '
+                        'compress (as ros2 bag convert)',
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=_paragraphs(
+            'Write the messages of bag IN into a new rosbag2-layout bag OUT, as they are '
+            'stored (bytes, log and publish times), each topic with its type, schema, offered '
+            'QoS and type hash: keep or drop topics, cut a log-time window, merge a split bag '
+            'into one file (the default) or split one, change the chunk compression. OUT gets '
+            'metadata.yaml (version 9), as `ros2 bag record -s mcap` writes it.'),
+        epilog=_exit_codes(('0', 'OUT written'),
+                           ('2', 'bad input, named: no bag at IN, OUT exists, a topic IN '
+                                 'does not hold, a window outside IN, a damaged file')))
+    convert.add_argument('source', metavar='IN', help='the bag to read (folder or .mcap file; '
+                         'a split bag reads as one)')
+    convert.add_argument('target', metavar='OUT', help='the bag folder to create (never '
+                         'overwritten)')
+    convert.add_argument('--topics', nargs='+', metavar='TOPIC',
+                         help='keep only these topics (default: every topic)')
+    convert.add_argument('--exclude-topics', nargs='+', metavar='TOPIC', default=[],
+                         help='leave these topics out')
+    convert.add_argument('--start', type=_non_negative(float, 'seconds after the first '
+                                                              'message'),
+                         metavar='S', help='keep messages from S seconds after the '
+                         "bag's first message on (default: from its first)")
+    convert.add_argument('--end', type=_non_negative(float, 'seconds after the first '
+                                                            'message'),
+                         metavar='S', help='keep messages up to S seconds after the '
+                         "bag's first message (default: to its last)")
+    convert.add_argument('--compression', choices=bag.COMPRESSIONS,
+                         help="chunk compression of OUT (default: IN's: zstd if IN has "
+                              'compressed chunks, else none)')
+    convert.add_argument('--max-bag-size', type=_non_negative(int, '0: one file'), default=0,
+                         metavar='BYTES', help='split OUT into files of this size, as ros2 '
+                         'bag record --max-bag-size (default 0: one file)')
+    convert.add_argument('--max-bag-duration', type=_non_negative(float, '0: one file'),
+                         default=0.0, metavar='S', help='split OUT every S seconds of log '
+                         'time (default 0: one file)')
+    convert.set_defaults(func=run_convert)
+
+
+def run_convert(args) -> int:
+    """Convert ``args.source`` into ``args.target``; print what the new bag holds."""
+    metadata = bag.convert_bag(args.source, args.target, topics=args.topics,
+                       exclude_topics=args.exclude_topics, start=args.start, end=args.end,
+                       compression=args.compression, max_bag_size=args.max_bag_size,
+                       max_bag_duration=args.max_bag_duration)
+    files = metadata['relative_file_paths']
+    print(f'wrote {args.target}: {metadata["message_count"]} messages on '
+          f'{len(metadata["topics_with_message_count"])} topics in {len(files)} '
+          f'file{"s" if len(files) != 1 else ""}')
+    return 0
 
 
 def run_info(args) -> int:
