@@ -180,10 +180,10 @@ def _register_convert(commands) -> None:
 
 def run_convert(args) -> int:
     """Convert ``args.source`` into ``args.target``; print what the new bag holds."""
-    metadata = bag.convert_bag(args.source, args.target, topics=args.topics,
-                       exclude_topics=args.exclude_topics, start=args.start, end=args.end,
-                       compression=args.compression, max_bag_size=args.max_bag_size,
-                       max_bag_duration=args.max_bag_duration)
+    metadata = bag.convert_bag(
+        args.source, args.target, topics=args.topics, exclude_topics=args.exclude_topics,
+        start=args.start, end=args.end, compression=args.compression,
+        max_bag_size=args.max_bag_size, max_bag_duration=args.max_bag_duration)
     files = metadata['relative_file_paths']
     print(f'wrote {args.target}: {metadata["message_count"]} messages on '
           f'{len(metadata["topics_with_message_count"])} topics in {len(files)} '
