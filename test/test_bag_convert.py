@@ -171,7 +171,7 @@ def test_the_run_description_goes_over(tmp_path):
     (['{talker}', '{out}', '--topics', '/nope'], 'holds no topic /nope'),
     (['{talker}', '{out}', '--exclude-topics', '/nope'], 'holds no topic /nope'),
     (['{talker}', '{out}', '--start', '60'], 'past the end'),
-    (['{talker}', '{out}', '--start', '2', '--end', '1'], 'comes before its start'),
+    (['{talker}', '{out}', '--start', '2', '--end', '1'], 'comes before the window start 2 s'),
 ], ids=['missing-bag', 'output-is-input', 'output-exists', 'topic', 'excluded-topic',
         'window-past-end', 'window-reversed'])
 def test_bad_input_is_named(tmp_path, capsys, args, message):

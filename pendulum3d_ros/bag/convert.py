@@ -11,6 +11,7 @@ the input gives it. The run description (``custom_data``) and ``ros_distro`` go 
 """
 
 from dataclasses import dataclass
+import math
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -58,26 +59,26 @@ def select_topics(available, topics=None, exclude=None, bag='the bag') -> list:
 
 
 def window(bag, start: Optional[float] = None, end: Optional[float] = None,
-           summary=None) -> Window:
+           names=('the window start', 'the window end')) -> Window:
     """
     Return the window of a bag from ``start`` to ``end`` seconds after its first message.
 
+    :param names: what ``start`` and ``end`` are called in an error (the options).
     :raises BagError: when ``start`` is negative or past the bag's last message, or ``end``
         comes before ``start``; the message gives the bag's duration.
     """
-    summary = summary if summary is not None else summarize(bag)
+    summary = summarize(bag)
     first, last = summary.start_time, summary.end_time
     duration = (last - first) / _NS
-    if start is not None and not start >= 0:
-        raise BagError(f'the window start {start} s is negative (it counts from the '
-                       "bag's first message)")
+    for value, name in ((start, names[0]), (end, names[1])):
+        if value is not None and not (value >= 0 and math.isfinite(value)):
+            raise BagError(f'{name} {value} s is negative or not finite (it counts from the '
+                           "bag's first message)")
     if start is not None and first + round(start * _NS) > last:
-        raise BagError(f'the window start {start:g} s is past the end of {bag}, whose '
-                       f'messages span {duration:.9g} s')
+        raise BagError(f'{names[0]} {start:g} s is past the end of {bag}, whose messages '
+                       f'span {duration:.9g} s')
     if end is not None and start is not None and end < start:
-        raise BagError(f'the window end {end:g} s comes before its start {start:g} s')
-    if end is not None and not end >= 0:
-        raise BagError(f'the window end {end} s is negative')
+        raise BagError(f'{names[1]} {end:g} s comes before {names[0]} {start:g} s')
     return Window(first + round((start or 0.0) * _NS),
                   last if end is None else min(last, first + round(end * _NS)))
 

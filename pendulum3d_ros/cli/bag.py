@@ -108,8 +108,86 @@ def register(subparsers) -> argparse.ArgumentParser:
     clip.add_argument('--at', type=float, metavar='T',
                       help='.png: the sim time of the frame [s] (default: the end)')
     clip.set_defaults(func=run_animate)
+    _register_play(commands)
     _register_convert(commands)
     return parser
+
+
+def _rate(text: str) -> float:
+    if text == 'max':
+        return float('inf')
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is neither a number nor max') from None
+    if not 0 < value < float('inf'):
+        raise argparse.ArgumentTypeError(f'{text} is not a positive rate')
+    return value
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not 0 < value < float('inf'):
+        raise argparse.ArgumentTypeError(f'{text} is not positive')
+    return value
+
+
+def _register_play(commands) -> None:
+    play = commands.add_parser(
+        'play', help='publish a recording back into ROS, at its pace (as ros2 bag play)',
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=_paragraphs(
+            'Publish every recorded topic of BAG with its recorded type and the QoS its '
+            'publishers offered (from the bag), its messages as stored, in log-time order, at '
+            'the recorded pace times --rate. A split bag, and bags written by rosbag2 or '
+            'rosbags, play as one. Topics whose type is not installed here are left out and '
+            'named.',
+            'Space pauses and resumes when stdin is a terminal; Ctrl-C or SIGTERM stops it. '
+            'The last line tells how many messages went out, how late against their '
+            'deadlines (p50, p99, max), and the rate achieved.',
+            'Nodes with use_sim_time follow the playback with --clock. DDS stays on loopback '
+            'unless ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise; the domain is '
+            'ROS_DOMAIN_ID (default 0), as for ros2.'),
+        epilog=_exit_codes(('0', 'played to the end, or stopped by Ctrl-C/SIGTERM (the '
+                                 'summary says which)'),
+                           ('2', 'bad input, named: no bag at BAG, a topic it does not hold, '
+                                 'a bad --remap, a start past the end, no topic whose type is '
+                                 'installed')))
+    play.add_argument('bag', metavar='BAG', help='the bag folder (or one .mcap file)')
+    play.add_argument('-r', '--rate', type=_rate, default=1.0, metavar='R',
+                      help='play R times as fast as recorded; max: as fast as possible '
+                           '(default 1)')
+    play.add_argument('--start-offset', type=_non_negative(float, 'seconds'), default=0.0,
+                      metavar='S', help="start S seconds after the bag's first message "
+                                        '(default 0)')
+    play.add_argument('--playback-duration', type=_non_negative(float, 'seconds'),
+                      metavar='D', help='play D seconds of bag time from the start, then stop '
+                                        '(default: to the end)')
+    play.add_argument('-l', '--loop', action='store_true',
+                      help='play again from the start at the end, until Ctrl-C')
+    play.add_argument('--topics', nargs='+', metavar='TOPIC',
+                      help='play only these topics (default: every topic)')
+    play.add_argument('--exclude-topics', nargs='+', metavar='TOPIC', default=[],
+                      help='leave these topics out')
+    play.add_argument('-m', '--remap', nargs='+', metavar='OLD:=NEW', default=[],
+                      help='publish topic OLD as NEW')
+    play.add_argument('--clock', type=_positive, nargs='?', const=40.0, metavar='HZ',
+                      help='publish /clock with the bag time at HZ (default 40) of wall time, '
+                           'for nodes with use_sim_time; the recorded /clock is left out')
+    play.add_argument('-d', '--delay', type=_non_negative(float, 'seconds'), default=0.0,
+                      metavar='S', help='wait S seconds before playing (each loop; default 0)')
+    play.add_argument('--wait-for-subscribers', action='store_true',
+                      help='wait until every played topic has a subscriber before playing')
+    play.add_argument('--ack-timeout', type=_non_negative(float, 'seconds'), default=5.0,
+                      metavar='S', help='at the end, wait up to S seconds until reliable '
+                                        'subscribers have acknowledged everything (default 5; '
+                                        '0: do not wait)')
+    play.add_argument('--json', metavar='FILE',
+                      help='write the figures of the playback (counts, lateness, rate) as JSON')
+    play.set_defaults(func=run_play)
 
 
 def _paragraphs(*texts) -> str:
@@ -176,6 +254,25 @@ def _register_convert(commands) -> None:
                          default=0.0, metavar='S', help='split OUT every S seconds of log '
                          'time (default 0: one file)')
     convert.set_defaults(func=run_convert)
+
+
+def run_play(args) -> int:
+    """Play ``args.bag``; print the one-line summary (and write ``args.json``)."""
+    from pendulum3d_ros.ros.player import play, PlayOptions      # rclpy: only when playing
+    options = PlayOptions(
+        rate=args.rate, start_offset=args.start_offset,
+        playback_duration=args.playback_duration, loop=args.loop, topics=args.topics,
+        exclude_topics=args.exclude_topics, remaps=args.remap, clock_hz=args.clock,
+        delay=args.delay, wait_for_subscribers=args.wait_for_subscribers,
+        ack_timeout=args.ack_timeout)
+    report = play(args.bag, options)
+    print(report.line(args.rate))
+    if args.json:
+        try:
+            write_json(args.json, report.figures())
+        except ValueError as error:
+            raise BagError(f'cannot write {args.json}: {error}') from None
+    return 0
 
 
 def run_convert(args) -> int:
