@@ -6,6 +6,9 @@ type, with QoS from the offers the bag recorded (`playback_qos`), and its messag
 published as they are stored (CDR bytes, no decoding) in log-time order, every file of a split
 bag as one (`bag.read_messages`), bags of other writers alike. A topic whose type is not
 installed here cannot be published (rclpy needs its type support): it is left out and said.
+DDS pads a serialized message to a multiple of 4 bytes, so a message a writer stored unpadded
+(rosbag2's Go-written fixtures do) arrives with up to three zero bytes more; what DDS delivers
+and a recorder stores, it plays as it was.
 
 Pace: each message is due at an absolute wall deadline, ``t0 + (log_time - first) / rate``
 (`core.pace.Pace`); the player sleeps towards it (``time.sleep`` for all but the last
@@ -14,11 +17,11 @@ message whose deadline has passed, so a late message makes none after it later. 
 message went out is kept (`core.pace.Lateness`); at rates above 1 the report gives the rate
 achieved (bag time played over wall time), which is what the machine could do.
 
-``clock_hz`` publishes /clock at that wall rate with the bag's time (frozen while paused), so
-that nodes with ``use_sim_time`` follow the playback; the recorded /clock, if any, is then
-left out. Space pauses and resumes when stdin is a terminal (`Keyboard`, a thread reading it in
-cbreak mode; the main loop applies the toggles). SIGINT and SIGTERM end the playback between
-two messages; the summary is of what was played.
+``clock_hz`` publishes /clock at that wall rate with the bag's time (frozen while paused, never
+past the next message's log time), so that nodes with ``use_sim_time`` follow the playback;
+the recorded /clock, if any, is then left out. Space pauses and resumes when stdin is a
+terminal (`Keyboard`, a thread reading it in cbreak mode; the main loop applies the toggles).
+SIGINT and SIGTERM end the playback between two messages; the summary is of what was played.
 
 At the end the player waits (up to ``ack_timeout``) until every reliable subscriber has
 acknowledged what was published, so that the last messages reach a recorder before the
@@ -254,7 +257,7 @@ class Keyboard:
 class Player:
     """One playback of a bag (see the module docstring); `run` plays it."""
 
-    def __init__(self, bag_path, options: PlayOptions, context=None, out=sys.stderr):
+    def __init__(self, bag_path, options: PlayOptions, context=None, out=None):
         if not options.rate > 0 or math.isnan(options.rate):
             raise ParameterError(f'--rate must be positive, not {options.rate}')
         if options.clock_hz is not None and not (0 < options.clock_hz < math.inf):
@@ -265,7 +268,7 @@ class Player:
                                  f'{options.playback_duration}')
         self.bag = bag_path
         self.options = options
-        self.out = out
+        self.out = out if out is not None else sys.stderr
         self.report = PlayReport()
         described = bag.bag_topics(bag_path)
         names = bag.select_topics(list(described), options.topics, options.exclude_topics,
@@ -447,7 +450,7 @@ class Player:
             wake = math.inf
             if self.clock is not None:
                 if now >= self._next_tick:
-                    self._tick(now)
+                    self._tick(now, log_time)
                 wake = self._next_tick
             if not pace.paused:
                 deadline = pace.deadline(log_time)
@@ -458,10 +461,12 @@ class Player:
             if gap > SPIN_NS:
                 time.sleep((gap - SPIN_NS) * 1e-9)
 
-    def _tick(self, now: int) -> None:
-        """Publish /clock with the bag's time; schedule the next tick."""
+    def _tick(self, now: int, due: int) -> None:
+        """Publish /clock with the bag's time, never past `due`; schedule the next tick."""
         pace = self._pace
-        bag_ns = self._clock_ns if math.isinf(pace.rate) else pace.bag_time(now)
+        # Never past the message about to go out: a node on sim time sees no instant whose
+        # messages it has not been sent (a late playback would otherwise run ahead of them).
+        bag_ns = self._clock_ns if math.isinf(pace.rate) else min(pace.bag_time(now), due)
         self.clock.publish(clock_bytes(max(0, bag_ns)))
         period = round(1e9 / self.options.clock_hz)
         self._next_tick += period
@@ -469,6 +474,6 @@ class Player:
             self._next_tick = now + period
 
 
-def play(bag_path, options: Optional[PlayOptions] = None, out=sys.stderr) -> PlayReport:
+def play(bag_path, options: Optional[PlayOptions] = None, out=None) -> PlayReport:
     """Play a bag with `options` (see `PlayOptions`); return what was played."""
     return Player(bag_path, options or PlayOptions(), out=out).run()
