@@ -30,7 +30,7 @@ from pendulum3d_ros import bag
 from pendulum3d_ros.analysis import animate, figures
 from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.cli.simulate import write_json
-from pendulum3d_ros.core.exceptions import BagError
+from pendulum3d_ros.core.exceptions import BagError, ParameterError
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -109,8 +109,56 @@ def register(subparsers) -> argparse.ArgumentParser:
                       help='.png: the sim time of the frame [s] (default: the end)')
     clip.set_defaults(func=run_animate)
     _register_play(commands)
+    _register_replay(commands)
     _register_convert(commands)
     return parser
+
+
+def _register_replay(commands) -> None:
+    from pendulum3d_ros.core.controllers import ControllerKind
+    replay = commands.add_parser(
+        'replay-controller', help='feed a recording through a controller, open loop: its '
+                                  'torques against the recorded ones',
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=_paragraphs(
+            'Feed the recorded states and attitude commands of BAG, in log-time order, '
+            'through a controller and set the torque it gives at each step against the torque '
+            'recorded for that step: offline through the control step the controller node '
+            'runs (the default), or through a real controller node over DDS (--dds).',
+            'With the recorded law (the default) the torques are equal: a regression check '
+            '(--tolerance). With another law the difference is what that law would have '
+            'commanded from the same states. Open loop: the plant does not respond to the '
+            'replayed torques, so the states stay those the recorded law produced.',
+            "The law's gains come from the scenario's params file (the bag's custom_data "
+            'scenario, or --scenario) and --set; give the --set values the run had.'),
+        epilog=_exit_codes(('0', 'compared (within --tolerance when given)'),
+                           ('1', 'a step differs by more than --tolerance'),
+                           ('2', 'bad input, named: no bag at BAG, no state, command or '
+                                 'torque topic in it, no scenario or law known, a bad --set, '
+                                 'the controller node failing (--dds)')))
+    replay.add_argument('bag', metavar='BAG', help='the bag folder (or one .mcap file)')
+    replay.add_argument('--controller', choices=[k.value for k in ControllerKind],
+                        help='the law to run (default: the recorded one)')
+    replay.add_argument('--scenario', metavar='NAME',
+                        help="upright | tracking | a params file (default: the bag's "
+                             'custom_data scenario)')
+    replay.add_argument('--set', dest='parameters', action='append', default=[],
+                        metavar='NAME=VALUE',
+                        help='controller parameter, e.g. gsmc.c=2.0 (repeatable)')
+    replay.add_argument('--dds', action='store_true',
+                        help='through a controller node over DDS instead of offline')
+    replay.add_argument('--domain-id', type=int, metavar='N',
+                        help='--dds: ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else 0)')
+    replay.add_argument('--every', type=int, metavar='N',
+                        help='print every N-th step (default: about 20 rows)')
+    replay.add_argument('--csv', metavar='FILE',
+                        help='write every step: t, u replayed, u recorded, |delta u|')
+    replay.add_argument('--plot', metavar='FILE',
+                        help='draw u replayed against u recorded and |delta u| (.png, .pdf, '
+                             '.svg)')
+    replay.add_argument('--tolerance', type=_non_negative(float, 'N m'), metavar='X',
+                        help='exit 1 when a step differs by more than X N m')
+    replay.set_defaults(func=run_replay)
 
 
 def _rate(text: str) -> float:
@@ -272,6 +320,78 @@ def run_play(args) -> int:
             write_json(args.json, report.figures())
         except ValueError as error:
             raise BagError(f'cannot write {args.json}: {error}') from None
+    return 0
+
+
+def _vector(v) -> str:
+    return '(' + ', '.join(f'{x:+.6e}' for x in v) + ')'
+
+
+def run_replay(args) -> int:
+    """Replay ``args.bag`` through a controller; print the step table and the summary."""
+    from pendulum3d_ros.analysis import replay
+    from pendulum3d_ros.cli.simulate import parse_assignments
+    if args.every is not None and args.every < 1:
+        raise ParameterError(f'--every must be at least 1, not {args.every}')
+    parameters = parse_assignments(args.parameters)
+    setup = replay.replay_setup(args.bag, args.controller, parameters, args.scenario)
+    law = setup.law.kind.value
+    if args.dds:
+        from pendulum3d_ros.ros.replay import replay_over_dds
+        inputs = ((name, message.data) for name, message in replay.recorded_inputs(setup))
+        over_dds = replay_over_dds(setup.scenario_name, setup.scenario, parameters, inputs,
+                                   domain_id=args.domain_id)
+        answers = replay.Answers(torques=over_dds.torques, unanswered=over_dds.unanswered,
+                                 resent_states=over_dds.resent_states)
+        rejected = over_dds.report.get('rejected') or {}
+        answers.refused = {k: v for k, v in rejected.items() if v}
+        how = f'a controller node over DDS (log {over_dds.log})'
+    else:
+        answers = replay.replay_offline(setup)
+        how = 'offline, the control step of the controller node'
+    comparison = replay.compare(answers.torques, replay.recorded_torques(setup))
+    print(f'{args.bag}: recorded law {setup.recorded_law or "unknown"}, scenario '
+          f'{setup.scenario_name}; replayed with {law}, {how}. Open loop: the recorded '
+          'states are fed as they were, the plant does not respond to the replayed torques.')
+    rows = comparison.rows
+    every = args.every or max(1, len(rows) // 20)
+    worst = comparison.worst()
+    print(f'{"t [s]":>9}  {"u replayed [N m]":<45}  {"u recorded [N m]":<45}  |du| [N m]')
+    for index, ((ns, replayed, recorded), difference) in enumerate(
+            zip(rows, comparison.differences)):
+        if index % every and index != len(rows) - 1 and (worst is None or ns != worst[0]):
+            continue
+        print(f'{ns * 1e-9:9.3f}  {_vector(replayed):<45}  {_vector(recorded):<45}  '
+              f'{difference:.3e}')
+    if worst is None:
+        raise BagError(f'no step of {args.bag} was answered with a recorded torque to compare')
+    print(f'{len(rows)} steps compared: max |du| {worst[1]:.3e} N m at t = '
+          f'{worst[0] * 1e-9:.3f} s, rms {comparison.rms():.3e} N m; '
+          f'{comparison.recorded_only} recorded torques not replayed, '
+          f'{comparison.replayed_only} replayed without a recorded one')
+    notes = []
+    if answers.resent_states:
+        notes.append(f'{answers.resent_states} re-sent states (answered as before)')
+    if answers.refused:
+        notes.append('refused: ' + ', '.join(f'{k} {v}' for k, v in answers.refused.items()))
+    if answers.lost_commands or answers.unanswered:
+        notes.append(f'{answers.lost_commands} states answered with a later command, '
+                     f'{answers.unanswered} not answered')
+    for note in notes:
+        print(f'pendulum3d bag replay-controller: {note}', file=sys.stderr)
+    if args.csv:
+        print(f'every step in {replay.write_csv(args.csv, comparison)}', file=sys.stderr)
+    if args.plot:
+        where = 'DDS' if args.dds else 'offline'
+        path = replay.plot(args.plot, comparison, f'{law} replayed ({where})',
+                           f'{setup.recorded_law or "recorded"} recorded',
+                           f'{setup.scenario_name}: {law} replayed on the recorded states '
+                           '(open loop)')
+        print(f'figure in {path}', file=sys.stderr)
+    if args.tolerance is not None and worst[1] > args.tolerance:
+        print(f'pendulum3d bag replay-controller: max |du| {worst[1]:.3e} N m is above the '
+              f'tolerance {args.tolerance:g} N m', file=sys.stderr)
+        return 1
     return 0
 
 
