@@ -30,6 +30,7 @@ publishers go.
 
 from dataclasses import dataclass
 from dataclasses import field
+import gc
 import itertools
 import math
 import os
@@ -348,6 +349,10 @@ class Player:
             rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         try:
             self._start_node()
+            # The start-up objects (rclpy, the topics) frozen out of the collector, as the
+            # nodes do: a full collection is then no pause in the playback.
+            gc.collect()
+            gc.freeze()
             with Keyboard(self.options.keyboard) as self.keyboard:
                 if self.keyboard.active:
                     print('pendulum3d bag play: press space to pause and resume, Ctrl-C to '

@@ -1,0 +1,98 @@
+"""
+`pendulum3d bag play` holding its pace: lateness at rate 1, the rate achieved above it.
+
+Records a closed-loop run at 1 kHz (upright, GPTSMC, lockstep, `--duration` s of sim time:
+about 4 800 messages per second of log time on 13 topics), or takes `--bag`, then plays it
+into a recorder (a real subscriber of every topic, in its own process) at each of `--rates`
+(``max``: as fast as possible), the player in this process. For each rate it prints how late
+the messages went out against their absolute deadlines (p50, p99, max, ms), the rate achieved
+(bag time over wall time) and messages per second; at the end, how many messages the recorder
+got of those played. Numbers only: nothing here passes or fails.
+
+    .venv/bin/python benchmarks/play.py [--duration 10] [--rates 1,2,5,10,max]
+        [--bag BAG] [--domain-id 131] [--json FILE]
+"""
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from pendulum3d_ros import bag
+from pendulum3d_ros.ros import environment
+from pendulum3d_ros.ros.environment import executable
+from pendulum3d_ros.ros.launch import run_closed_loop
+from pendulum3d_ros.ros.player import Player, PlayOptions
+
+
+def parse_rates(text: str) -> list:
+    return [math.inf if item == 'max' else float(item) for item in text.split(',')]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--duration', type=float, default=10.0,
+                        help='sim seconds of the recorded run (default 10)')
+    parser.add_argument('--rates', type=parse_rates, default=parse_rates('1,2,5,10,max'))
+    parser.add_argument('--bag', help='play this bag instead of recording one')
+    parser.add_argument('--domain-id', type=int, default=131)
+    parser.add_argument('--json', help='write the figures as JSON')
+    args = parser.parse_args()
+    domain = environment.apply_to_this_process(args.domain_id)
+    work = Path(tempfile.mkdtemp(prefix='pendulum3d-bench-play-'))
+    source = Path(args.bag) if args.bag else work / 'run'
+    if not args.bag:
+        print(f'recording {args.duration:g} s of upright/gptsmc at 1 kHz into {source}',
+              file=sys.stderr)
+        outcome = run_closed_loop('upright', duration=args.duration, domain_id=domain,
+                                  record=str(source), progress=False, log_dir=str(work / 'logs'),
+                                  plant_parameters={'torque_timeout': 120.0})
+        if outcome.messages:
+            print('\n'.join(outcome.messages), file=sys.stderr)
+            return 1
+    summary = bag.summarize(source)
+    span = (summary.end_time - summary.start_time) * 1e-9
+    print(f'bag: {summary.message_count} messages on {len(summary.topics)} topics over '
+          f'{span:.3f} s ({summary.message_count / span:.0f} messages/s of log time)')
+    recorder = subprocess.Popen(
+        [str(executable('recorder')), '--ros-args', '-p', f'output:={work / "replayed"}',
+         '-p', 'discovery_period:=0.1'],
+        env=dict(os.environ), stdout=open(work / 'recorder.log', 'w'), stderr=subprocess.STDOUT)
+    figures = {'bag_messages': summary.message_count, 'bag_s': span,
+               'load_average': os.getloadavg(), 'rates': {}}
+    played = 0
+    try:
+        print(f'{"rate":>6}  {"late p50 ms":>11}  {"p99 ms":>8}  {"max ms":>8}  '
+              f'{"achieved":>9}  {"messages/s":>10}')
+        for number, rate in enumerate(args.rates):
+            options = PlayOptions(rate=rate, keyboard=False, wait_for_subscribers=number == 0,
+                                  ack_timeout=30.0)
+            report = Player(source, options, out=open(os.devnull, 'w')).run()
+            played += report.messages
+            result = report.figures()
+            name = 'max' if math.isinf(rate) else f'{rate:g}'
+            figures['rates'][name] = result
+            print(f'{name:>6}  {result["late_p50_ms"]:11.3f}  {result["late_p99_ms"]:8.3f}  '
+                  f'{result["late_max_ms"]:8.3f}  {result["achieved_rate"]:8.2f}x  '
+                  f'{result["messages_per_s"]:10.0f}')
+    finally:
+        time.sleep(1.0)
+        recorder.send_signal(signal.SIGINT)
+        recorder.wait(60)
+    recorded = bag.read_metadata(work / 'replayed')['message_count']
+    figures['played'], figures['recorded'] = played, recorded
+    print(f'the recorder got {recorded} of the {played} messages played')
+    print(f'load average at the start: {" ".join(f"{x:.2f}" for x in figures["load_average"])}')
+    if args.json:
+        Path(args.json).write_text(json.dumps(figures, indent=2) + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
