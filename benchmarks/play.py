@@ -1,16 +1,18 @@
 """
 `pendulum3d bag play` holding its pace: lateness at rate 1, the rate achieved above it.
 
-Records a closed-loop run at 1 kHz (upright, GPTSMC, lockstep, `--duration` s of sim time:
-about 4 800 messages per second of log time on 13 topics), or takes `--bag`, then plays it
-into a recorder (a real subscriber of every topic, in its own process) at each of `--rates`
+Records a closed-loop run at 1 kHz (upright, GPTSMC, lockstep, `--duration` s of sim time,
+the plant's /clock every step, so that the recorder's log times, the last /clock received,
+are 1 ms apart: about 5 800 messages per second of log time on 13 topics, five or six due
+each millisecond), or takes `--bag`, then plays it into a recorder (a real subscriber of every
+topic, in its own process; `--no-recorder`: none, so DDS sends nothing) at each of `--rates`
 (``max``: as fast as possible), the player in this process. For each rate it prints how late
 the messages went out against their absolute deadlines (p50, p99, max, ms), the rate achieved
 (bag time over wall time) and messages per second; at the end, how many messages the recorder
 got of those played. Numbers only: nothing here passes or fails.
 
     .venv/bin/python benchmarks/play.py [--duration 10] [--rates 1,2,5,10,max]
-        [--bag BAG] [--domain-id 131] [--json FILE]
+        [--bag BAG] [--no-recorder] [--domain-id 131] [--json FILE]
 """
 
 import argparse
@@ -41,6 +43,8 @@ def main() -> int:
                         help='sim seconds of the recorded run (default 10)')
     parser.add_argument('--rates', type=parse_rates, default=parse_rates('1,2,5,10,max'))
     parser.add_argument('--bag', help='play this bag instead of recording one')
+    parser.add_argument('--no-recorder', action='store_true',
+                        help='play to no subscriber (the player alone)')
     parser.add_argument('--domain-id', type=int, default=131)
     parser.add_argument('--json', help='write the figures as JSON')
     args = parser.parse_args()
@@ -52,7 +56,8 @@ def main() -> int:
               file=sys.stderr)
         outcome = run_closed_loop('upright', duration=args.duration, domain_id=domain,
                                   record=str(source), progress=False, log_dir=str(work / 'logs'),
-                                  plant_parameters={'torque_timeout': 120.0})
+                                  plant_parameters={'torque_timeout': 120.0,
+                                                    'clock_period': 1})
         if outcome.messages:
             print('\n'.join(outcome.messages), file=sys.stderr)
             return 1
@@ -60,7 +65,7 @@ def main() -> int:
     span = (summary.end_time - summary.start_time) * 1e-9
     print(f'bag: {summary.message_count} messages on {len(summary.topics)} topics over '
           f'{span:.3f} s ({summary.message_count / span:.0f} messages/s of log time)')
-    recorder = subprocess.Popen(
+    recorder = None if args.no_recorder else subprocess.Popen(
         [str(executable('recorder')), '--ros-args', '-p', f'output:={work / "replayed"}',
          '-p', 'discovery_period:=0.1'],
         env=dict(os.environ), stdout=open(work / 'recorder.log', 'w'), stderr=subprocess.STDOUT)
@@ -71,8 +76,8 @@ def main() -> int:
         print(f'{"rate":>6}  {"late p50 ms":>11}  {"p99 ms":>8}  {"max ms":>8}  '
               f'{"achieved":>9}  {"messages/s":>10}')
         for number, rate in enumerate(args.rates):
-            options = PlayOptions(rate=rate, keyboard=False, wait_for_subscribers=number == 0,
-                                  ack_timeout=30.0)
+            options = PlayOptions(rate=rate, keyboard=False, ack_timeout=30.0,
+                                  wait_for_subscribers=recorder is not None and number == 0)
             report = Player(source, options, out=open(os.devnull, 'w')).run()
             played += report.messages
             result = report.figures()
@@ -82,12 +87,14 @@ def main() -> int:
                   f'{result["late_max_ms"]:8.3f}  {result["achieved_rate"]:8.2f}x  '
                   f'{result["messages_per_s"]:10.0f}')
     finally:
-        time.sleep(1.0)
-        recorder.send_signal(signal.SIGINT)
-        recorder.wait(60)
-    recorded = bag.read_metadata(work / 'replayed')['message_count']
-    figures['played'], figures['recorded'] = played, recorded
-    print(f'the recorder got {recorded} of the {played} messages played')
+        if recorder is not None:
+            time.sleep(1.0)
+            recorder.send_signal(signal.SIGINT)
+            recorder.wait(60)
+    figures['played'] = played
+    if recorder is not None:
+        figures['recorded'] = bag.read_metadata(work / 'replayed')['message_count']
+        print(f'the recorder got {figures["recorded"]} of the {played} messages played')
     print(f'load average at the start: {" ".join(f"{x:.2f}" for x in figures["load_average"])}')
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=2) + '\n')
