@@ -6,7 +6,8 @@
   first's messages, byte for byte and in order on every topic (as rosbags reads both), and
   ``bag metrics`` of the two are equal;
 - rosbag2's own split bag (``../shared/fixtures/rosbag2/wbag``, five files, 6074 messages)
-  reaches a subscriber in this process whole, in order on each topic;
+  and a bag rosbags wrote in three files overlapping in log time reach a subscriber in this
+  process whole, in order on each topic (a type installed nowhere is named and left out);
 - ``--clock``: a node with ``use_sim_time`` follows the bag's time (rosbag2's ``talker``,
   recorded in 2020), a remapped topic arrives under its new name;
 - SIGINT ends a looping playback with exit 0 and the summary line;
@@ -24,6 +25,7 @@ from mcap.reader import make_reader
 from pendulum3d_ros.analysis.figures import bag_metrics
 from pendulum3d_ros.cli.main import main as cli_main
 from pendulum3d_ros.ros import environment
+from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.launch import run_closed_loop
 import pytest
@@ -35,6 +37,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rosbags.rosbag2 import Reader as RosbagsReader
 from std_msgs.msg import String
+from test_bag_foreign import merge_into_split_bag, STRING, VECTOR, WRENCH, write_rosbags_bag
 import yaml
 
 pytestmark = pytest.mark.dds
@@ -42,6 +45,7 @@ pytestmark = pytest.mark.dds
 FIXTURES = Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
 TIMEOUT = 60.0
 AFTER_EXIT = 10.0
+TYPES = {'/x1': VECTOR, '/s': VECTOR, '/torque': WRENCH, '/active_controller': STRING}
 KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
@@ -171,6 +175,56 @@ def test_rosbag2s_split_bag_plays_completely(context, domain_id):
             # The stored bytes, in order; DDS pads a payload to a multiple of 4 bytes (the
             # writer of wbag did not), with zeros.
             assert got[:len(stored)] == stored and got[len(stored):] == bytes(-len(stored) % 4)
+
+
+def test_a_split_rosbags_bag_plays_as_one(context, domain_id, tmp_path):
+    # Three files written by rosbags, overlapping in log time; /probe's type is installed
+    # nowhere, so it cannot be published: named and left out.
+    parts, written = [], []
+    for number, offset in enumerate((0, 1_000_000, 2_000_000)):
+        parts.append(tmp_path / f'part{number}')
+        written += write_rosbags_bag(parts[-1], steps=40, time_offset=offset, every=3)
+    source = merge_into_split_bag(parts, tmp_path / 'split')
+    expected = {}
+    for topic, _, data in sorted(written, key=lambda entry: entry[1]):
+        if topic != '/probe':
+            expected.setdefault(topic, []).append(data)
+    node = rclpy.create_node('rosbags_listener', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    received = {topic: [] for topic in expected}
+    for topic in expected:
+        kind = message_class(TYPES[topic])
+        node.create_subscription(kind, topic, received[topic].append, KEEP_ALL, raw=True)
+    player = subprocess.Popen(pendulum3d('bag', 'play', source, '--wait-for-subscribers',
+                                         '--exclude-topics', '/probe'),
+                              env=environment.ros_environment(domain_id),
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    count = sum(map(len, expected.values()))
+    try:
+        spin_until(executor, lambda: sum(map(len, received.values())) >= count,
+                   f'the {count} messages of the split rosbags bag', player)
+        out, err = player.communicate(timeout=TIMEOUT)
+    finally:
+        if player.poll() is None:
+            player.kill()
+        executor.shutdown()
+        node.destroy_node()
+    assert player.returncode == 0, err
+    assert f'played {count} messages on 4 topics' in out
+    for topic, messages in expected.items():
+        assert len(received[topic]) == len(messages), topic
+        for got, stored in zip(received[topic], messages):
+            assert got[:len(stored)] == stored and got[len(stored):] == bytes(-len(stored) % 4)
+
+
+def test_a_topic_whose_type_is_not_installed_is_named_and_left_out(tmp_path, capsys):
+    write_rosbags_bag(tmp_path / 'probe', steps=3)
+    from pendulum3d_ros.ros.player import Player, PlayOptions
+    player = Player(tmp_path / 'probe', PlayOptions())
+    assert sorted(player.types) == ['/active_controller', '/s', '/torque', '/x1']
+    assert 'not playing /probe: message type pendulum_probe_msgs/msg/Probe is not installed' in (
+        capsys.readouterr().err)
 
 
 def test_a_use_sim_time_node_follows_the_clock(context, domain_id):
