@@ -12,14 +12,22 @@
   6-9 (tracking), the bags of one scenario overlaid.
 - ``pendulum3d bag animate DIR... --out FILE.gif|.mp4|.png [--speed X] [--fps N]``: the
   pendulum in 3D with the command's ghost beside a running ||x1|| trace, bags side by side.
+- ``pendulum3d bag play DIR [--rate R] [--clock [HZ]] [--loop] ...``: publish the recording
+  back into ROS at its pace, as ``ros2 bag play`` does (`pendulum3d_ros.ros.player`).
+- ``pendulum3d bag replay-controller DIR [--controller LAW] [--dds]``: the recorded states
+  and commands through a controller, open loop; its torque against the recorded one, step by
+  step (`pendulum3d_ros.analysis.replay`, `pendulum3d_ros.ros.replay`).
+- ``pendulum3d bag convert IN OUT [--topics ...] [--start S --end S] [--max-bag-size B]``:
+  what ``ros2 bag convert`` is used for (`pendulum3d_ros.bag.convert`).
 
 Every command reads any rosbag2 MCAP bag: split ones (metadata.yaml listing several files,
 as ``ros2 bag record --max-bag-size`` leaves them) as one bag in log time order, bags of other
 writers, and message types not installed here (decoded from the schemas the bag stores); in
 memory bounded by a chunk (info: by the files' summaries; plot: by a decimation buffer).
 
-The work is done by `pendulum3d_ros.bag` and `pendulum3d_ros.analysis.figures`; a
-`BagError` raised there reaches the dispatcher, which prints it and exits with status 2.
+The work is done by `pendulum3d_ros.bag`, `pendulum3d_ros.analysis` and (play, replay over
+DDS: imported only then, rclpy being the heaviest import) `pendulum3d_ros.ros`; an error of
+the package's raised there reaches the dispatcher, which prints it and exits with status 2.
 """
 
 import argparse
@@ -36,8 +44,9 @@ from pendulum3d_ros.core.exceptions import BagError, ParameterError
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``bag`` subcommand and its own subcommands; return the ``bag`` parser."""
     parser = subparsers.add_parser(
-        'bag', help='inspect, export or repair a recording',
-        description='Inspect, export or repair a rosbag2-layout MCAP recording.')
+        'bag', help='inspect, play, convert, export or repair a recording',
+        description='Inspect, play back, convert, export or repair a rosbag2-layout MCAP '
+                    'recording.')
     commands = parser.add_subparsers(dest='bag_command', required=True, metavar='COMMAND')
 
     info = commands.add_parser(
@@ -228,7 +237,8 @@ def _register_play(commands) -> None:
     play.add_argument('-d', '--delay', type=_non_negative(float, 'seconds'), default=0.0,
                       metavar='S', help='wait S seconds before playing (each loop; default 0)')
     play.add_argument('--wait-for-subscribers', action='store_true',
-                      help='wait until every played topic has a subscriber before playing')
+                      help='wait until every played topic has a subscriber before playing '
+                           '(however long: Ctrl-C gives up)')
     play.add_argument('--ack-timeout', type=_non_negative(float, 'seconds'), default=5.0,
                       metavar='S', help='at the end, wait up to S seconds until reliable '
                                         'subscribers have acknowledged everything (default 5; '

@@ -299,7 +299,10 @@ class Player:
         self.publishers = {}
         self.clock = None
         self.keyboard = None
-        self.stop = []
+        self.stop = []                # the signals received
+        self._pace = None             # of the loop being played
+        self._next_tick = 0           # [ns] wall time of the next /clock
+        self._clock_ns = 0            # the newest log time published (/clock at rate max)
 
     def note(self, text: str) -> None:
         """Say something worth knowing, and keep it for the report."""
