@@ -12,7 +12,7 @@ the messages went out against their absolute deadlines (p50, p99, max, ms), the 
 got of those played. Numbers only: nothing here passes or fails.
 
     .venv/bin/python benchmarks/play.py [--duration 10] [--rates 1,2,5,10,max]
-        [--bag BAG] [--no-recorder] [--domain-id 131] [--json FILE]
+        [--bag BAG] [--no-recorder] [--realtime-priority 10] [--domain-id 131] [--json FILE]
 """
 
 import argparse
@@ -45,6 +45,8 @@ def main() -> int:
     parser.add_argument('--bag', help='play this bag instead of recording one')
     parser.add_argument('--no-recorder', action='store_true',
                         help='play to no subscriber (the player alone)')
+    parser.add_argument('--realtime-priority', type=int, default=0,
+                        help='play under SCHED_FIFO at this priority (default 0: normal)')
     parser.add_argument('--domain-id', type=int, default=131)
     parser.add_argument('--json', help='write the figures as JSON')
     args = parser.parse_args()
@@ -77,6 +79,7 @@ def main() -> int:
               f'{"achieved":>9}  {"messages/s":>10}')
         for number, rate in enumerate(args.rates):
             options = PlayOptions(rate=rate, keyboard=False, ack_timeout=30.0,
+                                  realtime_priority=args.realtime_priority,
                                   wait_for_subscribers=recorder is not None and number == 0)
             report = Player(source, options, out=open(os.devnull, 'w')).run()
             played += report.messages

@@ -243,6 +243,9 @@ def _register_play(commands) -> None:
                       metavar='S', help='at the end, wait up to S seconds until reliable '
                                         'subscribers have acknowledged everything (default 5; '
                                         '0: do not wait)')
+    play.add_argument('--realtime-priority', type=int, choices=range(100), metavar='0-99',
+                      default=0, help='play under SCHED_FIFO at this priority, on one CPU '
+                      '(default 0: normal scheduling; refused without CAP_SYS_NICE, said)')
     play.add_argument('--json', metavar='FILE',
                       help='write the figures of the playback (counts, lateness, rate) as JSON')
     play.set_defaults(func=run_play)
@@ -322,7 +325,7 @@ def run_play(args) -> int:
         playback_duration=args.playback_duration, loop=args.loop, topics=args.topics,
         exclude_topics=args.exclude_topics, remaps=args.remap, clock_hz=args.clock,
         delay=args.delay, wait_for_subscribers=args.wait_for_subscribers,
-        ack_timeout=args.ack_timeout)
+        ack_timeout=args.ack_timeout, realtime_priority=args.realtime_priority)
     report = play(args.bag, options)
     print(report.line(args.rate))
     if args.json:

@@ -22,6 +22,8 @@ past the next message's log time), so that nodes with ``use_sim_time`` follow th
 the recorded /clock, if any, is then left out. Space pauses and resumes when stdin is a
 terminal (`Keyboard`, a thread reading it in cbreak mode; the main loop applies the toggles).
 SIGINT and SIGTERM end the playback between two messages; the summary is of what was played.
+On a busy machine the pace is only as good as the CPU the player gets: ``realtime_priority``
+runs it under SCHED_FIFO (`node_main.run_at_realtime_priority`), as the loop's nodes can.
 
 At the end the player waits (up to ``ack_timeout``) until every reliable subscriber has
 acknowledged what was published, so that the last messages reach a recorder before the
@@ -48,6 +50,7 @@ from pendulum3d_ros.core.exceptions import BagError, ParameterError
 from pendulum3d_ros.core.pace import Lateness, Pace
 from pendulum3d_ros.ros import environment, qos
 from pendulum3d_ros.ros.convert import clock_bytes, message_class
+from pendulum3d_ros.ros.node_main import run_at_realtime_priority
 import rclpy
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidTopicNameException
@@ -88,6 +91,7 @@ class PlayOptions:
     wait_for_subscribers: bool = False   # until every topic has a subscriber
     ack_timeout: float = DEFAULT_ACK_TIMEOUT
     keyboard: bool = True                # space pauses when stdin is a terminal
+    realtime_priority: int = 0           # SCHED_FIFO priority of the player (0: normal)
 
 
 @dataclass
@@ -352,6 +356,9 @@ class Player:
             rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         try:
             self._start_node()
+            if self.options.realtime_priority:
+                # Every thread (DDS's too), on one CPU, as the loop's nodes can run.
+                run_at_realtime_priority(self.options.realtime_priority, self.node.get_logger())
             # The start-up objects (rclpy, the topics) frozen out of the collector, as the
             # nodes do: a full collection is then no pause in the playback.
             gc.collect()
