@@ -19,7 +19,7 @@ from pendulum3d_ros.cli.main import main as cli_main
 from pendulum3d_ros.core.exceptions import BagError
 import pytest
 from rosbags.rosbag2 import Reader as RosbagsReader
-from test_bag import write_bag
+from test_bag import _messages_of_complete_chunks, write_bag
 import yaml
 
 FIXTURES = Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
@@ -198,3 +198,18 @@ def test_qos_of_older_metadata_versions_reads_as_version_9():
         bag.normalize_qos_profile({'reliability': 9})
     with pytest.raises(BagError, match="durability 'sticky' is not one of"):
         bag.normalize_qos_profile({'durability': 'sticky'})
+
+
+def test_a_killed_recording_converts_up_to_its_last_chunk(tmp_path):
+    write_bag(tmp_path / 'run', count=40, chunk_size=2048)
+    mcap_path = tmp_path / 'run' / 'run_0.mcap'
+    data = mcap_path.read_bytes()
+    cut = data[:len(data) * 2 // 3]          # inside a chunk, no summary: a hard kill
+    mcap_path.write_bytes(cut)
+    (tmp_path / 'run' / 'metadata.yaml').unlink()
+    kept = _messages_of_complete_chunks(cut)
+    assert 0 < len(kept) < 40 * 6
+    assert convert(tmp_path / 'run', tmp_path / 'whole') == 0
+    check_output(tmp_path / 'whole')
+    got, _ = rosbags_read(tmp_path / 'whole')
+    assert [(t, d) for _, t, d in got] == kept
