@@ -13,7 +13,8 @@ and a recorder stores, it plays as it was.
 Pace: each message is due at an absolute wall deadline, ``t0 + (log_time - first) / rate``
 (`core.pace.Pace`); the player sleeps towards it (``time.sleep`` for all but the last
 `SPIN_NS`, which it spins, since a sleep overshoots by 50-100 us) and publishes at once every
-message whose deadline has passed, so a late message makes none after it later. How late each
+message whose deadline has passed, so a late message makes none after it later. A thread
+reads the messages ahead (`Prefetch`), so that reading a chunk makes no message late. How late each
 message went out is kept (`core.pace.Lateness`); at rates above 1 the report gives the rate
 achieved (bag time played over wall time), which is what the machine could do.
 
@@ -259,6 +260,85 @@ class Keyboard:
         return count
 
 
+class Prefetch:
+    """
+    The window's messages, read by a thread of its own ahead of the playback.
+
+    Reading is done a chunk at a time (decompressing it, splitting it into messages), which
+    took 1-8 ms per chunk of a recorded run on the 2-core machine: read in line, every chunk
+    made the messages after it that late. The thread hands them over in batches through a
+    bounded queue (`AHEAD` batches of `BATCH`, more than a chunk holds); while it reads, the
+    playback takes the GIL back within the switch interval (`SWITCH_INTERVAL`, set while it
+    runs). `wait_ready` waits until the queue is full (or the window read): filling it while
+    the playback ran made the first second's messages late (the thread read without pause).
+    """
+
+    BATCH = 256
+    AHEAD = 16
+    #: [s] the interpreter's thread switch interval while prefetching (Python's is 5 ms).
+    SWITCH_INTERVAL = 0.0002
+
+    def __init__(self, bag_path, topics, start: int, end: int):
+        self._queue: queue.Queue = queue.Queue(maxsize=self.AHEAD)
+        self._closed = threading.Event()
+        self._ready = threading.Event()
+        self._interval = sys.getswitchinterval()
+        sys.setswitchinterval(self.SWITCH_INTERVAL)
+        self._thread = threading.Thread(target=self._read, args=(bag_path, topics, start, end),
+                                        name='prefetch', daemon=True)
+        self._thread.start()
+
+    def _put(self, item) -> bool:
+        while not self._closed.is_set():
+            try:
+                self._queue.put(item, timeout=0.1 if self._ready.is_set() else 0.0)
+                return True
+            except queue.Full:
+                self._ready.set()
+        return False
+
+    def wait_ready(self, timeout: float = 60.0) -> None:
+        """Wait until the queue is full or the window read (or `timeout` s)."""
+        self._ready.wait(timeout)
+
+    def _read(self, bag_path, topics, start, end) -> None:
+        batch = []
+        try:
+            for message in bag.read_messages(bag_path, topics=topics):
+                if message.log_time < start:
+                    continue
+                if message.log_time > end:
+                    break
+                batch.append(message)
+                if len(batch) >= self.BATCH:
+                    if not self._put(batch):
+                        return
+                    batch = []
+            if batch:
+                self._put(batch)
+            self._put(None)
+        except Exception as error:       # handed to the playback, which raises it there
+            self._put(error)
+        finally:
+            self._ready.set()
+
+    def __iter__(self):
+        """Yield the messages in log-time order; raise what the reading raised."""
+        while True:
+            batch = self._queue.get()
+            if batch is None:
+                return
+            if isinstance(batch, Exception):
+                raise batch
+            yield from batch
+
+    def close(self) -> None:
+        """Stop the reading thread (what it has read is dropped)."""
+        self._closed.set()
+        self._thread.join(timeout=5.0)
+        sys.setswitchinterval(self._interval)
+
+
 class Player:
     """One playback of a bag (see the module docstring); `run` plays it."""
 
@@ -409,10 +489,12 @@ class Player:
     def _play_once(self) -> bool:
         """Play the window once; return False when stopped by a signal."""
         span = self.window
-        messages = bag.read_messages(self.bag, topics=list(self.publishers))
-        # The first message read before the clock starts: opening the files (their summaries,
-        # the first chunk) is not the first message's lateness.
-        pending = next((m for m in messages if m.log_time >= span.start), None)
+        prefetch = Prefetch(self.bag, list(self.publishers), span.start, span.end)
+        messages = iter(prefetch)
+        # Read ahead before the clock starts: opening the files (their summaries, the first
+        # chunks) is not the first messages' lateness.
+        prefetch.wait_ready()
+        pending = next(messages, None)
         pace = self._pace = Pace(self.options.rate, span.start, time.monotonic_ns())
         self._next_tick = pace.t0_ns
         self._clock_ns = span.start
@@ -426,8 +508,6 @@ class Player:
         try:
             for message in itertools.chain((pending,) if pending else (), messages):
                 log_time = message.log_time
-                if log_time > span.end:
-                    break
                 deadline = pace.deadline(log_time)
                 if ticking or now_ns() < deadline or not presses.empty():
                     if not self._wait(log_time):
@@ -444,6 +524,7 @@ class Player:
                     return False
             return True
         finally:
+            prefetch.close()
             self.report.messages += played
             if first is not None:
                 self.report.bag_ns += last - first
