@@ -12,7 +12,9 @@ view would be (more than a layout shows). For each message the client receives i
   the log time (negative: the message is newer than the clock's last tick);
 
 and prints p50, p99 and max per topic and over all, with the pace the run kept (sim time /
-wall time, what the plant's pacing reported). A measurement, not a check: nothing is asserted.
+wall time, what the plant's pacing reported) and the CPU time the client itself took (it shares
+the machine with the loop, as a browser would). A measurement, not a check: nothing is
+asserted.
 
     .venv/bin/python benchmarks/live_lag.py [--sim-seconds 30] [--rate 1] [--domain-id 150]
         [--json FILE]
@@ -24,6 +26,7 @@ import json
 import os
 from pathlib import Path
 import re
+import resource
 import signal
 import socket
 import struct
@@ -189,8 +192,11 @@ def main(argv=None) -> int:
                'topics': {}}
     print(f'pendulum3d run --foxglove --rate {args.rate:g}, {args.sim_seconds:g} s sim; load '
           f'average at start {load:.2f}; run exit {run.returncode}')
+    figures['client_cpu_s'] = resource.getrusage(resource.RUSAGE_SELF).ru_utime + \
+        resource.getrusage(resource.RUSAGE_SELF).ru_stime
     print(f'  wall time {figures["wall_time_s"]} s; pacing {paced}; the client got '
-          f'{len(got)} messages, the probe {len(states)} states')
+          f'{len(got)} messages, the probe {len(states)} states; the client took '
+          f'{figures["client_cpu_s"]:.1f} s of CPU')
     if missing:
         print(f'  not received: {", ".join(missing)}')
     print(f'  {"topic":<22}{"n":>7}  behind the loop p50 / p99 / max [ms]   '
