@@ -12,7 +12,8 @@ the messages went out against their absolute deadlines (p50, p99, max, ms), the 
 got of those played. Numbers only: nothing here passes or fails.
 
     .venv/bin/python benchmarks/play.py [--duration 10] [--rates 1,2,5,10,max]
-        [--bag BAG] [--no-recorder] [--realtime-priority 10] [--domain-id 131] [--json FILE]
+        [--bag BAG] [--no-recorder] [--realtime-priority 10] [--quiet-below 0.5]
+        [--domain-id 131] [--json FILE]
 """
 
 import argparse
@@ -37,6 +38,14 @@ def parse_rates(text: str) -> list:
     return [math.inf if item == 'max' else float(item) for item in text.split(',')]
 
 
+def wait_quiet(below, limit: float = 600.0) -> float:
+    """Return the 1-minute load average, once below `below` (if given; `limit` s at most)."""
+    deadline = time.monotonic() + limit
+    while below is not None and os.getloadavg()[0] >= below and time.monotonic() < deadline:
+        time.sleep(5.0)
+    return os.getloadavg()[0]
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--duration', type=float, default=10.0,
@@ -48,6 +57,9 @@ def main() -> int:
     parser.add_argument('--realtime-priority', type=int, default=0,
                         help='play under SCHED_FIFO at this priority (default 0: normal)')
     parser.add_argument('--domain-id', type=int, default=131)
+    parser.add_argument('--quiet-below', type=float, metavar='LOAD',
+                        help='before each rate, wait (10 min at most) until the 1-minute load '
+                             'average is below LOAD: the machine is shared')
     parser.add_argument('--json', help='write the figures as JSON')
     args = parser.parse_args()
     domain = environment.apply_to_this_process(args.domain_id)
@@ -76,8 +88,9 @@ def main() -> int:
     played = 0
     try:
         print(f'{"rate":>6}  {"late p50 ms":>11}  {"p99 ms":>8}  {"max ms":>8}  '
-              f'{"achieved":>9}  {"messages/s":>10}')
+              f'{"achieved":>9}  {"messages/s":>10}  load before')
         for number, rate in enumerate(args.rates):
+            load = wait_quiet(args.quiet_below)
             options = PlayOptions(rate=rate, keyboard=False, ack_timeout=30.0,
                                   realtime_priority=args.realtime_priority,
                                   wait_for_subscribers=recorder is not None and number == 0)
@@ -85,10 +98,10 @@ def main() -> int:
             played += report.messages
             result = report.figures()
             name = 'max' if math.isinf(rate) else f'{rate:g}'
-            figures['rates'][name] = result
+            figures['rates'][name] = {**result, 'load_before': load}
             print(f'{name:>6}  {result["late_p50_ms"]:11.3f}  {result["late_p99_ms"]:8.3f}  '
                   f'{result["late_max_ms"]:8.3f}  {result["achieved_rate"]:8.2f}x  '
-                  f'{result["messages_per_s"]:10.0f}')
+                  f'{result["messages_per_s"]:10.0f}  {load:.2f}')
     finally:
         if recorder is not None:
             time.sleep(1.0)
