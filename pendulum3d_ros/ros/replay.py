@@ -25,9 +25,10 @@ from typing import Dict, Optional
 from pendulum3d_ros.bag import leading_stamp_ns
 from pendulum3d_ros.core import config
 from pendulum3d_ros.ros import convert, environment, qos, topics
-from pendulum3d_ros.ros.launch import _controller_values, _node_command, final_reports
-from pendulum3d_ros.ros.launch import LaunchError, READY_TIMEOUT, STOP_TIMEOUT
+from pendulum3d_ros.ros.launch import _node_command, final_reports
+from pendulum3d_ros.ros.launch import LaunchError, READY_TIMEOUT
 from pendulum3d_ros.ros.node_main import make_executor
+from pendulum3d_ros.ros.node_set import controller_values, STOP_TIMEOUT
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 import yaml
@@ -50,7 +51,7 @@ class DdsAnswers:
 
 
 def _overrides(path: Path, scenario: config.Scenario, parameters: dict) -> None:
-    values = {**_controller_values(scenario, parameters), 'use_sim_time': False}
+    values = {**controller_values(scenario, parameters), 'use_sim_time': False}
     path.write_text(yaml.safe_dump({
         'controller': {'ros__parameters': values},
         '/**': {'ros__parameters': {'dt': scenario.dt}}}))
