@@ -10,7 +10,8 @@ from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros.environment import executable
 import pytest
 
-JSON_KEYS = {'scenario', 'controller', 'integrator', 'dt', 'duration', 'steps', 'wall_time_s',
+JSON_KEYS = {'scenario', 'controller', 'laws', 'integrator', 'dt', 'duration', 'steps',
+             'unjoined', 'wall_time_s',
              'settling_time_s', 'attitude_error_at_tc', 'final_attitude_error',
              'max_sliding_norm', 'peak_torque_norm', 'overshoot_pct', 'torque_tv_after_settle'}
 
@@ -69,6 +70,7 @@ def test_simulate_cli_json(tmp_path):
     summary = json.loads(out.read_text())
     assert set(summary) == JSON_KEYS
     assert summary['steps'] == 3000 and summary['controller'] == 'gsmc'
+    assert [law['controller'] for law in summary['laws']] == ['gsmc']
 
 
 def test_simulate_cli_refuses_bad_gain():
