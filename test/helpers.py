@@ -3,9 +3,11 @@
 import contextlib
 import fcntl
 from pathlib import Path
+import signal
 import subprocess
 import sys
 import tempfile
+import time
 
 
 @contextlib.contextmanager
@@ -51,3 +53,21 @@ def claim_domains(count: int = 1) -> int:
         for _, handle in claimed:
             handle.close()              # releases its lock
     raise RuntimeError(f'no {count} free ROS domains left in {_DOMAINS} (see {_LOCKS})')
+
+
+def exit_code(proc, log_path, timeout: float) -> int:
+    """
+    Return `proc`'s exit code once it ends within `timeout` s; else fail with where it hung.
+
+    A node that hangs is sent SIGUSR1 (node_main.DUMP_SIGNAL: every thread's stack to its log),
+    killed, and the tail of its log is the failure's message.
+    """
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGUSR1)
+        time.sleep(1.0)
+        proc.kill()
+        proc.wait()
+        raise AssertionError(f'{proc.args[0]} still running {timeout:g} s after the signal; '
+                             f'its log:\n{Path(log_path).read_text()[-6000:]}') from None

@@ -16,6 +16,7 @@ import threading
 import time
 
 from geometry_msgs.msg import WrenchStamped
+from helpers import exit_code
 from nav_msgs.msg import Odometry
 import numpy as np
 from pendulum3d_ros.analysis.figures import bag_metrics
@@ -251,7 +252,7 @@ def test_signal_ends_every_node_with_exit_code_0(domain_id, tmp_path, signum):
     time.sleep(1.0)                                   # mid-run
     for proc in procs.values():
         proc.send_signal(signum)
-    codes = {name: proc.wait(timeout=20) for name, proc in procs.items()}
+    codes = {name: exit_code(proc, tmp_path / f'{name}.log', 20) for name, proc in procs.items()}
     assert codes == {'controller': 0, 'reference': 0, 'plant': 0}, codes
 
 

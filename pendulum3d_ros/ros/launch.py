@@ -31,7 +31,7 @@ from pendulum3d_ros.core.simulation import describe, dt_nanoseconds, step_count
 from pendulum3d_ros.core.summary import law_list, RunSummary
 from pendulum3d_ros.core.topics import published_by
 from pendulum3d_ros.ros import environment
-from pendulum3d_ros.ros.node_main import make_executor, normal_scheduling
+from pendulum3d_ros.ros.node_main import DUMP_SIGNAL, make_executor, normal_scheduling
 from pendulum3d_ros.ros.node_set import NodeSet, OVERRIDES, STOP_TIMEOUT
 from pendulum3d_ros.ros.nodes.monitor import Monitor
 import rclpy
@@ -477,6 +477,8 @@ def _stop_all(processes: Dict[str, subprocess.Popen], order):
         try:
             codes[node] = proc.wait(timeout=STOP_TIMEOUT)
         except subprocess.TimeoutExpired:
+            proc.send_signal(DUMP_SIGNAL)       # its stacks into its log, to say where it hung
+            time.sleep(1.0)
             proc.kill()
             codes[node] = proc.wait()
             killed.append(node)

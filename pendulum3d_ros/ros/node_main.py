@@ -1,6 +1,7 @@
 """What every node of the set shares: the Jazzy main() shape and a completion future."""
 
 import ctypes
+import faulthandler
 import gc
 import json
 import os
@@ -22,6 +23,8 @@ from std_msgs.msg import Header
 
 # How long one spin_once may wait before the loop checks `done` again [s].
 SPIN_PERIOD = 0.1
+#: [s] a node's clean-up may take once its spin has ended (see `run`).
+CLEANUP_TIMEOUT = 10.0
 
 
 def make_executor(context=None):
@@ -130,6 +133,14 @@ def return_free_memory() -> None:
 # The signals this process received. rclpy's handlers (installed by rclpy.init) shut the
 # context down and then call the handler that was there before: this one, which notes it.
 _signals = []
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: Sent to a node, it writes every thread's Python stack to its log (how a hang is diagnosed).
+DUMP_SIGNAL = signal.SIGUSR1
+
+
+def enable_stack_dumps() -> None:
+    """Write every thread's Python stack to stderr (the node's log) on DUMP_SIGNAL."""
+    faulthandler.register(DUMP_SIGNAL, all_threads=True)
 
 
 def _note_signal(number, _frame) -> None:
@@ -236,8 +247,13 @@ def run(*node_types, args=None) -> int:
     reason, without a traceback.
     """
     environment.apply_to_this_process()     # loopback DDS before the participant exists
-    for signum in (signal.SIGINT, signal.SIGTERM):
+    enable_stack_dumps()
+    for signum in STOP_SIGNALS:
         signal.signal(signum, _note_signal)
+    # A stop signal is held until the nodes have started: one that shut the context down half-way
+    # would leave a node logging to a /rosout it can no longer publish on. Threads inherit the
+    # mask, so DDS's threads keep it blocked and the signal always lands on this one.
+    signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     rclpy.init(args=args)
     nodes = []
     executor = None
@@ -255,6 +271,7 @@ def run(*node_types, args=None) -> int:
             run_at_realtime_priority(priority, nodes[-1].get_logger())
         elif all(node.background for node in nodes):
             run_in_background(nodes[-1].get_logger())
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
         nodes[-1].spin(executor)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -271,11 +288,17 @@ def run(*node_types, args=None) -> int:
             raise
         return 0
     finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+        # Clean-up that hangs (in rclpy or DDS) ends the process after writing every thread's
+        # stack to the log: a stopped node never outlives its launcher's patience. Not under
+        # SCHED_IDLE, where a busy machine may leave clean-up no CPU time for longer.
+        if os.sched_getscheduler(0) != getattr(os, 'SCHED_IDLE', None):
+            faulthandler.dump_traceback_later(CLEANUP_TIMEOUT, exit=True)
         # The executor let go of the nodes and each destroyed before its final report: its
         # logger then no longer publishes to /rosout, whose publisher a signal has already
         # invalidated with the context (a node the executor holds is destroyed only later).
         if executor is not None:
-            executor.shutdown()
+            executor.shutdown(timeout_sec=SPIN_PERIOD * 10)
         for node in reversed(nodes):
             node.destroy_node()
             node.close()

@@ -106,7 +106,8 @@ from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.core.topics import PER_STEP
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.convert import message_class
-from pendulum3d_ros.ros.node_main import make_executor, PolledReaders, take_waiting
+from pendulum3d_ros.ros.node_main import (enable_stack_dumps, make_executor, PolledReaders,
+                                          take_waiting)
 from pendulum3d_ros.ros.node_main import return_free_memory
 from rcl_interfaces.msg import FloatingPointRange
 from rcl_interfaces.msg import IntegerRange
@@ -559,6 +560,7 @@ def main(args=None) -> int:
     stop = []
     environment.apply_to_this_process()        # loopback DDS, as every node of the set
     environment.free_reader_memory(os.environ)  # a backlog's memory freed once taken
+    enable_stack_dumps()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     # Only take note of a signal: the loop below ends between turns, so no write is cut
     # in half, and the context stays up to take what the publishers already sent.
