@@ -122,6 +122,11 @@ class _Processes:
 
     def problem(self) -> Optional[str]:
         """Describe the first process that has ended early (with its log's tail), if any."""
+        if _stop_signals:
+            # A Ctrl-C whose KeyboardInterrupt Python swallowed (raised in an at-fork handler
+            # of `logging` while a node was being started): still an interruption, and the
+            # nodes it ended are not errors.
+            raise KeyboardInterrupt
         for node, proc in self.running.items():
             if proc.poll() is not None and not (node == self.driver and proc.returncode == 0):
                 return (f'{node} exited with {proc.returncode}; see {self.log(node)}:'
@@ -181,7 +186,11 @@ class ProgressLine:
             print(f'\r{text}' if self.tty else text, file=self.stream)
 
 
+_stop_signals = []      # SIGINT and SIGTERM received during a run
+
+
 def _interrupt(signum, frame):
+    _stop_signals.append(signum)
     raise KeyboardInterrupt
 
 
@@ -276,8 +285,9 @@ def run_node_set(nodes: NodeSet, *, domain_id: Optional[int] = None,
         # ignored (and Python then installs no KeyboardInterrupt for it); `kill` (SIGTERM)
         # ends it as Ctrl-C does: nodes stopped in order, summary written.
         previous_handlers = {
-            signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
-            signal.SIGTERM: signal.signal(signal.SIGTERM, _interrupt)}
+            signum: signal.signal(signum, _interrupt)
+            for signum in (signal.SIGINT, signal.SIGTERM)}
+    _stop_signals.clear()
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain,
                signal_handler_options=SignalHandlerOptions.NO)

@@ -7,6 +7,7 @@ import json
 import os
 import signal
 import sys
+import threading
 import time
 
 from pendulum3d_ros.bag.schema import leading_stamp_ns
@@ -23,8 +24,8 @@ from std_msgs.msg import Header
 
 # How long one spin_once may wait before the loop checks `done` again [s].
 SPIN_PERIOD = 0.1
-#: [s] a node's clean-up may take once its spin has ended (see `run`).
-CLEANUP_TIMEOUT = 10.0
+#: [s] a node may take to end once stopped (a signal, or its spin done): see `bound_the_end`.
+END_TIMEOUT = 10.0
 
 
 def make_executor(context=None):
@@ -147,6 +148,33 @@ def _note_signal(number, _frame) -> None:
     _signals.append(number)
 
 
+def bound_the_end() -> None:
+    """
+    End this process END_TIMEOUT s from now, writing every thread's stack to its log first.
+
+    A node that hangs while stopping (in rclpy or DDS) then never outlives its launcher's
+    patience, and its log says where it hung. Not under SCHED_IDLE, where a busy machine may
+    leave it no CPU time for longer.
+    """
+    if os.sched_getscheduler(0) != getattr(os, 'SCHED_IDLE', None):
+        faulthandler.dump_traceback_later(END_TIMEOUT, exit=True)
+
+
+def _bound_the_end_on_stop_signal() -> None:
+    """Call `bound_the_end` from a thread of its own as soon as a stop signal is caught."""
+    # Python's C-level handler writes each signal it catches to the wakeup fd at once, on any
+    # thread: a main thread stuck in C code still has its end bounded.
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+
+    def watch():
+        os.read(read_fd, 1)
+        bound_the_end()
+
+    threading.Thread(target=watch, name='end-watchdog', daemon=True).start()
+
+
 def run_at_realtime_priority(priority: int, logger) -> None:
     """
     Put every thread of this process under SCHED_FIFO at `priority`, all on one CPU.
@@ -250,6 +278,7 @@ def run(*node_types, args=None) -> int:
     enable_stack_dumps()
     for signum in STOP_SIGNALS:
         signal.signal(signum, _note_signal)
+    _bound_the_end_on_stop_signal()
     # A stop signal is held until the nodes have started: one that shut the context down half-way
     # would leave a node logging to a /rosout it can no longer publish on. Threads inherit the
     # mask, so DDS's threads keep it blocked and the signal always lands on this one.
@@ -289,11 +318,8 @@ def run(*node_types, args=None) -> int:
         return 0
     finally:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
-        # Clean-up that hangs (in rclpy or DDS) ends the process after writing every thread's
-        # stack to the log: a stopped node never outlives its launcher's patience. Not under
-        # SCHED_IDLE, where a busy machine may leave clean-up no CPU time for longer.
-        if os.sched_getscheduler(0) != getattr(os, 'SCHED_IDLE', None):
-            faulthandler.dump_traceback_later(CLEANUP_TIMEOUT, exit=True)
+        if not _signals:
+            bound_the_end()                 # (a signal bounded it when it came)
         # The executor let go of the nodes and each destroyed before its final report: its
         # logger then no longer publishes to /rosout, whose publisher a signal has already
         # invalidated with the context (a node the executor holds is destroyed only later).
