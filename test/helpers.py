@@ -9,6 +9,9 @@ import sys
 import tempfile
 import time
 
+#: What rcl prints when a node logs after its context was shut down.
+ROSOUT_COMPLAINT = 'Failed to publish log message to rosout'
+
 
 @contextlib.contextmanager
 def busy_processes(n: int):

@@ -16,7 +16,7 @@ import threading
 import time
 
 from geometry_msgs.msg import WrenchStamped
-from helpers import exit_code
+from helpers import exit_code, ROSOUT_COMPLAINT
 from nav_msgs.msg import Odometry
 import numpy as np
 from pendulum3d_ros.analysis.figures import bag_metrics
@@ -254,6 +254,9 @@ def test_signal_ends_every_node_with_exit_code_0(domain_id, tmp_path, signum):
         proc.send_signal(signum)
     codes = {name: exit_code(proc, tmp_path / f'{name}.log', 20) for name, proc in procs.items()}
     assert codes == {'controller': 0, 'reference': 0, 'plant': 0}, codes
+    for name in procs:                 # stopping is no error: nothing cut short is reported
+        log = (tmp_path / f'{name}.log').read_text()
+        assert 'FATAL' not in log and ROSOUT_COMPLAINT not in log, log
 
 
 def test_missing_torque_falls_back_to_zero_and_never_hangs(domain_id, tmp_path):

@@ -155,10 +155,12 @@ class Plant(params.ExplainedRefusals, Node, DoneMixin):
         self.disturbance_pub = topics.create_publisher(self, 'disturbance')
         self.applied_pub = topics.create_publisher(self, 'applied_torque')
         topics.create_subscription(self, 'torque', self.on_torque, raw=True)
-        self.create_subscription(Header, PROGRESS_TOPIC, self.on_progress, qos.PROGRESS)
+        self.create_subscription(Header, PROGRESS_TOPIC,
+                                 topics.quiet_at_shutdown(self, self.on_progress), qos.PROGRESS)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(0.01, self.watchdog, clock=wall)
-        self.create_timer(values['report_period'], self.report, clock=wall)
+        self.create_timer(0.01, topics.quiet_at_shutdown(self, self.watchdog), clock=wall)
+        self.create_timer(values['report_period'], topics.quiet_at_shutdown(self, self.report),
+                          clock=wall)
         self.started = False
         self.ready_since = None            # wall time the readers were first all there
         self.deadline = None               # real time: wall time of the next step
