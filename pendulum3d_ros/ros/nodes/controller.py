@@ -9,7 +9,7 @@ law is re-anchored so that its s starts at zero. The active law's name is latche
 `active_controller`. A state or command that is not finite, not a rotation, in another frame,
 undecodable or stamped more than 1 s after the node's sim time is refused and counted; so is
 an answer whose output is not finite (no torque is published for it). The counts go into the
-`final report: {JSON}` line logged at the end, with each law and the stamp of the step it
+final report at the end (`ros/final_report.py`), with each law and the stamp of the step it
 answered first (`laws`, which the run summary gives).
 """
 
@@ -22,6 +22,7 @@ from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.vec3 import norm
 from pendulum3d_ros.ros import convert, params, qos, topics
+from pendulum3d_ros.ros.final_report import FinalReportFile
 from pendulum3d_ros.ros.node_main import DoneMixin, run
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -73,7 +74,7 @@ SPECS = params.model_specs() + params.timing_specs() + LAW_SPECS + [
 ]
 
 
-class Controller(params.ExplainedRefusals, Node, DoneMixin):
+class Controller(FinalReportFile, params.ExplainedRefusals, Node, DoneMixin):
     """Answers each state with a torque (see module docstring)."""
 
     NODE_NAME = 'controller'

@@ -79,7 +79,7 @@ reaches ``chunk_size``) and ``pendulum3d bag reindex DIR`` finishes it. A bag th
 written (disk full, its folder removed: checked at every flush) ends the recorder with exit
 code 2 and an error saying so; its file is left readable up to its last complete chunk. A
 message too short to hold its stamp is recorded with the log time as publish time, and
-counted. At the end the recorder logs ``final report: {JSON}``.
+counted. At the end the recorder writes its final report (`ros/final_report.py`).
 """
 
 from collections import Counter
@@ -104,7 +104,7 @@ from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.core.topics import PER_STEP
-from pendulum3d_ros.ros import environment
+from pendulum3d_ros.ros import environment, final_report
 from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.node_main import make_executor, PolledReaders, take_waiting
 from pendulum3d_ros.ros.node_main import return_free_memory
@@ -549,9 +549,13 @@ class Recorder(PolledReaders, Node):
             logger.error(f'the bag {self._bag.path} is not finished (no summary, no '
                          'metadata.yaml): readable up to its last complete chunk; '
                          f'`pendulum3d bag reindex {self._bag.path}` finishes it')
-        logger.info('final report: ' + json.dumps(
-            {'messages': self._bag.message_count, 'finished': metadata is not None,
-             **self.counts, 'lost': dict(self.lost)}))
+        figures = {'messages': self._bag.message_count, 'finished': metadata is not None,
+                   **self.counts, 'lost': dict(self.lost)}
+        try:
+            final_report.write(NODE_NAME, figures)
+        except OSError as error:
+            logger.error(f'the final report was not written: {error}')
+        logger.info('final report: ' + json.dumps(figures))
 
 
 def main(args=None) -> int:

@@ -21,6 +21,7 @@ from pendulum3d_ros.core.reference import next_batch
 from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.topics import WORLD_FRAME
 from pendulum3d_ros.ros import convert, params, topics
+from pendulum3d_ros.ros.final_report import FinalReportFile
 from pendulum3d_ros.ros.node_main import DoneMixin, run
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -35,7 +36,7 @@ SPECS = params.timing_specs() + [
 ]
 
 
-class Reference(params.ExplainedRefusals, Node, DoneMixin):
+class Reference(FinalReportFile, params.ExplainedRefusals, Node, DoneMixin):
     """Publishes `command` and `command_mrp` ahead of the plant's clock."""
 
     NODE_NAME = 'reference'
