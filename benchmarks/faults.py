@@ -47,9 +47,10 @@ from pendulum3d_ros.core.error_dynamics import Command
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros import convert, topics
 from pendulum3d_ros.ros.environment import executable, ros_environment
-from pendulum3d_ros.ros.launch import final_reports, run_closed_loop
+from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.param_client import ParameterClient
 from pendulum3d_ros.ros.params import value_texts
+from pendulum3d_ros.ros.processes import reports as final_reports
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
@@ -337,7 +338,7 @@ def _hostile_run(family: Family, domain: int, tmp: Path, per_kind: int, burst: i
     family.crashes += len(tracebacks(logs)) + sum(c != 0 for c in outcome.exit_codes.values())
     if state['next'] <= len(plan) + 1:
         family.problem(f'the run ended after {state["next"]} of {len(plan) + 2} attacks')
-    reports = {n: final_reports(logs / f'{n}.log').get(n, {})
+    reports = {n: final_reports(logs).get(n, {})
                for n in ('plant', 'controller', 'reference', 'recorder')}
     for node in ('plant', 'controller', 'reference'):
         rejected = reports[node].get('rejected', {})
@@ -494,7 +495,7 @@ def processes_family(family: Family, args, domains, tmp: Path) -> None:
         else:
             reindex(bag)
             state = 'bag recovered by reindex'
-        recorder = final_reports(logs / 'recorder.log').get('recorder')
+        recorder = final_reports(logs).get('recorder')
         missing_states(family, bag, recorder=recorder)
         stalled = (recorder or {}).get('stalls')
         family.outcomes[f'{node} {how}: {label}, {state}'
@@ -613,9 +614,9 @@ def soak(family: Family, args, domains, tmp: Path) -> None:
     _, end, end_shm = samples[-1]
     growth = {n: (end.get(n, 0) - v) / 1024 for n, v in early[0].items()}
     rates = step_rates(logs / 'plant.log', 60.0 if seconds > 300 else 10.0)
-    plant = final_reports(logs / 'plant.log').get('plant', {})
+    plant = final_reports(logs).get('plant', {})
     states = topic_count(bag, '/state')
-    recorder = final_reports(logs / 'recorder.log').get('recorder', {})
+    recorder = final_reports(logs).get('recorder', {})
     # Every state up to the newest the plant published (a signal may come between a step
     # and the state after it).
     missing_states(family, bag, plant.get('last_state_ns', -DT_NS) // DT_NS + 1, recorder)

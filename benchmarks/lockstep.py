@@ -51,7 +51,8 @@ from pendulum3d_ros.core.config import load_scenario, scenario_path
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.core.topics import TOPICS
 from pendulum3d_ros.ros import environment
-from pendulum3d_ros.ros.launch import final_reports, REALTIME_PRIORITY, run_closed_loop
+from pendulum3d_ros.ros.launch import REALTIME_PRIORITY, run_closed_loop
+from pendulum3d_ros.ros.processes import reports
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -160,7 +161,7 @@ def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool 
                 logs / ('composed.log' if composed else 'plant.log'))
             if record and not problems:
                 problems += _bag_problems(bag, summary)
-        plant = final_reports(logs / ('composed.log' if composed else 'plant.log')).get('plant')
+        plant = reports(logs).get('plant')
     rate = summary['steps'] / summary['wall_time_s']
     return {'steps': summary['steps'], 'wall_time_s': summary['wall_time_s'],
             'held': (plant or {}).get('held'), 'held_s': (plant or {}).get('held_s'),

@@ -17,7 +17,7 @@ import tempfile
 import time
 
 from pendulum3d_ros.ros.environment import executable, ros_environment
-from pendulum3d_ros.ros.launch import node_pids
+from pendulum3d_ros.ros.processes import node_pids
 
 
 def rss_kib(pid: int) -> int:
@@ -37,7 +37,7 @@ def rss_mib(pid: int) -> int:
 
 
 def processes(launcher: int, logs: str) -> dict:
-    """Return {name: pid} of the launcher and the nodes it started (`launch.node_pids`)."""
+    """Return {name: pid} of the launcher and the nodes it started (`processes.node_pids`)."""
     return {'run + monitor': launcher, **node_pids(logs)}
 
 

@@ -2,7 +2,7 @@
 Real time with `pendulum3d run`'s output into a pipe nobody reads, against one that is read.
 
 A caller that reads the output only at the end (the fault campaign's soaks did) lets the pipe
-fill; before the progress line had a thread of its own (`launch.ProgressLine`), the launcher
+fill; before the progress line had a thread of its own (`progress.ProgressLine`), the launcher
 then blocked in its write, and with it the run monitor, a reader of the loop's per-step
 topics. The pipe is shrunk to 4 KiB so that it fills within seconds, not nine minutes.
 Prints the fraction of steps on time in each 10 s window, unread first, then read.

@@ -51,3 +51,13 @@ def claim_domains(count: int = 1) -> int:
         for _, handle in claimed:
             handle.close()              # releases its lock
     raise RuntimeError(f'no {count} free ROS domains left in {_DOMAINS} (see {_LOCKS})')
+
+
+def run_keeping_samples(scenario: str = 'upright', *, domain_id, log_dir, progress=False,
+                        during=None, **options):
+    """Run `scenario` over DDS with a monitor that keeps every sample (`outcome.samples`)."""
+    from pendulum3d_ros.ros.launch import run_node_set
+    from pendulum3d_ros.ros.node_set import NodeSet
+    nodes = NodeSet.load(scenario, monitor=True, monitor_samples=True, **options)
+    return run_node_set(nodes, domain_id=domain_id, log_dir=log_dir, progress=progress,
+                        during=during)

@@ -19,8 +19,9 @@ from pendulum3d_ros.analysis.figures import bag_metrics
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 from pendulum3d_ros.ros.environment import executable, ros_environment
-from pendulum3d_ros.ros.launch import final_reports, node_pids, run_closed_loop
+from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.node_main import normal_scheduling
+from pendulum3d_ros.ros.processes import node_pids, reports
 from pendulum3d_ros.ros.qos import HISTORY
 import pytest
 
@@ -64,13 +65,16 @@ def test_a_recorded_lockstep_run_beside_eight_busy_processes_loses_nothing(
 
 
 @pytest.mark.parametrize('window', [500, 0], ids=['back-pressure', 'none'])
-def test_a_stopped_recorder_holds_the_lockstep_loop_back(domain_id, tmp_path, window):
+def test_a_stopped_recorder_holds_the_lockstep_loop_back(domain_id, tmp_path, window,
+                                                         monkeypatch):
     """
     SIGSTOP the recorder until the loop is further ahead than the writers keep, or held.
 
     With back-pressure the loop waits at `listener_window` steps and the bag is complete;
     without it (window 0) the loop runs on, and what the recorder missed is lost and counted.
+    The nodes log their messages only (no `[node]: `): the run reads their reports anyway.
     """
+    monkeypatch.setenv('RCUTILS_CONSOLE_OUTPUT_FORMAT', '{message}')
     stop = {}
     ahead_ns = (HISTORY + 500) * 1_000_000          # past the writers' history, at dt = 1 ms
     plant_log = tmp_path / 'logs' / 'plant.log'
@@ -91,8 +95,8 @@ def test_a_stopped_recorder_holds_the_lockstep_loop_back(domain_id, tmp_path, wi
                               during=stop_the_recorder,
                               plant_parameters={'torque_timeout': 120.0,
                                                 'listener_window': window})
-    plant = final_reports(tmp_path / 'logs' / 'plant.log')['plant']
-    lost = final_reports(tmp_path / 'logs' / 'recorder.log')['recorder']['lost']
+    plant = reports(tmp_path / 'logs')['plant']
+    lost = reports(tmp_path / 'logs')['recorder']['lost']
     assert 'resumed' in stop
     if window:
         assert stop['resumed'] - stop['ns'] <= (window + 50) * 1_000_000, stop
@@ -104,7 +108,9 @@ def test_a_stopped_recorder_holds_the_lockstep_loop_back(domain_id, tmp_path, wi
             '/torque': 5000, '/x1': 5000, '/s': 5000}
     else:
         assert plant['held'] == 0 and sum(lost.values()) > 0, (plant, lost)
-        assert any('the recorder lost' in m for m in outcome.messages), outcome.messages
+        assert any(f'the recorder lost {sum(lost.values())} messages' in m
+                   for m in outcome.messages), outcome.messages
+    assert outcome.reports['plant'] == plant and '[plant]' not in plant_log.read_text()
 
 
 def test_ctrl_c_while_the_set_starts_is_an_interruption(domain_id, tmp_path):

@@ -16,6 +16,7 @@ import threading
 import time
 
 from geometry_msgs.msg import WrenchStamped
+from helpers import run_keeping_samples
 from nav_msgs.msg import Odometry
 import numpy as np
 from pendulum3d_ros.analysis.figures import bag_metrics
@@ -26,8 +27,10 @@ from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros import qos
 from pendulum3d_ros.ros.environment import executable
-from pendulum3d_ros.ros.launch import final_reports, node_pids, REALTIME_PRIORITY, run_closed_loop
+from pendulum3d_ros.ros.final_report import read, REPORTS_ENV
+from pendulum3d_ros.ros.launch import REALTIME_PRIORITY, run_closed_loop
 from pendulum3d_ros.ros.param_client import set_parameters
+from pendulum3d_ros.ros.processes import node_pids, reports
 import pytest
 
 pytestmark = pytest.mark.dds
@@ -66,8 +69,9 @@ def param_set(domain_id, *args):
 
 
 def test_lockstep_matches_offline_simulator(domain_id, tmp_path):
-    outcome = run_closed_loop('upright', duration=DURATION, domain_id=domain_id, keep_samples=True,
-                              log_dir=str(tmp_path), progress=False, plant_parameters=PATIENT)
+    outcome = run_keeping_samples('upright', duration=DURATION, domain_id=domain_id,
+                                  log_dir=str(tmp_path), progress=False,
+                                  plant_parameters=PATIENT)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
     assert outcome.messages == []
     offline = offline_states(load_scenario('upright', duration=DURATION))
@@ -94,9 +98,9 @@ def test_lockstep_matches_offline_simulator(domain_id, tmp_path):
 
 def test_paced_lockstep_matches_offline_simulator_at_its_rate(domain_id, tmp_path):
     rate = 1.0
-    outcome = run_closed_loop('upright', duration=DURATION, rate=rate, domain_id=domain_id,
-                              keep_samples=True, log_dir=str(tmp_path), progress=False,
-                              plant_parameters=PATIENT)
+    outcome = run_keeping_samples('upright', duration=DURATION, rate=rate, domain_id=domain_id,
+                                  log_dir=str(tmp_path), progress=False,
+                                  plant_parameters=PATIENT)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
     assert outcome.messages == []
     offline = offline_states(load_scenario('upright', duration=DURATION))
@@ -107,7 +111,7 @@ def test_paced_lockstep_matches_offline_simulator_at_its_rate(domain_id, tmp_pat
     sim_span = (summary['steps'] - 1) * summary['dt']
     print(f'paced at {rate:g}: {sim_span:.3f} s sim in {summary["wall_time_s"]:.3f} s wall')
     assert sim_span / summary['wall_time_s'] <= rate * 1.05
-    paced = final_reports(tmp_path / 'plant.log')['plant']['paced']
+    paced = reports(tmp_path)['plant']['paced']
     assert paced['rate'] == rate and paced['fell_behind'] >= 0
 
 
@@ -121,10 +125,10 @@ def test_switch_mid_run_reanchors_and_keeps_converging(domain_id, tmp_path):
             results['thread'].start()
 
     # Long enough for the parameter client (a new process) to find the node while it runs.
-    outcome = run_closed_loop('upright', duration=SWITCH_RUN, domain_id=domain_id,
-                              progress=False, keep_samples=True, record=str(tmp_path / 'bag'),
-                              log_dir=str(tmp_path), during=switch_when_due,
-                              plant_parameters=PATIENT)
+    outcome = run_keeping_samples('upright', duration=SWITCH_RUN, domain_id=domain_id,
+                                  progress=False, record=str(tmp_path / 'bag'),
+                                  log_dir=str(tmp_path), during=switch_when_due,
+                                  plant_parameters=PATIENT)
     results['thread'].join()
     assert results['completed'].returncode == 0, results['completed'].stderr
     assert outcome.active_controllers == ['gptsmc', 'gsmc']       # the latched topic
@@ -204,10 +208,9 @@ def test_refused_parameters_and_bad_messages_leave_the_loop_untouched(domain_id,
             publisher.publish(message)
 
     # Long enough for both parameter clients to start and find the node while it runs.
-    outcome = run_closed_loop('upright', duration=REFUSAL_RUN, domain_id=domain_id,
-                              keep_samples=True,
-                              progress=False, log_dir=str(tmp_path), during=refuse_and_send,
-                              plant_parameters=PATIENT)
+    outcome = run_keeping_samples('upright', duration=REFUSAL_RUN, domain_id=domain_id,
+                                  progress=False, log_dir=str(tmp_path), during=refuse_and_send,
+                                  plant_parameters=PATIENT)
     for thread in results['thread']:
         thread.join()
     assert results['cli'].returncode != 0
@@ -358,7 +361,7 @@ def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
 
 def test_refused_realtime_priority_is_said_and_reported(domain_id, tmp_path):
     """Without CAP_SYS_NICE (setpriv drops it) the plant runs on, says so and reports it."""
-    env = environment.ros_environment(domain_id)
+    env = {**environment.ros_environment(domain_id), REPORTS_ENV: str(tmp_path)}
     asked = tmp_path / 'asked.yaml'
     asked.write_text('plant:\n  ros__parameters:\n    mode: realtime\n'
                      '    realtime_priority: 20\n')
@@ -372,15 +375,15 @@ def test_refused_realtime_priority_is_said_and_reported(domain_id, tmp_path):
     assert {policy[:2] for policy in thread_policies(plant.pid)} == {(os.SCHED_OTHER, 0)}
     plant.send_signal(signal.SIGINT)
     assert plant.wait(timeout=20) == 0
-    assert final_reports(log)['plant']['scheduling'] == 'SCHED_OTHER 0'
+    assert read(tmp_path)['plant']['scheduling'] == 'SCHED_OTHER 0'
     assert 'Operation not permitted' in log.read_text()
 
 
 def test_composed_set_equals_the_offline_simulator(domain_id, tmp_path):
     """Controller, reference and plant in one process: the same run, bit for bit."""
-    outcome = run_closed_loop('upright', duration=DURATION, domain_id=domain_id, composed=True,
-                              keep_samples=True, log_dir=str(tmp_path), progress=False,
-                              plant_parameters=PATIENT)
+    outcome = run_keeping_samples('upright', duration=DURATION, domain_id=domain_id, composed=True,
+                                  log_dir=str(tmp_path), progress=False,
+                                  plant_parameters=PATIENT)
     assert outcome.exit_codes == {'composed': 0}
     assert outcome.messages == []
     offline = offline_states(load_scenario('upright', duration=DURATION))

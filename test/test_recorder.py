@@ -17,9 +17,9 @@ from helpers import claim_domains
 from mcap_ros2.reader import read_ros2_messages
 from pendulum3d_ros import bag
 from pendulum3d_ros.bag.layout import LAYOUT_NAME, layout_text
+from pendulum3d_ros.ros import final_report
 from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.environment import executable, ros_environment
-from pendulum3d_ros.ros.launch import final_reports
 import pytest
 import rclpy
 from rclpy.context import Context
@@ -83,6 +83,8 @@ class RecorderProcess:
         for parameter in parameters:
             command += ['-p', parameter]
         self._log_stream = open(log, 'w')
+        self.reports = final_report.clear(log.parent / f'{log.stem}-reports')
+        env = {**env, final_report.REPORTS_ENV: str(self.reports)}
         self.process = subprocess.Popen(command, env=env, stdout=self._log_stream,
                                         stderr=subprocess.STDOUT)
 
@@ -311,7 +313,7 @@ def test_what_a_stopped_recorder_misses_is_counted_exactly(node, ros_env, tmp_pa
     assert recorder.stop(signal.SIGINT) == 0
     # In receive order: resent and newer messages interleave after SIGCONT.
     recorded = [flat['vector.x'] for flat, _, _ in decoded_by_topic(recorder.output)['/x1']]
-    lost = final_reports(recorder.log)['recorder']['lost'].get('/x1', 0)
+    lost = final_report.read(recorder.reports)['recorder']['lost'].get('/x1', 0)
     assert lost > 0, 'the stopped recorder lost nothing: the test did not test'
     assert len(recorded) + lost == 5040, (len(recorded), lost)
     sent = [bag.flatten(make_message('/x1', i))['vector.x'] for i in range(5040)]

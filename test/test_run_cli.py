@@ -15,11 +15,14 @@ import signal
 import subprocess
 import time
 
+from pendulum3d_ros import bag
 from pendulum3d_ros.cli.main import build_parser
 from pendulum3d_ros.cli.run import LIVE_RATE, timing
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.ros.environment import executable, ros_environment
-from pendulum3d_ros.ros.launch import node_pids, ProgressLine, run_closed_loop
+from pendulum3d_ros.ros.launch import run_closed_loop
+from pendulum3d_ros.ros.processes import node_pids
+from pendulum3d_ros.ros.progress import ProgressLine
 import pytest
 
 pytestmark = pytest.mark.dds
@@ -231,3 +234,26 @@ def test_real_time_says_it_degrades_under_load(tmp_path, domain_id):
     assert code == 0, err
     assert 'pendulum3d run: note: real time degrades under load' in err
     assert '--rate 1 paces lockstep instead' in err
+
+
+# Log formats without the `[node]: ` a reader of log lines would look for.
+ODD_FORMATS = ['{message}', '{time} {severity} {name} | {message} ({function_name}:{line_number})']
+
+
+@pytest.mark.parametrize('log_format', ODD_FORMATS, ids=['message only', 'reordered'])
+def test_the_nodes_reports_reach_run_whatever_the_log_format(tmp_path, domain_id, log_format):
+    """The recorder's count, the plant's states and the exit code come from report files."""
+    env = {**ros_environment(domain_id), 'RCUTILS_CONSOLE_OUTPUT_FORMAT': log_format}
+    record, logs = tmp_path / 'bag', tmp_path / 'logs'
+    code, out, err = finish(pendulum3d('run', '--duration', '1', '--no-viz', '--record',
+                                       str(record), '--logs', str(logs), '--json',
+                                       str(tmp_path / 'summary.json'), env=env))
+    assert code == 0, err
+    assert 'final report: {' in (logs / 'recorder.log').read_text()      # the format applied
+    assert '[recorder]: final report' not in (logs / 'recorder.log').read_text()
+    messages = bag.read_metadata(record)['message_count']
+    assert f'recorded {messages} messages in {record}' in err
+    states = {bag.leading_stamp_ns(m.data) for m in bag.read_messages(record, ['/state'])}
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    assert summary['unjoined']['plant_steps'] == len(states) == summary['steps'] == 1000
+    assert summary['laws'] == [{'controller': 'gptsmc', 'from_s': 0.0}]

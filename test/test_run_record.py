@@ -3,6 +3,7 @@
 import json
 import subprocess
 
+from helpers import run_keeping_samples
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.figures import bag_metrics
 from pendulum3d_ros.ros import convert, environment
@@ -18,10 +19,10 @@ pytestmark = pytest.mark.dds
 
 def test_bag_metrics_equal_the_run_summary(domain_id, tmp_path):
     record = tmp_path / 'tracking_gfntsmc'
-    outcome = run_closed_loop('tracking', controller='gfntsmc', duration=1.5, keep_samples=True,
-                              domain_id=domain_id, record=str(record), progress=False,
-                              log_dir=str(tmp_path / 'logs'),
-                              plant_parameters={'torque_timeout': 120.0})
+    outcome = run_keeping_samples('tracking', controller='gfntsmc', duration=1.5,
+                                  domain_id=domain_id, record=str(record),
+                                  log_dir=str(tmp_path / 'logs'),
+                                  plant_parameters={'torque_timeout': 120.0})
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0, 'recorder': 0}
     from_bag = bag_metrics(record)
     for key, value in outcome.summary.items():

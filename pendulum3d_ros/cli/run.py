@@ -60,7 +60,9 @@ def run_command(args) -> int:
     if args.json:
         write_json(args.json, outcome.summary)
     if args.record:
-        print(f'recording in {args.record}', file=sys.stderr)
+        recorder = outcome.reports.get('recorder')      # none: the recorder was killed
+        count = f'{recorder["messages"]} messages ' if recorder else ''
+        print(f'recorded {count}in {args.record}', file=sys.stderr)
     return 0 if not outcome.messages else 1
 
 

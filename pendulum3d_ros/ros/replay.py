@@ -24,11 +24,11 @@ from typing import Dict, Optional
 
 from pendulum3d_ros.bag import leading_stamp_ns
 from pendulum3d_ros.core import config
-from pendulum3d_ros.ros import convert, environment, qos, topics
-from pendulum3d_ros.ros.launch import _node_command, final_reports
+from pendulum3d_ros.ros import convert, environment, final_report, qos, topics
 from pendulum3d_ros.ros.launch import LaunchError, READY_TIMEOUT
 from pendulum3d_ros.ros.node_main import make_executor
 from pendulum3d_ros.ros.node_set import controller_values, STOP_TIMEOUT
+from pendulum3d_ros.ros.processes import node_command, REPORTS, tail
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 import yaml
@@ -73,8 +73,9 @@ def replay_over_dds(scenario_name: str, scenario: config.Scenario, parameters: d
     logs.mkdir(parents=True, exist_ok=True)
     overrides = logs / 'overrides.yaml'
     _overrides(overrides, scenario, parameters)
-    command = _node_command('controller', [str(config.scenario_path(scenario_name)),
-                                           str(overrides)])
+    command = node_command('controller', [str(config.scenario_path(scenario_name)),
+                                          str(overrides)])
+    reports = final_report.clear(logs / REPORTS)
     answers = DdsAnswers(log=logs / 'controller.log')
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain,
@@ -97,7 +98,9 @@ def replay_over_dds(scenario_name: str, scenario: config.Scenario, parameters: d
     with open(answers.log, 'w') as log:
         log.write('$ ' + ' '.join(command) + '\n')
         log.flush()
-        process = subprocess.Popen(command, env=dict(os.environ), stdout=log,
+        process = subprocess.Popen(command, env={**os.environ,
+                                                 final_report.REPORTS_ENV: str(reports)},
+                                   stdout=log,
                                    stderr=subprocess.STDOUT)
     try:
         _spin_until(executor, process, answers.log, READY_TIMEOUT, 'the controller to start',
@@ -123,7 +126,7 @@ def replay_over_dds(scenario_name: str, scenario: config.Scenario, parameters: d
                 while ns not in answers.torques and time.monotonic() < deadline:
                     if process.poll() is not None:
                         raise LaunchError(f'the controller exited with {process.returncode}; '
-                                          f'see {answers.log}:\n{_tail(answers.log)}')
+                                          f'see {answers.log}:\n{tail(answers.log)}')
                     executor.spin_once(timeout_sec=0.05)
                 answers.unanswered += ns not in answers.torques
 
@@ -160,7 +163,7 @@ def replay_over_dds(scenario_name: str, scenario: config.Scenario, parameters: d
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-    answers.report = final_reports(answers.log).get('controller') or {}
+    answers.report = final_report.read(reports).get('controller') or {}
     return answers
 
 
@@ -169,14 +172,7 @@ def _spin_until(executor, process, log: Path, timeout: float, what: str, predica
     while not predicate():
         if process.poll() is not None:
             raise LaunchError(f'the controller exited with {process.returncode} while waiting '
-                              f'for {what}; see {log}:\n{_tail(log)}')
+                              f'for {what}; see {log}:\n{tail(log)}')
         if time.monotonic() > deadline:
             raise LaunchError(f'timed out after {timeout:g} s waiting for {what}; see {log}')
         executor.spin_once(timeout_sec=0.05)
-
-
-def _tail(path: Path, lines: int = 15) -> str:
-    try:
-        return '\n'.join(path.read_text().splitlines()[-lines:])
-    except OSError:
-        return ''

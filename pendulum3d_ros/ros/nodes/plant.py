@@ -147,7 +147,11 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, DoneMixin, LoopIO):
                 self.get_publishers_info_by_topic(self.resolve_topic_name(PROGRESS_TOPIC))}
 
     def say(self, level: str, text: str) -> None:
-        getattr(self.get_logger(), level)(text)
+        # rclpy fixes the severity of each call site: one per level.
+        if level == 'warning':
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
 
     def loop_finished(self) -> None:
         if not self.done.done():
