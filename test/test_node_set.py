@@ -16,7 +16,7 @@ import types
 from pendulum3d_ros.core.config import scenario_path
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.ros import launch as launcher
-from pendulum3d_ros.ros import node_set
+from pendulum3d_ros.ros import node_set, processes
 from pendulum3d_ros.ros.node_set import from_launch_arguments, LAUNCH_ARGUMENTS, NodeSet
 import pytest
 import rclpy
@@ -96,11 +96,15 @@ def test_why_the_set_ends():
 
 
 def test_the_launcher_writes_the_shared_description():
-    """`pendulum3d run` has no overrides of its own: run_node_set writes the NodeSet's."""
+    """
+    `pendulum3d run` has no overrides of its own: run_node_set writes the NodeSet's.
+
+    node_pids finds a run's nodes by that file's name on their command lines.
+    """
     source = Path(launcher.__file__).read_text()
     assert '_write_overrides' not in source and 'custom_data' not in source
     assert 'nodes.write_overrides(' in source and 'NodeSet.load(' in source
-    assert launcher.OVERRIDES == node_set.OVERRIDES
+    assert processes.OVERRIDES == node_set.OVERRIDES
 
 
 class _Given:
