@@ -74,3 +74,13 @@ def exit_code(proc, log_path, timeout: float) -> int:
         proc.wait()
         raise AssertionError(f'{proc.args[0]} still running {timeout:g} s after the signal; '
                              f'its log:\n{Path(log_path).read_text()[-6000:]}') from None
+
+
+def run_keeping_samples(scenario: str = 'upright', *, domain_id, log_dir, progress=False,
+                        during=None, **options):
+    """Run `scenario` over DDS with a monitor that keeps every sample (`outcome.samples`)."""
+    from pendulum3d_ros.ros.launch import run_node_set
+    from pendulum3d_ros.ros.node_set import NodeSet
+    nodes = NodeSet.load(scenario, monitor=True, monitor_samples=True, **options)
+    return run_node_set(nodes, domain_id=domain_id, log_dir=log_dir, progress=progress,
+                        during=during)
