@@ -6,11 +6,17 @@ wildcard block ``/**`` whose values every node receives (the model constants, us
 Nested keys flatten with dots, as rcl does: ``gptsmc: {T_c: 4.0}`` is the parameter
 ``gptsmc.T_c``. The functions ``*_from_values`` turn such flat values into the core's
 dataclasses; the nodes call the same functions on their parameters.
+
+Every parameter's default is the nodes' (`core.node_params`, from the core's dataclasses): a
+block or key the file leaves out has the value the node would declare. A key no node of the
+set has, or a value of another type than its parameter's, is refused naming the file, the
+node and the key (``recorder`` and ``monitor`` blocks are their nodes' to check).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+import difflib
 import math
 import os
 from pathlib import Path
@@ -20,6 +26,8 @@ from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import euler123_to_mrp
 from pendulum3d_ros.core.controllers import ControllerConfig, parse_enum
 from pendulum3d_ros.core.exceptions import ConfigError, ParameterError
+from pendulum3d_ros.core.node_params import by_name, defaults, NODE_PARAMS
+from pendulum3d_ros.core.param import range_error, type_error
 from pendulum3d_ros.core.plant import Disturbance, Integrator, PlantParams, State
 from pendulum3d_ros.core.reference import (ConstantReference, Reference, ReferenceKind,
                                            SinusoidReference)
@@ -28,6 +36,8 @@ import yaml
 PACKAGE = 'pendulum3d_ros'
 SCENARIOS = ('upright', 'tracking')
 NODES = ('plant', 'controller', 'reference')
+#: Nodes whose blocks a params file may hold but whose parameters their nodes check.
+UNCHECKED_NODES = ('recorder', 'monitor')
 
 Values = Dict[str, object]
 
@@ -64,8 +74,33 @@ def _flatten(prefix: str, tree, out: Values) -> None:
         out[prefix] = tree
 
 
+def _check_block(path, node: str, values: Values) -> None:
+    """Refuse a key `node` (``**``: every node) does not have, or a value of another type."""
+    if node in UNCHECKED_NODES:
+        return
+    if node != '**' and node not in NODE_PARAMS:
+        raise ConfigError(f'params file {path}: unknown node {node!r}; known: '
+                          f'{", ".join(list(NODE_PARAMS) + list(UNCHECKED_NODES))}')
+    if node == '**':
+        known = {name: p for n in NODE_PARAMS for name, p in by_name(n).items()}
+    else:
+        known = by_name(node)
+    for key, value in values.items():
+        if key not in known:
+            near = difflib.get_close_matches(key, known, n=3)
+            raise ConfigError(f'params file {path}: node {node!r} has no parameter {key!r}'
+                              + (f' (did you mean {", ".join(near)}?)' if near else ''))
+        wrong = type_error(known[key], value)
+        if wrong:
+            raise ConfigError(f'params file {path}: node {node!r}: {key} {wrong}')
+
+
 def read_params_file(path: os.PathLike) -> Dict[str, Values]:
-    """Return {node_name: {flat_parameter: value}} with the ``/**`` block merged in."""
+    """
+    Return {node_name: {flat_parameter: value}}: defaults, then ``/**``, then the node's block.
+
+    Raises ConfigError naming the file, node and key of an unknown key or a mistyped value.
+    """
     try:
         with open(path) as stream:
             document = yaml.safe_load(stream)
@@ -81,34 +116,48 @@ def read_params_file(path: os.PathLike) -> Dict[str, Values]:
             raise ConfigError(f'params file {path}: node {node!r} has no ros__parameters')
         values: Values = {}
         _flatten('', block['ros__parameters'], values)
-        nodes[str(node).lstrip('/')] = values
+        name = str(node).lstrip('/')
+        _check_block(path, name, values)
+        nodes[name] = values
     common = nodes.pop('**', {})
-    return {node: {**common, **nodes.get(node, {})} for node in set(nodes) | set(NODES)}
+    return {node: {**(defaults(node) if node in NODE_PARAMS else {}), **common,
+                   **nodes.get(node, {})}
+            for node in set(nodes) | set(NODES)}
 
 
-def _get(values: Values, name: str, default=None):
-    if name in values:
-        return values[name]
-    if default is None:
+def check_ranges(path, values: Dict[str, Values]) -> None:
+    """Refuse a value outside the closed range its node's parameter declares (rclpy would)."""
+    for node, node_values in values.items():
+        known = by_name(node) if node in NODE_PARAMS else {}
+        for key, value in node_values.items():
+            wrong = range_error(known[key], value) if key in known else None
+            if wrong:
+                raise ParameterError(f'{key} {wrong} (node {node!r}, params file {path})')
+
+
+def _get(values: Values, name: str):
+    if name not in values:
         raise ConfigError(f'parameter {name!r} is missing')
-    return default
+    return values[name]
+
+
+def _given(cls, prefix: str, values: Values) -> Values:
+    """Return {field: value} of the fields of `cls` that `values` holds as prefix + field."""
+    return {f.name: values[prefix + f.name] for f in fields(cls) if prefix + f.name in values}
 
 
 def plant_from_values(values: Values) -> PlantParams:
-    """Return the plant constants from ``model.*`` and ``disturbance.*`` values."""
-    inertia = list(_get(values, 'model.inertia'))
-    if len(inertia) != 9:
-        raise ParameterError(f'model.inertia must have 9 elements (row-major 3x3), '
-                             f'got {len(inertia)}')
-    disturbance = Disturbance(
-        amplitude=_get(values, 'disturbance.amplitude', (0.0, 0.0, 0.0)),
-        frequency=_get(values, 'disturbance.frequency', 0.0),
-        phase=_get(values, 'disturbance.phase', (0.0, 0.0, 0.0)))
+    """Return the plant from ``model.*`` and ``disturbance.*``; its defaults fill the gaps."""
+    model = _given(PlantParams, 'model.', values)
+    if 'inertia' in model:
+        inertia = list(model['inertia'])
+        if len(inertia) != 9:
+            raise ParameterError(f'model.inertia must have 9 elements (row-major 3x3), '
+                                 f'got {len(inertia)}')
+        model['inertia'] = (inertia[0:3], inertia[3:6], inertia[6:9])
+    disturbance = Disturbance(**_given(Disturbance, 'disturbance.', values))
     try:
-        return PlantParams(mass=_get(values, 'model.mass'),
-                           inertia=(inertia[0:3], inertia[3:6], inertia[6:9]),
-                           r_cm=_get(values, 'model.r_cm'), gravity=_get(values, 'model.gravity'),
-                           disturbance=disturbance)
+        return PlantParams(**model, disturbance=disturbance)
     except ParameterError as error:
         raise ParameterError(f'model.{error}') from None
 
@@ -116,19 +165,16 @@ def plant_from_values(values: Values) -> PlantParams:
 def initial_state_from_values(values: Values) -> State:
     """Return (p0, w0) from ``initial.euler123_deg`` and ``initial.rate`` [rad/s]."""
     angles = checks.finite_vector('initial.euler123_deg', _get(values, 'initial.euler123_deg'))
-    rate = checks.finite_vector('initial.rate', _get(values, 'initial.rate', (0.0, 0.0, 0.0)))
+    rate = checks.finite_vector('initial.rate', _get(values, 'initial.rate'))
     return euler123_to_mrp(tuple(math.radians(a) for a in angles)), rate
 
 
 def reference_from_values(values: Values) -> Reference:
     """Return the reference generator of ``shape`` (constant | sinusoid)."""
     shape = parse_enum(ReferenceKind, 'shape', _get(values, 'shape'))
-    defaults = SinusoidReference()
     # Both shapes' values are checked, so that the unused one cannot hold a bad value.
-    sinusoid = SinusoidReference(**{
-        name: _get(values, f'sinusoid.{name}', getattr(defaults, name))
-        for name in ('amplitude', 'frequency', 'phase', 'offset')})
-    constant = ConstantReference(p=_get(values, 'constant.p', (0.0, 0.0, 0.0)))
+    sinusoid = SinusoidReference(**_given(SinusoidReference, 'sinusoid.', values))
+    constant = ConstantReference(**_given(ConstantReference, 'constant.', values))
     return constant if shape is ReferenceKind.CONSTANT else sinusoid
 
 
@@ -144,7 +190,7 @@ def time_step(values: Values) -> float:
 
 
 def integrator_from_values(values: Values) -> Integrator:
-    return parse_enum(Integrator, 'integrator', _get(values, 'integrator', 'euler'))
+    return parse_enum(Integrator, 'integrator', _get(values, 'integrator'))
 
 
 @dataclass(frozen=True)
@@ -156,9 +202,9 @@ class Scenario:
     initial_state: State
     reference: Reference
     controller: ControllerConfig
-    dt: float = 1e-3
-    duration: float = 20.0         # [s] sim time; 0 runs until stopped (nodes only)
-    integrator: Integrator = Integrator.EULER
+    dt: float                      # [s]
+    duration: float                # [s] sim time; 0 runs until stopped (nodes only)
+    integrator: Integrator
     values: Dict[str, Values] = field(default_factory=dict, compare=False, repr=False)
 
 
@@ -180,7 +226,7 @@ def load_scenario(scenario: str = 'upright', **overrides) -> Scenario:
         controller_values['controller'] = overrides['controller']
     controller_values.update(overrides.get('parameters') or {})
     values = {**values, 'plant': plant_values, 'controller': controller_values}
-    return Scenario(
+    loaded = Scenario(
         name=path.stem,
         plant=plant_from_values(plant_values),
         initial_state=initial_state_from_values(plant_values),
@@ -190,3 +236,5 @@ def load_scenario(scenario: str = 'upright', **overrides) -> Scenario:
         duration=checks.non_negative('duration', _get(plant_values, 'duration')),
         integrator=integrator_from_values(plant_values),
         values=values)
+    check_ranges(path, values)
+    return loaded

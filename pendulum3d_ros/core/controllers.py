@@ -24,6 +24,7 @@ from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import sigma_inverse
 from pendulum3d_ros.core.error_dynamics import ErrorState
 from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.param import described
 from pendulum3d_ros.core.plant import PlantParams
 from pendulum3d_ros.core.vec3 import (add, hadamard, IDENTITY, Mat, mat_add, mat_scale, matvec,
                                       norm, outer, scale, sub, Vec, ZERO)
@@ -87,6 +88,10 @@ def eq37_rate(e: ErrorState, params: PlantParams, d: Vec, s: Vec, kappa: float,
                scale(kappa, _sat(s, epsilon)))
 
 
+#: The closed range of a gain parameter (what rclpy enforces; the laws' checks are stricter).
+GAIN_RANGE = (0.0, 1e4)
+
+
 # --- GPTSMC (eq. 24-33) ---------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -102,13 +107,19 @@ class GptsmcGains:
     2.6e-9 at 1e-6 and passes 1e-6 on tracking at 1e-3. 1e-6 sits a decade inside both edges.
     """
 
-    T_c: float = 4.0           # predefined time [s]
-    p1: float = 0.45           # exponent of g_p1, 0 < p1 < 1/2
-    T: float = 0.8             # length of the decaying term P(t) [s], T < T_c
-    kappa: float = 0.2232      # switching gain, > |df1/dx2| |B| rho (eq. 40)
-    epsilon: float = 1e-3      # boundary layer of s / (|s| + epsilon)
-    variant: Variant = Variant.CONSISTENT
-    delta: float = 1e-6        # regularization of g_p1 (see g_p); 0 is the paper's exact law
+    # Closed ranges rclpy enforces; the open bounds and cross-field rules are __post_init__'s.
+    T_c: float = described(4.0, 'GPTSMC predefined time T_c [s], > T', *GAIN_RANGE)
+    p1: float = described(0.45, 'GPTSMC exponent p1, 0 < p1 < 1/2', 0.0, 0.5)
+    T: float = described(0.8, 'GPTSMC decay time T of P(t) [s], < T_c', *GAIN_RANGE)
+    kappa: float = described(0.2232, 'GPTSMC switching gain kappa, > |df1/dx2| |B| rho '
+                             '(eq. 40), > 0', *GAIN_RANGE)
+    epsilon: float = described(1e-3, 'GPTSMC boundary layer of s / (|s| + epsilon), > 0',
+                               *GAIN_RANGE)
+    variant: Variant = described(Variant.CONSISTENT, 'GPTSMC form: consistent (chain rule) | '
+                                 'printed (eq. 32 as printed)')
+    delta: float = described(1e-6, 'GPTSMC regularization of g_p1: |x1| -> sqrt(|x1|^2 + '
+                             'delta^2) (bounds dg/dx1, removes the chattering after '
+                             "convergence); 0 = the paper's exact law, >= 0", *GAIN_RANGE)
 
     def __post_init__(self):
         T_c = checks.positive('T_c', self.T_c)
@@ -239,10 +250,10 @@ class GsmcGains:
     with the same switching effort. The README explains how c and lam were chosen.
     """
 
-    c: float = 1.5             # slope of the linear surface [1/s]
-    lam: float = 2.5           # decay rate of the global term [1/s]
-    kappa: float = 0.2232
-    epsilon: float = 1e-3
+    c: float = described(1.5, 'GSMC surface slope c [1/s]', *GAIN_RANGE)
+    lam: float = described(2.5, 'GSMC decay rate of the global term [1/s]', *GAIN_RANGE)
+    kappa: float = described(0.2232, 'GSMC switching gain, > 0', *GAIN_RANGE)
+    epsilon: float = described(1e-3, 'GSMC boundary layer, > 0', *GAIN_RANGE)
 
     def __post_init__(self):
         for name in ('c', 'lam', 'kappa', 'epsilon'):
@@ -303,13 +314,14 @@ class GfntsmcGains:
     makes the surface 'fast' far from the origin. kappa, epsilon as for the GPTSMC.
     """
 
-    k1: float = 1.0
-    k2: float = 1.0
-    gamma1: float = 2.0
-    gamma2: float = 1.5
-    lam: float = 2.5           # decay rate of the global transient phi(t) [1/s]
-    kappa: float = 0.2232
-    epsilon: float = 1e-3
+    k1: float = described(1.0, 'GFNTSMC gain k1, > 0', *GAIN_RANGE)
+    k2: float = described(1.0, 'GFNTSMC gain k2, > 0', *GAIN_RANGE)
+    gamma1: float = described(2.0, 'GFNTSMC exponent gamma1, > gamma2', 1.0, 10.0)
+    gamma2: float = described(1.5, 'GFNTSMC exponent gamma2, 1 < gamma2 < 2', 1.0, 2.0)
+    lam: float = described(2.5, 'GFNTSMC decay rate of the global transient phi(t) [1/s]',
+                           *GAIN_RANGE)
+    kappa: float = described(0.2232, 'GFNTSMC switching gain, > 0', *GAIN_RANGE)
+    epsilon: float = described(1e-3, 'GFNTSMC boundary layer, > 0', *GAIN_RANGE)
 
     def __post_init__(self):
         for name in ('k1', 'k2', 'lam', 'kappa', 'epsilon'):
@@ -414,7 +426,8 @@ _LAWS = {ControllerKind.GPTSMC: (Gptsmc, GptsmcGains),
 class ControllerConfig:
     """The active law and the gains of all three (so a switch needs no new values)."""
 
-    kind: ControllerKind = ControllerKind.GPTSMC
+    kind: ControllerKind = described(ControllerKind.GPTSMC,
+                                     'active law: gptsmc | gsmc | gfntsmc', name='controller')
     gptsmc: GptsmcGains = field(default_factory=GptsmcGains)
     gsmc: GsmcGains = field(default_factory=GsmcGains)
     gfntsmc: GfntsmcGains = field(default_factory=GfntsmcGains)

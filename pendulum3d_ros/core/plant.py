@@ -17,6 +17,7 @@ from typing import Callable, Tuple
 from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import mrp_rate, mrp_to_dcm, short_mrp
 from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.param import described
 from pendulum3d_ros.core.vec3 import add, cross, inverse, Mat, mat, matvec, scale, sub, Vec
 
 State = Tuple[Vec, Vec]
@@ -33,9 +34,10 @@ class Integrator(enum.Enum):
 class Disturbance:
     """d_b per body axis: amplitude [N m] * sin(2 pi frequency [Hz] t + phase [rad])."""
 
-    amplitude: Vec = (0.1, 0.1, 0.1)
-    frequency: float = 0.5
-    phase: Vec = (0.0, 0.0, 0.0)
+    # The paper's d_b (section 4), which kappa = |d| + 0.05 of the three laws is sized for.
+    amplitude: Vec = described((0.1, 0.1, 0.1), 'd_b amplitude per axis [N m]', read_only=True)
+    frequency: float = described(0.5, 'd_b frequency [Hz]', 0.0, 1e3, True)
+    phase: Vec = described((0.0, 0.0, 0.0), 'd_b phase per axis [rad]', read_only=True)
 
     def __post_init__(self):
         object.__setattr__(self, 'amplitude',
@@ -60,10 +62,13 @@ class Disturbance:
 class PlantParams:
     """Physical constants of the 3D pendulum (section 4 of the paper)."""
 
-    mass: float = 30.5                     # m [kg]
-    inertia: Mat = ((5.3, 0.0, 0.0), (0.0, 9.5, 0.0), (0.0, 0.0, 14.5))  # J_b [kg m^2]
-    r_cm: Vec = (0.0, 0.0, 0.22)           # centre of mass in body components [m]
-    gravity: float = 9.81                  # g [m/s^2]
+    mass: float = described(30.5, 'pendulum mass m [kg]', 1e-6, 1e6, True)
+    inertia: Mat = described(((5.3, 0.0, 0.0), (0.0, 9.5, 0.0), (0.0, 0.0, 14.5)),
+                             'inertia J_b about the pivot [kg m^2], row-major 3x3',
+                             read_only=True)
+    r_cm: Vec = described((0.0, 0.0, 0.22), 'centre of mass in the body frame [m]',
+                          read_only=True)
+    gravity: float = described(9.81, 'gravity g [m/s^2]', 0.0, 100.0, True)
     disturbance: Disturbance = Disturbance()
 
     def __post_init__(self):

@@ -21,6 +21,7 @@ from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import sigma, skew
 from pendulum3d_ros.core.error_dynamics import Command
 from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.param import described
 from pendulum3d_ros.core.vec3 import (add, dot, IDENTITY, mat_add, mat_scale, matvec, outer, scale,
                                       transpose, Vec, ZERO)
 
@@ -36,7 +37,7 @@ class ReferenceKind(enum.Enum):
 class ConstantReference:
     """Hold the attitude p_c (MRP) with zero rate."""
 
-    p: Vec = ZERO
+    p: Vec = described(ZERO, 'commanded MRP of the constant shape')
 
     def __post_init__(self):
         object.__setattr__(self, 'p', checks.finite_vector('constant.p', self.p))
@@ -58,10 +59,10 @@ class SinusoidReference:
     offset.
     """
 
-    amplitude: Vec = (0.1, 0.1, 0.1)
-    frequency: Vec = (0.5, 0.6, 0.4)     # [rad/s]
-    phase: Vec = ZERO                    # [rad]
-    offset: Vec = ZERO
+    amplitude: Vec = described((0.1, 0.1, 0.1), 'eq. (44) amplitude per MRP component')
+    frequency: Vec = described((0.5, 0.6, 0.4), 'eq. (44) angular frequency [rad/s]')
+    phase: Vec = described(ZERO, 'eq. (44) phase [rad]')
+    offset: Vec = described(ZERO, 'eq. (44) offset')
 
     def __post_init__(self):
         for name in ('amplitude', 'frequency', 'phase', 'offset'):

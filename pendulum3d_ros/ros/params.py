@@ -1,31 +1,27 @@
 """
-Declaring a node's parameters from one table, with descriptors, ranges and read-only flags.
+Declaring a node's parameters, with descriptors, ranges and read-only flags, from the core's.
 
-Each node lists its parameters once as `Spec`s; `declare` declares them all (rclpy enforces
-the ranges), `values` reads them back as a flat dict for the core's `*_from_values`.
+The parameters are the core's (`core.node_params`, the fields of its dataclasses): `specs`
+gives a node's, `declare` declares them all (rclpy enforces the ranges), `values` reads them
+back as a flat dict for the core's `*_from_values`. A node's own extra parameters (recorder,
+monitor) are `Spec`s too.
 `ExplainedRefusals` makes rclpy's own refusals name the parameter and the value too;
 `numbers_from_text` lets `ros2 param load` set a small double.
 """
 
-from dataclasses import dataclass
 import re
 from typing import List, Optional, Sequence
 
 from pendulum3d_ros.core.exceptions import BadMessage
+from pendulum3d_ros.core.node_params import NODE_PARAMS
+from pendulum3d_ros.core.param import Param as Spec
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.parameter import Parameter
 
 
-@dataclass(frozen=True)
-class Spec:
-    """One parameter: name, default (its type is the parameter's), description, bounds."""
-
-    name: str
-    default: object
-    description: str
-    low: Optional[float] = None
-    high: Optional[float] = None
-    read_only: bool = False
+def specs(node: str) -> List[Spec]:
+    """Return the parameters of `node` (plant, controller, reference, viz) as the core has them."""
+    return list(NODE_PARAMS[node])
 
 
 def descriptor(spec: Spec) -> ParameterDescriptor:
@@ -141,40 +137,6 @@ def values(node, specs: Sequence[Spec]) -> dict:
     return {s.name: node.get_parameter(s.name).value for s in specs}
 
 
-def timing_specs():
-    """Return the step and the rates every node of the set shares."""
-    return [
-        Spec('dt', 0.001, 'control step [s]', 1e-6, 1.0, True),
-        # Only the loop (state, command, torque) and what the summary needs (x1, s) travel
-        # every step; the rest is for plots and can be recomputed from those exactly.
-        Spec('plot_period', 10, 'publish the plot-only topics (attitude_mrp, disturbance, '
-             'applied_torque, command_mrp, x2, error_norm) every this many steps', 1, 1000000,
-             True),
-        # The reference sends the commands of this many steps in one message, ahead: one
-        # delivery per batch to controller and recorder instead of one per step.
-        Spec('command_batch', 10, 'commands per command message (trajectory points, a '
-             'step apart)', 1, 100, True),
-    ]
-
-
-def priority_spec() -> Spec:
-    """Return the real-time priority of the nodes on the critical path (plant, controller)."""
-    return Spec('realtime_priority', 0, 'SCHED_FIFO priority for every thread of the process, '
-                'on one CPU (0: normal scheduling)', 0, 99, True)
-
-
 def plot_step(ns: int, dt_ns: int, period: int) -> bool:
     """Return True if the step stamped `ns` publishes the plot-only topics."""
     return (ns // dt_ns) % period == 0
-
-
-def model_specs(read_only: bool = True):
-    """Return the physical constants every model-based node declares (section 4)."""
-    return [
-        Spec('model.mass', 30.5, 'pendulum mass m [kg]', 1e-6, 1e6, read_only),
-        Spec('model.inertia', (5.3, 0.0, 0.0, 0.0, 9.5, 0.0, 0.0, 0.0, 14.5),
-             'inertia J_b about the pivot [kg m^2], row-major 3x3', read_only=read_only),
-        Spec('model.r_cm', (0.0, 0.0, 0.22), 'centre of mass in the body frame [m]',
-             read_only=read_only),
-        Spec('model.gravity', 9.81, 'gravity g [m/s^2]', 0.0, 100.0, read_only),
-    ]

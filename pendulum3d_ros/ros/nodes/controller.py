@@ -15,9 +15,8 @@ answered first (`laws`, which the run summary gives).
 
 from collections import Counter
 
-from pendulum3d_ros.core import config
+from pendulum3d_ros.core import config, node_params
 from pendulum3d_ros.core.control_step import ControlStep
-from pendulum3d_ros.core.controllers import ControllerConfig, flat_values
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.vec3 import norm
@@ -27,50 +26,8 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import String
 
-DESCRIPTIONS = {
-    'controller': 'active law: gptsmc | gsmc | gfntsmc',
-    'gptsmc.T_c': 'GPTSMC predefined time T_c [s], > T',
-    'gptsmc.p1': 'GPTSMC exponent p1, 0 < p1 < 1/2',
-    'gptsmc.T': 'GPTSMC decay time T of P(t) [s], < T_c',
-    'gptsmc.kappa': 'GPTSMC switching gain kappa, > 0',
-    'gptsmc.epsilon': 'GPTSMC boundary layer of s / (|s| + epsilon), > 0',
-    'gptsmc.variant': 'GPTSMC form: consistent (chain rule) | printed (eq. 32 as printed)',
-    'gptsmc.delta': 'GPTSMC regularization of g_p1: |x1| -> sqrt(|x1|^2 + delta^2) '
-                    '(bounds dg/dx1, removes the chattering after convergence); 0 = the '
-                    "paper's exact law, >= 0",
-    'gsmc.c': 'GSMC surface slope c [1/s]',
-    'gsmc.lam': 'GSMC decay rate of the global term [1/s]',
-    'gsmc.kappa': 'GSMC switching gain, > 0',
-    'gsmc.epsilon': 'GSMC boundary layer, > 0',
-    'gfntsmc.k1': 'GFNTSMC gain k1, > 0',
-    'gfntsmc.k2': 'GFNTSMC gain k2, > 0',
-    'gfntsmc.gamma1': 'GFNTSMC exponent gamma1, > gamma2',
-    'gfntsmc.gamma2': 'GFNTSMC exponent gamma2, 1 < gamma2 < 2',
-    'gfntsmc.lam': 'GFNTSMC decay rate of the global transient [1/s]',
-    'gfntsmc.kappa': 'GFNTSMC switching gain, > 0',
-    'gfntsmc.epsilon': 'GFNTSMC boundary layer, > 0',
-}
-# Ranges rclpy enforces (closed); the open bounds and cross-parameter rules are the gains'
-# own checks, run in the on-set callback.
-RANGES = {'gptsmc.p1': (0.0, 0.5), 'gfntsmc.gamma2': (1.0, 2.0), 'gfntsmc.gamma1': (1.0, 10.0)}
-DEFAULT_RANGE = (0.0, 1e4)
-
-
-def law_specs():
-    defaults = flat_values(ControllerConfig())
-    specs = []
-    for name, default in defaults.items():
-        low, high = (None, None) if isinstance(default, str) else RANGES.get(name, DEFAULT_RANGE)
-        specs.append(params.Spec(name, default, DESCRIPTIONS[name], low, high))
-    return specs
-
-
-LAW_SPECS = law_specs()
-SPECS = params.model_specs() + params.timing_specs() + LAW_SPECS + [
-    params.Spec('state_queue_depth', 100, 'states kept for the law: 1 in real time (answer the '
-                'newest), the loop depth in lockstep', 1, 1000, True),
-    params.priority_spec(),
-]
+LAW_SPECS = node_params.law_params()
+SPECS = params.specs('controller')
 
 
 class Controller(params.ExplainedRefusals, Node, DoneMixin):

@@ -29,6 +29,7 @@ SCHED_FIFO: node_main).
 """
 
 from collections import Counter
+from dataclasses import replace
 import enum
 import math
 import time
@@ -62,45 +63,9 @@ class Mode(enum.Enum):
     REALTIME = 'realtime'
 
 
-SPECS = params.model_specs() + params.timing_specs() + [
-    params.Spec('integrator', 'euler', 'euler | rk4', read_only=True),
-    params.Spec('duration', 20.0, 'sim time to run [s]; 0 runs until shut down', 0.0, 1e7),
-    params.Spec('mode', 'lockstep', 'lockstep | realtime', read_only=True),
-    params.Spec('rate', 0.0, 'lockstep: real-time factor, sim time paced to at most rate x wall '
-                'time (deterministic, as without it); 0 runs as fast as possible', 0.0, 1e6,
-                True),
-    params.Spec('initial.euler123_deg', (0.0, 0.0, 0.0), 'initial Euler 1-2-3 angles [deg]',
-                read_only=True),
-    params.Spec('initial.rate', (0.0, 0.0, 0.0), 'initial body rate [rad/s]', read_only=True),
-    params.Spec('disturbance.amplitude', (0.1, 0.1, 0.1), 'd_b amplitude per axis [N m]',
-                read_only=True),
-    params.Spec('disturbance.frequency', 0.5, 'd_b frequency [Hz]', 0.0, 1e3, True),
-    params.Spec('disturbance.phase', (0.0, 0.0, 0.0), 'd_b phase per axis [rad]',
-                read_only=True),
-    # 5 s: on this shared 2-core machine a torque was once 1.6 s late under load 14.
-    params.Spec('torque_timeout', 5.0,
-                'lockstep: wall seconds to wait for a torque before applying zero', 1e-3, 3600.0),
-    params.Spec('wait_for_recorders', 0,
-                'start once this many recorders read every plant topic', 0, 100),
-    params.Spec('wait_for_monitors', 0,
-                'start once this many monitors (besides recorders) read the torque', 0, 100),
-    params.Spec('listener_window', 500,
-                'lockstep: steps the loop may run ahead of its slowest listener (recorder, '
-                'monitor), within the history the writers keep; 0 never waits (a starved '
-                'listener may then lose messages)', 0, qos.HISTORY * 2 // 3, True),
-    # /clock drives only the nodes' sim-time clocks (logs, the recorder's log time): every
-    # step would cost one delivery to every node (measured in the README's Speed section).
-    params.Spec('clock_period', 10, 'publish /clock every this many steps', 1, 1000000,
-                read_only=True),
-    params.Spec('report_period', 2.0, 'wall seconds between statistics reports', 0.1, 3600.0),
-    params.Spec('torque_max_age', 0.05,
-                'real time: a newest torque older than this [s of sim time] is not applied',
-                1e-6, 3600.0, True),
-    params.Spec('torque_limit', 1e5,
-                'a torque larger than this in norm [N m] is refused (counted, not applied)',
-                1e-3, 1e12, True),
-    params.priority_spec(),
-]
+# The writers keep qos.HISTORY messages: the loop stays two thirds of that ahead at most.
+SPECS = [replace(s, high=qos.HISTORY * 2 // 3) if s.name == 'listener_window' else s
+         for s in params.specs('plant')]
 
 # Latencies of torques more than this many steps after their state are not measured (their
 # state's publish time is forgotten): they count in the histogram's overflow bin.

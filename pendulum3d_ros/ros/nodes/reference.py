@@ -25,14 +25,7 @@ from pendulum3d_ros.ros.node_main import DoneMixin, run
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-SPECS = params.timing_specs() + [
-    params.Spec('shape', 'constant', 'constant | sinusoid'),
-    params.Spec('constant.p', (0.0, 0.0, 0.0), 'commanded MRP of the constant shape'),
-    params.Spec('sinusoid.amplitude', (0.1, 0.1, 0.1), 'eq. (44) amplitude per MRP component'),
-    params.Spec('sinusoid.frequency', (0.5, 0.6, 0.4), 'eq. (44) angular frequency [rad/s]'),
-    params.Spec('sinusoid.phase', (0.0, 0.0, 0.0), 'eq. (44) phase [rad]'),
-    params.Spec('sinusoid.offset', (0.0, 0.0, 0.0), 'eq. (44) offset'),
-]
+SPECS = params.specs('reference')
 
 
 class Reference(params.ExplainedRefusals, Node, DoneMixin):

@@ -47,13 +47,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-SPECS = params.model_specs() + [
-    params.Spec('rate', 50.0, 'markers and transform per second of sim time [Hz]', 0.01, 1e4),
-    params.Spec('poll_rate', 100.0, 'readers polled per wall second [Hz]', 0.1, 1e4),
-    params.Spec('background', True, 'run under SCHED_IDLE, on CPU time the loop leaves; false: '
-                'normal scheduling (a live view of a paced lockstep loop on a busy machine)',
-                read_only=True),
-]
+SPECS = params.specs('viz')
 _AXIS_COLOURS = ((0.9, 0.2, 0.2), (0.2, 0.8, 0.2), (0.2, 0.4, 0.95))
 _GHOST = 0.3        # alpha of the commanded attitude
 _XYZ = 'xyz'
