@@ -1,7 +1,6 @@
 """`pendulum3d run` and `pendulum3d demo`: the closed loop through the real nodes over DDS."""
 
 import argparse
-import json
 from pathlib import Path
 import sys
 import time
@@ -94,7 +93,7 @@ def demo_command(args) -> int:
     table = format_table(summaries)
     print(table)
     (out / 'summary.md').write_text(table + '\n')
-    (out / 'summary.json').write_text(json.dumps(summaries, indent=2) + '\n')
+    write_json(out / 'summary.json', summaries)
     paths = plot_bags([p for group in bags.values() for p in group], out / 'figures')
     print(f'{len(paths)} figures in {out / "figures"}', file=sys.stderr)
     clip = animate(bags['upright'], out / RACE_CLIP, speed=2.0, fps=8)

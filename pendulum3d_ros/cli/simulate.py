@@ -1,12 +1,11 @@
 """`pendulum3d simulate`: one scenario through the offline simulator, summarized."""
 
-import json
-import math
 import sys
 
 from pendulum3d_ros.core.config import load_scenario, SCENARIOS
 from pendulum3d_ros.core.controllers import ControllerKind
 from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.jsonfile import write as write_json
 from pendulum3d_ros.core.plant import Integrator
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.core.summary import explain_unjoined, format_laws
@@ -22,12 +21,18 @@ TABLE_COLUMNS = (('scenario', 'scenario', '{}'), ('controller', 'controller', '{
                  ('torque_tv_after_settle', 'TV(u) settled', '{:.3g} N m/s'))
 
 
-def add_scenario_arguments(parser, default_duration=None) -> None:
-    """Add the options `simulate` and `run` share."""
-    parser.add_argument('--scenario', default='upright',
-                        help=f'{" | ".join(SCENARIOS)} or a params file (default upright)')
-    parser.add_argument('--controller', choices=[k.value for k in ControllerKind],
-                        help='override the params file (default: its controller)')
+def add_scenario_arguments(parser, default_duration=None, every=False) -> None:
+    """Add the options of `simulate` and `run`; `every`: of `compare` (one or all of each)."""
+    if every:
+        parser.add_argument('--scenario', help=f'{" | ".join(SCENARIOS)} or a params file '
+                            '(default: every scenario)')
+        parser.add_argument('--controller', choices=[k.value for k in ControllerKind],
+                            help='one law (default: all three)')
+    else:
+        parser.add_argument('--scenario', default='upright',
+                            help=f'{" | ".join(SCENARIOS)} or a params file (default upright)')
+        parser.add_argument('--controller', choices=[k.value for k in ControllerKind],
+                            help='override the params file (default: its controller)')
     parser.add_argument('--integrator', choices=[i.value for i in Integrator])
     parser.add_argument('--dt', type=float, help='step [s] (default: the params file, 0.001)')
     parser.add_argument('--duration', type=float, default=default_duration,
@@ -99,16 +104,6 @@ def format_table(summaries) -> str:
     return '\n'.join([header, rule] + rows)
 
 
-def write_json(path: str, summary: dict) -> None:
-    """Write the summary with NaN/inf refused (JSON has no such numbers)."""
-    for key, value in summary.items():
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ValueError(f'summary {key} is not finite: {value}')
-    with open(path, 'w') as stream:
-        json.dump(summary, stream, indent=2)
-        stream.write('\n')
-
-
 def simulate_command(args) -> int:
     result = simulate(scenario_from_args(args), settle_tol=args.settle_tol)
     print(format_summary(result.summary))
@@ -119,18 +114,19 @@ def simulate_command(args) -> int:
 
 
 def compare_command(args) -> int:
-    """Run every scenario with every controller offline and print the table."""
+    """Run every scenario (or the one given) with every law (or the one) offline; tabulate."""
+    scenarios = [args.scenario] if args.scenario else list(SCENARIOS)
+    kinds = [args.controller] if args.controller else [k.value for k in ControllerKind]
     summaries = []
-    for scenario in SCENARIOS:
-        for kind in ControllerKind:
-            args.scenario, args.controller = scenario, kind.value
+    for scenario in scenarios:
+        for kind in kinds:
+            args.scenario, args.controller = scenario, kind
             summaries.append(simulate(scenario_from_args(args),
                                       settle_tol=args.settle_tol).summary)
-            print(f'  {scenario} / {kind.value} done', file=sys.stderr)
+            print(f'  {scenario} / {kind} done', file=sys.stderr)
     print(format_table(summaries))
     if args.json:
-        with open(args.json, 'w') as stream:
-            json.dump(summaries, stream, indent=2)
+        write_json(args.json, summaries)
     return 0
 
 
@@ -140,5 +136,5 @@ def register(subparsers) -> None:
     parser.set_defaults(func=simulate_command)
     parser = subparsers.add_parser(
         'compare', help='both scenarios x three controllers offline, as a table')
-    add_scenario_arguments(parser)
+    add_scenario_arguments(parser, every=True)
     parser.set_defaults(func=compare_command)

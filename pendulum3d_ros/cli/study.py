@@ -11,31 +11,17 @@ Runs go to a process pool (one worker per core) unless ``--workers 1`` or
 ``--scheduler tcp://HOST:PORT`` (a Dask cluster) says otherwise.
 """
 
-import json
-import math
 from pathlib import Path
 import sys
 
 from pendulum3d_ros.analysis import study
 from pendulum3d_ros.cli.simulate import parse_assignments
+from pendulum3d_ros.core import jsonfile
 from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
 
 
-def _clean(value):
-    """Return value with NaN/inf as None, recursively, for JSON."""
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def _write_json(path, document) -> None:
-    with open(path, 'w') as stream:
-        json.dump(_clean(document), stream, indent=2, allow_nan=False)
-        stream.write('\n')
+    jsonfile.write(path, document)
     print(f'written {path}', file=sys.stderr)
 
 
