@@ -64,9 +64,28 @@ def test_an_empty_file_is_the_dataclasses_defaults(tmp_path):
     assert config.initial_state_from_values(declared_defaults(plant)) == scenario.initial_state
 
 
-def test_every_scenario_file_value_is_a_parameter_of_its_type():
-    for name in config.SCENARIOS:
-        config.read_params_file(config.scenario_path(name))      # raises if not
+#: What a scenario file sets for itself; its every other value is the default, written out.
+OWN = {'upright': {'initial.euler123_deg': [-180.0, 10.0, 10.0]},
+       'tracking': {'initial.euler123_deg': [-25.0, -35.0, 25.0], 'shape': 'sinusoid'}}
+
+
+@pytest.mark.parametrize('name', config.SCENARIOS)
+def test_a_scenario_file_sets_its_own_values_and_the_defaults(name):
+    document = yaml.safe_load(config.scenario_path(name).read_text())
+    for node, block in document.items():
+        values = {}
+        config._flatten('', block['ros__parameters'], values)
+        node = node.lstrip('/')
+        known = ({p.name: p for n in NODES for p in NODES[n].SPECS} if node == '**'
+                 else {p.name: p for p in NODES[node].SPECS})
+        for key, value in values.items():
+            if key == 'use_sim_time':
+                continue
+            default = known[key].default
+            expected = OWN[name].get(key, list(default) if isinstance(default, tuple)
+                                     else default)
+            assert value == expected, (node, key)
+    assert config.read_params_file(config.scenario_path(name))     # and the loader takes it
 
 
 def edited(changes: dict) -> dict:

@@ -371,10 +371,9 @@ def _where(mask: np.ndarray, new: BVec, old: BVec) -> BVec:
 class _SigmaAnchored:
     """A law whose s subtracts a decaying sigma(x1(t0)): t0 and sigma0 per row."""
 
-    def __init__(self, gains, n: int):
+    def __init__(self, gains):
         self.gains = gains
         self.t0 = 0.0          # one number until a re-anchor of some rows makes it an array
-        self.n = n
         self.sigma0 = None
 
     def anchor(self, t: float, e: ErrorState, mask: Optional[np.ndarray] = None) -> None:
@@ -459,10 +458,9 @@ def sig(x: BVec, a: float) -> BVec:
 class BatchGfntsmc:
     """The GFNTSMC of `controllers.Gfntsmc` on a batch."""
 
-    def __init__(self, gains: GfntsmcGains, n: int):
+    def __init__(self, gains: GfntsmcGains):
         self.gains = gains
         self.t0 = 0.0
-        self.n = n
         self.a = self.b = None
 
     def anchor(self, t: float, e: ErrorState, mask: Optional[np.ndarray] = None) -> None:
@@ -494,9 +492,9 @@ _BATCH_LAWS = {ControllerKind.GPTSMC: BatchGptsmc, ControllerKind.GSMC: BatchGsm
                ControllerKind.GFNTSMC: BatchGfntsmc}
 
 
-def make_batch_law(config: ControllerConfig, n: int):
-    """Return an unanchored batch law of the configuration's active kind for n rows."""
-    return _BATCH_LAWS[config.kind](config.gains(), n)
+def make_batch_law(config: ControllerConfig):
+    """Return an unanchored batch law of the configuration's active kind (any number of rows)."""
+    return _BATCH_LAWS[config.kind](config.gains())
 
 
 # --- the loop --------------------------------------------------------------------------------
@@ -560,7 +558,7 @@ def simulate_batch(scenario: Scenario, p0, w0, settle_tol: float = 1e-3,
     dt = dt_ns * 1e-9
     steps = step_count(scenario.duration, scenario.dt)
     stepper = STEPPERS[scenario.integrator]
-    law = make_batch_law(scenario.controller, n)
+    law = make_batch_law(scenario.controller)
     fast = FastPlant(plant)
     T_c = scenario.controller.gptsmc.T_c
     x = (to_components(p_arr), to_components(w_arr))

@@ -122,7 +122,7 @@ def read_params_file(path: os.PathLike) -> Dict[str, Values]:
     common = nodes.pop('**', {})
     return {node: {**(defaults(node) if node in NODE_PARAMS else {}), **common,
                    **nodes.get(node, {})}
-            for node in set(nodes) | set(NODES)}
+            for node in [*NODES, *sorted(set(nodes) - set(NODES))]}
 
 
 def check_ranges(path, values: Dict[str, Values]) -> None:

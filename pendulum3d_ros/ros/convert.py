@@ -199,11 +199,6 @@ def clock_bytes(ns: int) -> bytes:
     return clock_template().write((ns // _NS, ns % _NS))
 
 
-def clock_from_bytes(data: bytes) -> int:
-    values, msg = _values(clock_template(), data)
-    return stamp_to_ns(msg.clock) if msg is not None else values[0] * _NS + values[1]
-
-
 def vector_bytes(ns: int, v, frame: str = BODY_FRAME) -> bytes:
     """Return the serialized `vector_msg(ns, v, frame)` (frame: body or world)."""
     return vector_template(frame).write((ns // _NS, ns % _NS, *v))

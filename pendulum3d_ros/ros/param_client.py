@@ -14,7 +14,7 @@ declared array type, and any text a string for a string parameter. Everything el
 parsed, and the node's own checks (type, FloatingPointRange, on-set callback) decide.
 
 The service calls live in `ParameterClient` and the functions `set_parameters`,
-`get_parameters`, `list_parameters` and `describe_parameters`, which other tools and tests call
+`get_parameters` and `list_parameters`, which other tools and tests call
 directly; each uses a private rclpy context, so it works whether or not the caller has
 initialised rclpy itself.
 """
@@ -355,13 +355,3 @@ def list_parameters(node_name: str, prefixes=(), timeout: float = DEFAULT_TIMEOU
     """Return the sorted parameter names of a running node."""
     with ParameterClient(node_name, timeout, domain_id) as client:
         return client.list_names(prefixes)
-
-
-def describe_parameters(node_name: str, names, timeout: float = DEFAULT_TIMEOUT,
-                        domain_id=None) -> dict:
-    """Return {name: ParameterDescriptor} of a running node's declared parameters."""
-    with ParameterClient(node_name, timeout, domain_id) as client:
-        result = {}
-        for name in names:
-            result.update(client.describe([name]))
-        return result
