@@ -3,23 +3,33 @@ Every command that writes JSON writes valid JSON: NaN and infinity become null.
 
 Each command is run in this process with what it summarizes replaced by a real summary that
 holds an infinity (a real-time p99 past the histogram) and a NaN; its file must parse with
-NaN/Infinity refused. `compare` uses its --scenario and --controller.
+NaN/Infinity refused. The stand-in goes where the command finds it, whether it imports the
+name with the module or when it runs (`replace`). `compare` uses its --scenario and
+--controller.
 """
 
+import importlib
+import importlib.util
 import json
 import math
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
-from pendulum3d_ros.analysis import study
-from pendulum3d_ros.cli import bag, run, simulate as simulate_cli
 from pendulum3d_ros.cli.main import main
 from pendulum3d_ros.core import config, jsonfile
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros import launch
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def replace(monkeypatch, name: str, stand_in, *modules: str) -> None:
+    """Set `name` to `stand_in` in each of `modules` that exists (where a command may read it)."""
+    # All imported first: a module imported after the patch would keep the stand-in.
+    found = [importlib.import_module(m) for m in modules if importlib.util.find_spec(m)]
+    for module in found:
+        monkeypatch.setattr(module, name, stand_in, raising=False)
 
 
 def refuse(constant):
@@ -55,8 +65,9 @@ def expect_nulls(summary: dict) -> None:
 
 
 def test_simulate_and_compare(tmp_path, monkeypatch):
-    monkeypatch.setattr(simulate_cli, 'simulate',
-                        lambda scenario, settle_tol: SimpleNamespace(summary=unbounded_summary()))
+    replace(monkeypatch, 'simulate',
+            lambda scenario, settle_tol: SimpleNamespace(summary=unbounded_summary()),
+            'pendulum3d_ros.core.simulation', 'pendulum3d_ros.cli.simulate')
     assert main(['simulate', '--json', str(tmp_path / 's.json')]) == 0
     expect_nulls(strict(tmp_path / 's.json'))
     assert main(['compare', '--json', str(tmp_path / 'c.json')]) == 0
@@ -71,11 +82,14 @@ def outcome(*args, **kwargs):
 
 
 def test_run_and_demo(tmp_path, monkeypatch):
-    monkeypatch.setattr(run, 'run_closed_loop', outcome)
+    replace(monkeypatch, 'run_closed_loop', outcome, 'pendulum3d_ros.ros.launch',
+            'pendulum3d_ros.cli.run')
     assert main(['run', '--json', str(tmp_path / 'r.json')]) == 0
     expect_nulls(strict(tmp_path / 'r.json'))
-    monkeypatch.setattr(run, 'plot_bags', lambda bags, out: [])
-    monkeypatch.setattr(run, 'animate', lambda bags, out, **kwargs: out)
+    replace(monkeypatch, 'plot_bags', lambda bags, out: [], 'pendulum3d_ros.analysis.figures',
+            'pendulum3d_ros.cli.run')
+    replace(monkeypatch, 'animate', lambda bags, out, **kwargs: out,
+            'pendulum3d_ros.analysis.animate', 'pendulum3d_ros.cli.run')
     assert main(['demo', '--out', str(tmp_path / 'demo')]) == 0
     rows = strict(tmp_path / 'demo' / 'summary.json')
     assert len(rows) == 6
@@ -84,22 +98,23 @@ def test_run_and_demo(tmp_path, monkeypatch):
 
 
 def test_bag_metrics_and_play(tmp_path, monkeypatch):
-    monkeypatch.setattr(bag.figures, 'bag_metrics',
-                        lambda path, settle_tol: unbounded_summary())
+    replace(monkeypatch, 'bag_metrics', lambda path, settle_tol: unbounded_summary(),
+            'pendulum3d_ros.analysis.figures', 'pendulum3d_ros.analysis.metrics')
     assert main(['bag', 'metrics', str(tmp_path), '--json', str(tmp_path / 'm.json')]) == 0
     expect_nulls(strict(tmp_path / 'm.json'))
-    from pendulum3d_ros.ros import player
     report = SimpleNamespace(line=lambda rate: 'played',
                              figures=lambda: {'lag_p99_ms': math.inf, 'messages': 3})
-    monkeypatch.setattr(player, 'play', lambda path, options: report)
+    replace(monkeypatch, 'play', lambda path, options: report, 'pendulum3d_ros.ros.player')
     assert main(['bag', 'play', str(tmp_path), '--json', str(tmp_path / 'p.json')]) == 0
     assert strict(tmp_path / 'p.json') == {'lag_p99_ms': None, 'messages': 3}
 
 
 def test_study(tmp_path, monkeypatch):
     result = {'laws': [{'controller': 'gsmc', 'settling_time_s': math.inf}], 'T_c': 4.0}
-    monkeypatch.setattr(study, 'compare', lambda runner, **kwargs: result)
-    monkeypatch.setattr(study, 'compare_table', lambda result: 'table')
+    replace(monkeypatch, 'compare', lambda runner, **kwargs: result,
+            'pendulum3d_ros.analysis.study')
+    replace(monkeypatch, 'compare_table', lambda result: 'table',
+            'pendulum3d_ros.analysis.study', 'pendulum3d_ros.analysis.study_report')
     assert main(['study', 'compare', '--workers', '1', '--json',
                  str(tmp_path / 'st.json')]) == 0
     assert strict(tmp_path / 'st.json')['laws'][0]['settling_time_s'] is None
