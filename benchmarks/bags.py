@@ -108,7 +108,7 @@ def _rosbags_info(bag_dir, out):
 
 def _ours_metrics(bag_dir, out):
     from pendulum3d_ros import bag
-    from pendulum3d_ros.analysis.figures import bag_metrics
+    from pendulum3d_ros.analysis.metrics import bag_metrics
     summary = bag_metrics(bag_dir, note=lambda _: None)
     out['steps'] = summary['steps']
     topics = {t.name: t.message_count for t in bag.summarize(bag_dir).topics}
@@ -190,7 +190,7 @@ def _rosbags_reindex(bag_dir, out):
 
 
 def _idle(bag_dir, out):
-    import pendulum3d_ros.analysis.figures  # noqa: F401 (what every child imports)
+    import pendulum3d_ros.analysis.metrics  # noqa: F401 (what every child imports)
     import rosbags.rosbag2  # noqa: F401
     import rosbags.typesys  # noqa: F401
     return 0
@@ -255,7 +255,7 @@ def check(bag_dir: Path) -> None:
                 break
     if ours != theirs:
         raise SystemExit('mcap_ros2 and rosbags decode the synthetic bag differently')
-    from pendulum3d_ros.analysis.figures import stamped_vector
+    from pendulum3d_ros.analysis.recording import stamped_vector
     for message in bag.read_messages(bag_dir, topics=['/x1', '/torque']):
         flat = bag.flatten(bag.decode_message(message))
         prefix = 'wrench.torque' if message.topic == '/torque' else 'vector'

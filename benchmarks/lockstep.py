@@ -46,12 +46,13 @@ import sys
 import tempfile
 from unittest import mock
 
-from pendulum3d_ros.analysis.figures import bag_metrics
+from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.core.config import load_scenario, scenario_path
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.core.topics import TOPICS
 from pendulum3d_ros.ros import environment
-from pendulum3d_ros.ros.launch import final_reports, REALTIME_PRIORITY, run_closed_loop
+from pendulum3d_ros.ros.environment import REALTIME_PRIORITY
+from pendulum3d_ros.ros.launch import final_reports, run_closed_loop
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -23,7 +23,7 @@ from mcap.records import Message
 from mcap.stream_reader import breakup_chunk
 import numpy as np
 from pendulum3d_ros import bag
-from pendulum3d_ros.analysis.figures import bag_metrics
+from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.bag.reader import _chunk_records
 from pendulum3d_ros.core.exceptions import BagError
 import pytest

@@ -22,7 +22,7 @@ import subprocess
 import time
 
 from mcap.reader import make_reader
-from pendulum3d_ros.analysis.figures import bag_metrics
+from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.cli.main import main as cli_main
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.convert import message_class

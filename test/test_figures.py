@@ -23,8 +23,9 @@ from matplotlib.image import imread
 import numpy as np
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis import figures
-from pendulum3d_ros.analysis.figures import bag_metrics
+from pendulum3d_ros.analysis import recording
 from pendulum3d_ros.analysis.figures import plot_bags
+from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.cli import bag as bag_cli
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.exceptions import BagError
@@ -304,14 +305,14 @@ def test_stamped_vector_reads_what_rclpy_decodes(frame_id):
             (wrench, TOPICS['/torque'], (1.5, -0.25, 7.0))):
         data = serialize_message(msg)
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        assert figures.stamped_vector(type_name, data) == (stamp, expected)
+        assert recording.stamped_vector(type_name, data) == (stamp, expected)
 
 
 def test_stamped_vector_big_endian():
     frame = b'body\x00'
     data = (b'\x00\x00\x00\x00' + struct.pack('>iII', 7, 250, len(frame)) + frame
             + b'\x00' * 7 + struct.pack('>ddd', 1.0, -2.0, 0.5))
-    assert figures.stamped_vector(VECTOR, data) == (7_000_000_250, (1.0, -2.0, 0.5))
+    assert recording.stamped_vector(VECTOR, data) == (7_000_000_250, (1.0, -2.0, 0.5))
 
 
 def test_namespaced_topics_are_found(tmp_path):
@@ -403,7 +404,7 @@ def test_decimate_keeps_ends_and_extremes():
     y[12_345] = 5.0
     y[777] = -4.0
     td, yd = figures.decimate(t, y)
-    assert len(td) <= figures.MAX_PLOT_POINTS
+    assert len(td) <= recording.MAX_PLOT_POINTS
     assert (td[0], td[-1]) == (t[0], t[-1])
     assert np.all(np.diff(td) > 0)
     assert yd.max() == 5.0 and yd.min() == -4.0
@@ -435,7 +436,7 @@ def test_custom_data_round_trip_through_metadata_yaml_and_mcap_record(tmp_path):
         records = [r for r in make_reader(stream).iter_metadata() if r.name == 'rosbag2']
     record = yaml.safe_load(records[0].metadata['serialized_metadata'])
     assert record['custom_data'] == CUSTOM
-    assert figures.read_recording(bag_dir, ()).custom_data == CUSTOM
+    assert recording.read_recording(bag_dir, ()).custom_data == CUSTOM
 
 
 # Fast DDS refuses domain ids above 232 (its port formula overflows), so of 231-240 only two.
@@ -497,7 +498,7 @@ def test_recorder_refuses_a_malformed_custom_data_item(tmp_path):
 
 def test_series_buffer_is_exact_up_to_capacity_then_keeps_extremes():
     rng = np.random.default_rng(5)
-    exact = figures.SeriesBuffer(capacity=100)
+    exact = recording.SeriesBuffer(capacity=100)
     for k in range(100):
         exact.add(k, tuple(rng.standard_normal(3)))
     exact.add(50, (9.0, 9.0, 9.0))                   # a stamp again: the last one wins
@@ -508,7 +509,7 @@ def test_series_buffer_is_exact_up_to_capacity_then_keeps_extremes():
     values[123_456, 1] = 40.0
     values[7, 2] = -30.0
     values[99_999, 0] = np.nan
-    buffer = figures.SeriesBuffer(capacity=500)
+    buffer = recording.SeriesBuffer(capacity=500)
     for k in range(n):
         buffer.add(k * 1000, tuple(values[k]))
     kept = buffer.samples()
@@ -539,17 +540,17 @@ def test_plot_reads_a_long_bag_in_bounded_memory(tmp_path):
     series['s'][17_777] = [0.9, -0.8, 0.7]                  # a peak the figure must keep
     del series['error_norm']                                # norms from x1 and x2, joined
     bag_dir = write_run_bag(tmp_path / 'long', series, custom_data={'scenario': 'upright'})
-    recording = figures.read_recording(
+    read = recording.read_recording(
         bag_dir, ['s', 'x1', 'x2', 'torque'], note=lambda _: None, norms=True)
     for name in ('s', 'x1', 'x2', 'torque', 'norms'):
-        assert recording.series[name].decimating, name
-        assert len(recording.series[name].samples()) <= 4 * figures.MAX_PLOT_POINTS
-        assert len(recording.series[name]) == steps
-    t, s = recording.arrays('s')
+        assert read.series[name].decimating, name
+        assert len(read.series[name].samples()) <= 4 * recording.MAX_PLOT_POINTS
+        assert len(read.series[name]) == steps
+    t, s = read.arrays('s')
     assert s.max() == 0.9 and s.min() == -0.8 and t[0] == 0.0
     x1 = np.array(series['x1'])
     x2 = np.array(series['x2'])
-    t, norms = recording.arrays('norms')
+    t, norms = read.arrays('norms')
     assert norms[:, 0].max() == pytest.approx(np.linalg.norm(x1, axis=1).max(), rel=1e-15)
     assert norms[:, 1].max() == pytest.approx(np.linalg.norm(x2, axis=1).max(), rel=1e-15)
     written = plot_bags([bag_dir], tmp_path / 'out', note=lambda _: None)

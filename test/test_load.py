@@ -15,7 +15,7 @@ import sys
 
 from helpers import busy_processes
 from pendulum3d_ros import bag
-from pendulum3d_ros.analysis.figures import bag_metrics
+from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 from pendulum3d_ros.ros.environment import executable, ros_environment

@@ -18,7 +18,7 @@ import time
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-from pendulum3d_ros.analysis.figures import bag_metrics
+from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.core.config import load_scenario, scenario_path
 from pendulum3d_ros.core.controllers import ControllerKind
@@ -26,7 +26,8 @@ from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros import qos
 from pendulum3d_ros.ros.environment import executable
-from pendulum3d_ros.ros.launch import final_reports, node_pids, REALTIME_PRIORITY, run_closed_loop
+from pendulum3d_ros.ros.environment import REALTIME_PRIORITY
+from pendulum3d_ros.ros.launch import final_reports, node_pids, run_closed_loop
 from pendulum3d_ros.ros.param_client import set_parameters
 import pytest
 

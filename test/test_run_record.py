@@ -4,7 +4,7 @@ import json
 import subprocess
 
 from pendulum3d_ros import bag
-from pendulum3d_ros.analysis.figures import bag_metrics
+from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.ros import convert, environment
 from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.launch import LaunchError, run_closed_loop

@@ -15,7 +15,7 @@ import subprocess
 
 import numpy as np
 from pendulum3d_ros import bag
-from pendulum3d_ros.analysis.figures import bag_metrics
+from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros.convert import state_from_bytes

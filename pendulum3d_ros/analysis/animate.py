@@ -15,7 +15,7 @@ from pathlib import Path
 from matplotlib import animation
 from matplotlib import pyplot as plt
 import numpy as np
-from pendulum3d_ros.analysis.figures import read_recording
+from pendulum3d_ros.analysis.recording import read_recording
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.exceptions import BagError, ParameterError
 from pendulum3d_ros.core.scene import pose

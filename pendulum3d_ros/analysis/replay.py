@@ -30,7 +30,8 @@ from pathlib import Path
 from typing import Dict, List, Optional, Tuple
 
 from pendulum3d_ros import bag
-from pendulum3d_ros.analysis.figures import _finish, _new_figure, find_topics, stamped_vector
+from pendulum3d_ros.analysis.figures import finish_figure, new_figure
+from pendulum3d_ros.analysis.recording import find_topics, stamped_vector
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.control_step import ControlStep
 from pendulum3d_ros.core.controllers import ControllerConfig
@@ -238,7 +239,7 @@ def write_csv(path, comparison: Comparison) -> Path:
 def plot(path, comparison: Comparison, replayed_label: str, recorded_label: str,
          title: str) -> Path:
     """Draw u replayed against u recorded per axis, and |delta u| (log scale), over t."""
-    figure, axes = _new_figure(4, 1, 9.0)
+    figure, axes = new_figure(4, 1, 9.0)
     t = [ns * 1e-9 for ns, _, _ in comparison.rows]
     for axis, name in enumerate('xyz'):
         ax = axes[axis][0]
@@ -256,4 +257,4 @@ def plot(path, comparison: Comparison, replayed_label: str, recorded_label: str,
     else:
         ax.text(0.5, 0.5, 'equal at every step', transform=ax.transAxes, ha='center')
     ax.set_ylabel('|Δu| [N m]')
-    return _finish(figure, axes, title, Path(path))
+    return finish_figure(figure, axes, title, Path(path))

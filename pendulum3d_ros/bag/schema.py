@@ -4,11 +4,11 @@ import functools
 import json
 from pathlib import Path
 import re
-import struct
 import sys
 
 from ament_index_python.packages import get_package_share_directory
 from ament_index_python.packages import PackageNotFoundError
+from pendulum3d_ros.core import cdr
 from pendulum3d_ros.core.exceptions import BagError
 
 _DELIMITER = '=' * 80 + '\n'
@@ -200,11 +200,11 @@ def leading_stamp_ns(data: bytes) -> int:
     """
     Return, in ns, the stamp a CDR message begins with (see `has_leading_stamp`).
 
-    The encapsulation header's second byte gives the byte order (1: little endian). A stamp
-    before the epoch reads as 0, since MCAP times are unsigned; BagError for too few bytes.
+    Read by `pendulum3d_ros.core.cdr.leading_stamp`. A stamp before the epoch reads as 0,
+    since MCAP times are unsigned; BagError for too few bytes.
     """
-    if len(data) < 12:
-        raise BagError(f'a message of {len(data)} bytes holds no stamp (12 bytes at least)')
-    order = '<' if data[1] & 1 else '>'
-    sec, nanosec = struct.unpack_from(order + 'iI', data, 4)
-    return max(0, sec * 1_000_000_000 + nanosec)
+    try:
+        sec, nanosec = cdr.leading_stamp(data)
+    except ValueError as error:
+        raise BagError(str(error)) from None
+    return max(0, cdr.stamp_ns(sec, nanosec))

@@ -26,16 +26,17 @@ writers, and message types not installed here (decoded from the schemas the bag 
 memory bounded by a chunk (info: by the files' summaries; plot: by a decimation buffer).
 
 The work is done by `pendulum3d_ros.bag`, `pendulum3d_ros.analysis` and (play, replay over
-DDS: imported only then, rclpy being the heaviest import) `pendulum3d_ros.ros`; an error of
-the package's raised there reaches the dispatcher, which prints it and exits with status 2.
+DDS) `pendulum3d_ros.ros`, each imported when the command that needs it runs (the parser needs
+none: rclpy and matplotlib are the heaviest imports); an error of the package's raised there
+reaches the dispatcher, which prints it and exits with status 2.
 """
 
 import argparse
 import sys
 import textwrap
 
-from pendulum3d_ros import bag
-from pendulum3d_ros.analysis import animate, figures
+from pendulum3d_ros.analysis.figure_style import FORMATS
+from pendulum3d_ros.bag.writer import COMPRESSIONS
 from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.cli.simulate import write_json
 from pendulum3d_ros.core.exceptions import BagError, ParameterError
@@ -97,7 +98,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     plot.add_argument('bags', nargs='+', metavar='DIR', help='bag folders (or .mcap files)')
     plot.add_argument('--out', required=True, metavar='OUT',
                       help='folder to write the figures into (created if missing)')
-    plot.add_argument('--format', default='png', choices=figures.FORMATS,
+    plot.add_argument('--format', default='png', choices=FORMATS,
                       help='image format (default png)')
     plot.set_defaults(func=run_plot)
 
@@ -305,7 +306,7 @@ def _register_convert(commands) -> None:
                                                             'message'),
                          metavar='S', help='keep messages up to S seconds after the '
                          "bag's first message (default: to its last)")
-    convert.add_argument('--compression', choices=bag.COMPRESSIONS,
+    convert.add_argument('--compression', choices=COMPRESSIONS,
                          help="chunk compression of OUT (default: IN's: zstd if IN has "
                               'compressed chunks, else none)')
     convert.add_argument('--max-bag-size', type=_non_negative(int, '0: one file'), default=0,
@@ -410,6 +411,7 @@ def run_replay(args) -> int:
 
 def run_convert(args) -> int:
     """Convert ``args.source`` into ``args.target``; print what the new bag holds."""
+    from pendulum3d_ros import bag
     metadata = bag.convert_bag(
         args.source, args.target, topics=args.topics, exclude_topics=args.exclude_topics,
         start=args.start, end=args.end, compression=args.compression,
@@ -423,12 +425,14 @@ def run_convert(args) -> int:
 
 def run_info(args) -> int:
     """Print `bag.info` of ``args.bag``."""
+    from pendulum3d_ros import bag
     print(bag.info(args.bag), end='')
     return 0
 
 
 def run_export(args) -> int:
     """Export ``args.bag`` to CSV files in ``args.csv``; print each file written."""
+    from pendulum3d_ros import bag
     for path in bag.export_csv(args.bag, args.csv):
         print(path)
     return 0
@@ -436,6 +440,7 @@ def run_export(args) -> int:
 
 def run_reindex(args) -> int:
     """Reindex ``args.bag``; print what the rebuilt bag holds."""
+    from pendulum3d_ros import bag
     metadata = bag.reindex(args.bag)
     topics = metadata['topics_with_message_count']
     print(f'reindexed {args.bag}: {metadata["message_count"]} messages on '
@@ -445,7 +450,8 @@ def run_reindex(args) -> int:
 
 def run_metrics(args) -> int:
     """Print the summary of ``args.bag``; write it to ``args.json`` when given."""
-    summary = figures.bag_metrics(args.bag, settle_tol=args.settle_tol)
+    from pendulum3d_ros.analysis.metrics import bag_metrics
+    summary = bag_metrics(args.bag, settle_tol=args.settle_tol)
     shown = dict(summary)
     for key in ('dt', 'wall_time_s'):
         if shown[key] is None:
@@ -464,12 +470,14 @@ def run_metrics(args) -> int:
 
 def run_plot(args) -> int:
     """Draw the figures of ``args.bags`` into ``args.out``; print each file written."""
-    for path in figures.plot_bags(args.bags, args.out, args.format):
+    from pendulum3d_ros.analysis.figures import plot_bags
+    for path in plot_bags(args.bags, args.out, args.format):
         print(path)
     return 0
 
 
 def run_animate(args) -> int:
     """Render ``args.bags`` into ``args.out``; print its path."""
-    print(animate.animate(args.bags, args.out, speed=args.speed, fps=args.fps, at=args.at))
+    from pendulum3d_ros.analysis.animate import animate
+    print(animate(args.bags, args.out, speed=args.speed, fps=args.fps, at=args.at))
     return 0

@@ -2,26 +2,26 @@
 `pendulum3d param`: get, set, list and describe the parameters of a running node.
 
 What `ros2 param` does, for the pip path where there is no ros2cli, through
-`pendulum3d_ros.ros.param_client` (the standard parameter services every rclpy node offers).
+`pendulum3d_ros.ros.param_client` (the standard parameter services every rclpy node offers),
+imported when a verb runs: building the parser needs no rclpy.
 """
 
 import argparse
 import sys
 
 from pendulum3d_ros.core.exceptions import Pendulum3dError
-from pendulum3d_ros.ros.param_client import (ARRAY_FIELDS, DEFAULT_TIMEOUT, GET_LABELS,
-                                             ParameterClient, type_name)
-from rcl_interfaces.msg import ParameterType
-from rcl_interfaces.msg import ParameterValue
-from rclpy.parameter import parameter_value_to_python
+from pendulum3d_ros.ros.environment import DEFAULT_TIMEOUT
 
 
-def _format_value(value: ParameterValue) -> str:
+def _format_value(value) -> str:
+    from pendulum3d_ros.ros.param_client import ARRAY_FIELDS
+    from rclpy.parameter import parameter_value_to_python
     python = parameter_value_to_python(value)
     return str(list(python) if value.type in ARRAY_FIELDS else python)
 
 
-def _client(args) -> ParameterClient:
+def _client(args):
+    from pendulum3d_ros.ros.param_client import ParameterClient
     return ParameterClient(args.node_name, args.timeout, args.domain_id)
 
 
@@ -38,6 +38,8 @@ def _run_set(args) -> int:
 
 
 def _run_get(args) -> int:
+    from pendulum3d_ros.ros.param_client import GET_LABELS
+    from rcl_interfaces.msg import ParameterType
     with _client(args) as client:
         values = client.get_values([args.parameter_name])
     value = values.get(args.parameter_name)
@@ -50,6 +52,7 @@ def _run_get(args) -> int:
 
 
 def _run_list(args) -> int:
+    from pendulum3d_ros.ros.param_client import type_name
     with _client(args) as client:
         names = client.list_names(args.param_prefixes)
         types = {}
@@ -65,6 +68,7 @@ def _run_list(args) -> int:
 
 
 def _run_describe(args) -> int:
+    from pendulum3d_ros.ros.param_client import type_name
     with _client(args) as client:
         descriptors = client.describe([args.parameter_name])
     descriptor = descriptors.get(args.parameter_name)

@@ -1,4 +1,9 @@
-"""`pendulum3d run` and `pendulum3d demo`: the closed loop through the real nodes over DDS."""
+"""
+`pendulum3d run` and `pendulum3d demo`: the closed loop through the real nodes over DDS.
+
+The launcher (rclpy) and the figures (matplotlib) are imported when a command runs, not to
+build the parser.
+"""
 
 import argparse
 import json
@@ -6,14 +11,12 @@ from pathlib import Path
 import sys
 import time
 
-from pendulum3d_ros.analysis.animate import animate
-from pendulum3d_ros.analysis.figures import plot_bags
 from pendulum3d_ros.cli.simulate import (add_scenario_arguments, format_summary, format_table,
                                          parse_assignments, write_json)
 from pendulum3d_ros.core.config import SCENARIOS
 from pendulum3d_ros.core.controllers import ControllerKind
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.ros.launch import REALTIME_PRIORITY, run_closed_loop
+from pendulum3d_ros.ros.environment import REALTIME_PRIORITY
 
 DEMO_ROOT = Path('runs/demo')
 RACE_CLIP = 'upright_race.gif'      # the three laws on upright, side by side (README)
@@ -40,6 +43,7 @@ def timing(args):
 
 
 def run_command(args) -> int:
+    from pendulum3d_ros.ros.launch import run_closed_loop
     mode, rate = timing(args)
     if mode == 'realtime':
         print(f'pendulum3d run: note: {REALTIME_NOTE}', file=sys.stderr)
@@ -66,6 +70,9 @@ def run_command(args) -> int:
 
 def demo_command(args) -> int:
     """Both scenarios x three controllers over DDS, recorded, tabulated and plotted."""
+    from pendulum3d_ros.analysis.animate import animate
+    from pendulum3d_ros.analysis.figures import plot_bags
+    from pendulum3d_ros.ros.launch import run_closed_loop
     if args.out is None:
         # Each demo in a folder of its own; `runs/demo/latest` points at the newest.
         out = DEMO_ROOT / time.strftime('%Y%m%d-%H%M%S')

@@ -8,7 +8,8 @@
 - ``compare``: the laws at equal peak torque, and a Pareto figure.
 
 Runs go to a process pool (one worker per core) unless ``--workers 1`` or
-``--scheduler tcp://HOST:PORT`` (a Dask cluster) says otherwise.
+``--scheduler tcp://HOST:PORT`` (a Dask cluster) says otherwise. `pendulum3d_ros.analysis.study`
+(numpy, the batch simulator) is imported when a command runs, not to build the parser.
 """
 
 import json
@@ -16,7 +17,6 @@ import math
 from pathlib import Path
 import sys
 
-from pendulum3d_ros.analysis import study
 from pendulum3d_ros.cli.simulate import parse_assignments
 from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
 
@@ -45,7 +45,8 @@ def _out_dir(path) -> Path:
     return out
 
 
-def _runner(args) -> study.Runner:
+def _runner(args):
+    from pendulum3d_ros.analysis import study
     return study.Runner(workers=args.workers, scheduler=args.scheduler,
                         progress=not args.no_progress)
 
@@ -62,6 +63,7 @@ def positive_int(text: str) -> int:
 
 
 def montecarlo_command(args) -> int:
+    from pendulum3d_ros.analysis import study
     result = study.montecarlo(study.controller_names(args.controller), args.n, args.seed,
                               _runner(args), omega_max=args.omega_max,
                               duration=args.duration,
@@ -84,6 +86,7 @@ def montecarlo_command(args) -> int:
 
 
 def sweep_command(args) -> int:
+    from pendulum3d_ros.analysis import study
     result = study.sweep(args.param, study.parse_values(args.values), args.n, args.seed,
                          _runner(args), omega_max=args.omega_max, duration=args.duration,
                          parameters=parse_assignments(args.parameters),
@@ -102,6 +105,7 @@ def sweep_command(args) -> int:
 
 
 def compare_command(args) -> int:
+    from pendulum3d_ros.analysis import study
     result = study.compare(_runner(args), duration=args.duration, settle_tol=args.settle_tol,
                            pareto_points=args.pareto_points)
     table = study.compare_table(result)

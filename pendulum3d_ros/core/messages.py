@@ -13,6 +13,7 @@ import math
 from typing import Any, List, Tuple
 
 from pendulum3d_ros.core.attitude import checked_quat_to_mrp
+from pendulum3d_ros.core.cdr import stamp_ns
 from pendulum3d_ros.core.error_dynamics import Command
 from pendulum3d_ros.core.exceptions import BadMessage
 from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
@@ -21,7 +22,7 @@ from pendulum3d_ros.core.vec3 import Vec
 
 def stamp_to_ns(stamp: Any) -> int:
     """Return a builtin_interfaces/Time (sec, nanosec) as integer ns."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return stamp_ns(int(stamp.sec), int(stamp.nanosec))
 
 
 def reason(error: ValueError) -> str:

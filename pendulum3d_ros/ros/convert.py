@@ -18,6 +18,7 @@ from geometry_msgs.msg import Transform, Twist, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from pendulum3d_ros.bag.schema import split_type_name
 from pendulum3d_ros.core.attitude import checked_quat_to_mrp, mrp_to_quat
+from pendulum3d_ros.core.cdr import split_ns, stamp_ns
 from pendulum3d_ros.core.error_dynamics import Command
 from pendulum3d_ros.core.exceptions import BadMessage, BagError
 # The readings of message objects, here for the nodes (convert.reason, convert.stamp_to_ns).
@@ -32,7 +33,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 
 
 def ns_to_stamp(ns: int) -> Time:
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    sec, nanosec = split_ns(ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def state_to_msg(ns: int, p, w) -> Odometry:
@@ -82,9 +84,10 @@ def command_to_msg(ns: int, commands: Sequence[Command], dt_ns: int) -> MultiDOF
         rate, acceleration = Twist(), Twist()
         rate.angular.x, rate.angular.y, rate.angular.z = command.w
         acceleration.angular.x, acceleration.angular.y, acceleration.angular.z = command.w_dot
+        sec, nanosec = split_ns(j * dt_ns)
         msg.points.append(MultiDOFJointTrajectoryPoint(
             transforms=[transform], velocities=[rate], accelerations=[acceleration],
-            time_from_start=Duration(sec=j * dt_ns // _NS, nanosec=j * dt_ns % _NS)))
+            time_from_start=Duration(sec=sec, nanosec=nanosec)))
     return msg
 
 
@@ -100,7 +103,6 @@ def message_class(type_name: str):
 
 # --- the per-step topics as bytes (see wire.py) -------------------------------------------
 
-_NS = 1_000_000_000
 _STAMP = ('header.stamp.sec', 'header.stamp.nanosec')
 _XYZ = ('x', 'y', 'z')
 
@@ -182,7 +184,7 @@ def _decode(data: bytes, msg_type):
 
 def state_bytes(ns: int, p, w) -> bytes:
     """Return the serialized `state_to_msg(ns, p, w)`."""
-    return state_template().write((ns // _NS, ns % _NS, *mrp_to_quat(p), *w))
+    return state_template().write((*split_ns(ns), *mrp_to_quat(p), *w))
 
 
 def state_from_bytes(data: bytes):
@@ -191,22 +193,22 @@ def state_from_bytes(data: bytes):
     if msg is not None:
         return state_from_msg(msg)
     sec, nanosec, qw, qx, qy, qz, wx, wy, wz = values
-    return (sec * _NS + nanosec, checked_quat_to_mrp((qw, qx, qy, qz), 'state'),
+    return (stamp_ns(sec, nanosec), checked_quat_to_mrp((qw, qx, qy, qz), 'state'),
             _finite((wx, wy, wz), 'state angular velocity'))
 
 
 def clock_bytes(ns: int) -> bytes:
-    return clock_template().write((ns // _NS, ns % _NS))
+    return clock_template().write(split_ns(ns))
 
 
 def clock_from_bytes(data: bytes) -> int:
     values, msg = _values(clock_template(), data)
-    return stamp_to_ns(msg.clock) if msg is not None else values[0] * _NS + values[1]
+    return stamp_to_ns(msg.clock) if msg is not None else stamp_ns(values[0], values[1])
 
 
 def vector_bytes(ns: int, v, frame: str = BODY_FRAME) -> bytes:
     """Return the serialized `vector_msg(ns, v, frame)` (frame: body or world)."""
-    return vector_template(frame).write((ns // _NS, ns % _NS, *v))
+    return vector_template(frame).write((*split_ns(ns), *v))
 
 
 def vector_from_bytes(data: bytes):
@@ -216,12 +218,12 @@ def vector_from_bytes(data: bytes):
         values, msg = _values(vector_template(BODY_FRAME), data)
         if msg is not None:
             return vector_from_msg(msg)
-    return values[0] * _NS + values[1], _finite(values[2:], 'vector')
+    return stamp_ns(values[0], values[1]), _finite(values[2:], 'vector')
 
 
 def torque_bytes(ns: int, u) -> bytes:
     """Return the serialized `torque_msg(ns, u)`."""
-    return torque_template().write((ns // _NS, ns % _NS, *u))
+    return torque_template().write((*split_ns(ns), *u))
 
 
 def torque_from_bytes(data: bytes):
@@ -229,14 +231,14 @@ def torque_from_bytes(data: bytes):
     values, msg = _values(torque_template(), data)
     if msg is not None:
         return torque_from_msg(msg)
-    return values[0] * _NS + values[1], _finite(values[2:], 'torque')
+    return stamp_ns(values[0], values[1]), _finite(values[2:], 'torque')
 
 
 def command_bytes(ns: int, commands: Sequence[Command], dt_ns: int) -> bytes:
     """Return the serialized `command_to_msg(ns, commands, dt_ns)`."""
-    values = [ns // _NS, ns % _NS]
+    values = [*split_ns(ns)]
     for j, command in enumerate(commands):
-        values += (j * dt_ns // _NS, j * dt_ns % _NS, *mrp_to_quat(command.p), *command.w,
+        values += (*split_ns(j * dt_ns), *mrp_to_quat(command.p), *command.w,
                    *command.w_dot)
     return command_template(len(commands)).write(values)
 
@@ -249,11 +251,11 @@ def command_from_bytes(data: bytes) -> List[Tuple[int, Command]]:
     values, msg = _values(template, data)
     if msg is not None:
         return command_from_msg(msg)
-    start = values[0] * _NS + values[1]
+    start = stamp_ns(values[0], values[1])
     commands = []
     for j in range(2, len(values), len(_POINT)):
         point = values[j:j + len(_POINT)]
-        commands.append((start + point[0] * _NS + point[1], Command(
+        commands.append((start + stamp_ns(point[0], point[1]), Command(
             p=checked_quat_to_mrp(point[2:6], 'command'),
             w=_finite(point[6:9], 'command rate'),
             w_dot=_finite(point[9:12], 'command acceleration'))))

@@ -46,9 +46,6 @@ _PR_SET_PDEATHSIG = 1
 # with the live view, whose batches go out each turn (its lag behind the loop, up to a turn).
 TURN = 0.05
 LIVE_TURN = 0.01
-# The SCHED_FIFO priority of plant and controller the README's real-time figures were measured
-# with (`--realtime-priority`; off by default, see Speed): below the kernel's threads (50).
-REALTIME_PRIORITY = 10
 _FINAL_REPORT = re.compile(r'\[([\w.]+)\]: final report: (\{.*\})')
 #: The plant's real-time figures, `RunOutcome.summary['realtime']` (with the scheduling the
 #: plant's process ran under, e.g. 'SCHED_FIFO 10').

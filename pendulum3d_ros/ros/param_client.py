@@ -24,6 +24,7 @@ import time
 
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.ros import environment
+from pendulum3d_ros.ros.environment import DEFAULT_TIMEOUT
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
@@ -40,8 +41,6 @@ from rclpy.parameter import Parameter
 from rclpy.parameter import parameter_value_to_python
 import yaml
 
-#: Seconds to wait for a node's parameter service to appear and answer.
-DEFAULT_TIMEOUT = 5.0
 
 # How often the service's appearance is polled (rclpy's wait_for_service sleeps 0.25 s).
 _POLL_PERIOD = 0.01

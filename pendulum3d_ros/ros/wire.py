@@ -8,21 +8,23 @@ rclpy spends most of a node's time turning Python message objects into C structu
 fixed offsets, so once the bytes of one message are known the next differs only in its
 numbers. The template computes those bytes and offsets from the message definition (the
 class's field names and `SLOT_TYPES`), with the rules of classic CDR (XCDR1, what Fast DDS
-writes for ROS 2 Jazzy): a 4-byte encapsulation header (little endian), then each primitive
-aligned to its own size counted from the header's end; a string as a uint32 length counting
-its NUL, its UTF-8 bytes and the NUL; a sequence as a uint32 count then its elements; a fixed
-array as its elements alone; a nested message inline. Padding is zero, so a prototype always
-gives the same bytes. A message is written by packing numbers into a copy of them and read by
-unpacking, once the bytes other than numbers and padding (which rclpy leaves uninitialised)
-match. Bytes of another layout (another frame id, byte order or length) are left to rclpy
-(`Template.read` returns None for them). Each template checks as it is built that rclpy reads
-its bytes as the prototype; the tests compare them with rosbags' serializer byte for byte.
+writes for ROS 2 Jazzy; `pendulum3d_ros.core.cdr`): a 4-byte encapsulation header (little
+endian), then each primitive aligned to its own size counted from the header's end; a string
+as a uint32 length counting its NUL, its UTF-8 bytes and the NUL; a sequence as a uint32 count
+then its elements; a fixed array as its elements alone; a nested message inline. Padding is
+zero, so a prototype always gives the same bytes. A message is written by packing numbers into
+a copy of them and read by unpacking, once the bytes other than numbers and padding (which
+rclpy leaves uninitialised) match. Bytes of another layout (another frame id, byte order or
+length) are left to rclpy (`Template.read` returns None for them). Each template checks as it
+is built that rclpy reads its bytes as the prototype; the tests compare them with rosbags'
+serializer byte for byte.
 """
 
 import functools
 import struct
 from typing import Dict, List, Optional, Sequence, Tuple
 
+from pendulum3d_ros.core import cdr
 from rclpy.serialization import deserialize_message, serialize_message
 from rosidl_parser.definition import AbstractNestedType, AbstractSequence, AbstractString
 from rosidl_parser.definition import Array, BasicType, NamespacedType
@@ -31,8 +33,6 @@ from rosidl_parser.definition import Array, BasicType, NamespacedType
 _NUMBERS = {'double': 'd', 'float': 'f', 'int8': 'b', 'uint8': 'B', 'int16': 'h',
             'uint16': 'H', 'int32': 'i', 'uint32': 'I', 'int64': 'q', 'uint64': 'Q'}
 _CODES = {**_NUMBERS, 'boolean': '?', 'octet': 'B'}
-_HEADER = b'\x00\x01\x00\x00'        # CDR_LE, no options: rclpy's on a little-endian host
-_COUNT = struct.Struct('<I')
 
 
 @functools.lru_cache(maxsize=None)
@@ -48,13 +48,13 @@ class _Layout:
     """The CDR bytes of a message (zero padding), where its primitives sit, its padding."""
 
     def __init__(self, msg):
-        self.data = bytearray(_HEADER)
+        self.data = bytearray(cdr.HEADER)
         self.primitives: Dict[str, Tuple[int, str]] = {}    # path -> (offset, rosidl type)
         self.padding: List[Tuple[int, int]] = []
         self._message(msg, '')
 
     def _align(self, size: int) -> None:
-        pad = -(len(self.data) - len(_HEADER)) % size
+        pad = cdr.padding(len(self.data), size)
         if pad:
             self.padding.append((len(self.data), len(self.data) + pad))
             self.data += bytes(pad)
@@ -67,15 +67,14 @@ class _Layout:
         if isinstance(kind, BasicType):
             self._primitives(kind.typename, [value], [path])
         elif isinstance(kind, AbstractString):         # not a wide string
-            encoded = value.encode('utf-8') + b'\x00'
             self._align(4)
-            self.data += _COUNT.pack(len(encoded)) + encoded
+            self.data += cdr.string_bytes(value)
         elif isinstance(kind, NamespacedType):
             self._message(value, path + '.')
         elif isinstance(kind, AbstractNestedType):
             if isinstance(kind, AbstractSequence):
                 self._align(4)
-                self.data += _COUNT.pack(len(value))
+                self.data += cdr.COUNT.pack(len(value))
             elif isinstance(kind, Array) and len(value) != kind.size:
                 raise ValueError(f'{path} holds {len(value)} elements, not {kind.size}')
             inner = kind.value_type
