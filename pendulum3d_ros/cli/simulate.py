@@ -1,4 +1,9 @@
-"""`pendulum3d simulate`: one scenario through the offline simulator, summarized."""
+"""
+`pendulum3d simulate`: one scenario through the offline simulator, summarized.
+
+The simulator and the run summary are imported when a command runs; the parser needs only
+the scenario, law and integrator names.
+"""
 
 import json
 import math
@@ -8,8 +13,6 @@ from pendulum3d_ros.core.config import load_scenario, SCENARIOS
 from pendulum3d_ros.core.controllers import ControllerKind
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.plant import Integrator
-from pendulum3d_ros.core.simulation import simulate
-from pendulum3d_ros.core.summary import explain_unjoined, format_laws
 import yaml
 
 TABLE_COLUMNS = (('scenario', 'scenario', '{}'), ('controller', 'controller', '{}'),
@@ -59,6 +62,7 @@ def scenario_from_args(args):
 
 def format_summary(summary: dict) -> str:
     """Return a readable block of one run's summary."""
+    from pendulum3d_ros.core.summary import explain_unjoined, format_laws
     laws = summary.get('laws') or []
     # One law: its name; after a switch, each law and when it took over.
     named = format_laws(laws) if len(laws) > 1 else summary['controller']
@@ -110,6 +114,7 @@ def write_json(path: str, summary: dict) -> None:
 
 
 def simulate_command(args) -> int:
+    from pendulum3d_ros.core.simulation import simulate
     result = simulate(scenario_from_args(args), settle_tol=args.settle_tol)
     print(format_summary(result.summary))
     if args.json:
@@ -120,6 +125,7 @@ def simulate_command(args) -> int:
 
 def compare_command(args) -> int:
     """Run every scenario with every controller offline and print the table."""
+    from pendulum3d_ros.core.simulation import simulate
     summaries = []
     for scenario in SCENARIOS:
         for kind in ControllerKind:
