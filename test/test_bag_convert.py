@@ -12,6 +12,7 @@ reader.
 
 from pathlib import Path
 
+from helpers import messages_of_complete_chunks, write_bag
 from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
 from pendulum3d_ros import bag
@@ -19,7 +20,6 @@ from pendulum3d_ros.cli.main import main as cli_main
 from pendulum3d_ros.core.exceptions import BagError
 import pytest
 from rosbags.rosbag2 import Reader as RosbagsReader
-from test_bag import _messages_of_complete_chunks, write_bag
 import yaml
 
 FIXTURES = Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
@@ -207,7 +207,7 @@ def test_a_killed_recording_converts_up_to_its_last_chunk(tmp_path):
     cut = data[:len(data) * 2 // 3]          # inside a chunk, no summary: a hard kill
     mcap_path.write_bytes(cut)
     (tmp_path / 'run' / 'metadata.yaml').unlink()
-    kept = _messages_of_complete_chunks(cut)
+    kept = messages_of_complete_chunks(cut)
     assert 0 < len(kept) < 40 * 6
     assert convert(tmp_path / 'run', tmp_path / 'whole') == 0
     check_output(tmp_path / 'whole')

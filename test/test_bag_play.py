@@ -21,6 +21,7 @@ import signal
 import subprocess
 import time
 
+from helpers import merge_into_split_bag, STRING, VECTOR, WRENCH, write_rosbags_bag
 from mcap.reader import make_reader
 from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.cli.main import main as cli_main
@@ -37,7 +38,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rosbags.rosbag2 import Reader as RosbagsReader
 from std_msgs.msg import String
-from test_bag_foreign import merge_into_split_bag, STRING, VECTOR, WRENCH, write_rosbags_bag
 import yaml
 
 pytestmark = pytest.mark.dds

@@ -16,7 +16,7 @@ from pendulum3d_ros.ros.convert import torque_bytes, vector_bytes
 import pytest
 
 HEAVY = ('rclpy', 'matplotlib', 'numpy', 'mcap', 'pendulum3d_ros.analysis.study')
-WRAPPER = '''
+WRAPPER = """
 import json, sys
 {preamble}
 from pendulum3d_ros.cli.main import main
@@ -26,7 +26,7 @@ except SystemExit as done:
     code = done.code
 print(json.dumps({{'code': code, 'loaded': [m for m in {heavy!r} if m in sys.modules]}}),
       file=sys.stderr)
-'''
+"""
 
 
 def loaded_by(argv, preamble='', cwd=None) -> set:

@@ -16,6 +16,7 @@ import threading
 import time
 
 from geometry_msgs.msg import WrenchStamped
+from helpers import offline_states
 from nav_msgs.msg import Odometry
 import numpy as np
 from pendulum3d_ros.analysis.metrics import bag_metrics
@@ -39,12 +40,6 @@ DURATION = 2.0
 PATIENT = {'torque_timeout': 120.0}
 SWITCH_RUN = 8.0        # [s] sim time of the switching run
 REFUSAL_RUN = 15.0      # [s] sim time of the run refusing parameters
-
-
-def offline_states(scenario, switches=None):
-    result = simulate(scenario, switches=switches)
-    dt_ns = dt_nanoseconds(scenario.dt)
-    return {k * dt_ns: (p, w) for k, (p, w) in enumerate(zip(result.series.p, result.series.w))}
 
 
 def max_state_difference(samples, offline):

@@ -10,40 +10,29 @@ be acknowledged before signalling it. What the bag holds is decoded by ``mcap_ro
 
 from pathlib import Path
 import signal
-import subprocess
 import time
 
-from helpers import claim_domains
+from helpers import assert_metadata_matches_file, claim_domains, DATA_QOS, make_message
+from helpers import messages_of_complete_chunks, RecorderProcess, rosbags_messages, stamp_ns
+from helpers import TIMEOUT, TOPICS, wait_acked, wait_matched, wait_until
 from mcap_ros2.reader import read_ros2_messages
 from pendulum3d_ros import bag
 from pendulum3d_ros.bag.layout import LAYOUT_NAME, layout_text
 from pendulum3d_ros.ros.convert import message_class
-from pendulum3d_ros.ros.environment import executable, ros_environment
+from pendulum3d_ros.ros.environment import ros_environment
 from pendulum3d_ros.ros.launch import final_reports
 import pytest
 import rclpy
 from rclpy.context import Context
-from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy
 from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from test_bag import _messages_of_complete_chunks
-from test_bag import assert_metadata_matches_file
-from test_bag import make_message
-from test_bag import rosbags_messages
-from test_bag import stamp_ns
-from test_bag import TOPICS
 
 pytestmark = pytest.mark.dds
 
 DOMAIN_ID = claim_domains()
-TIMEOUT = 20.0
-# Reliable, and deep enough that no message is replaced before the recorder acknowledges it.
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
 # The latched topic: reliable + transient local, as the controller publishes it.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -72,41 +61,6 @@ def node(ros_env):
     rclpy.try_shutdown(context=context)
 
 
-class RecorderProcess:
-    """The recorder in a subprocess, its log in a file."""
-
-    def __init__(self, env, output: Path, log: Path, *parameters):
-        self.output = output
-        self.log = log
-        command = [str(executable('recorder')), '--ros-args',
-                   '-p', f'output:={output}', '-p', 'discovery_period:=0.1']
-        for parameter in parameters:
-            command += ['-p', parameter]
-        self._log_stream = open(log, 'w')
-        self.process = subprocess.Popen(command, env=env, stdout=self._log_stream,
-                                        stderr=subprocess.STDOUT)
-
-    def text(self) -> str:
-        return self.log.read_text()
-
-    def alive(self) -> bool:
-        return self.process.poll() is None
-
-    def stop(self, signum) -> int:
-        self.process.send_signal(signum)
-        try:
-            return self.process.wait(TIMEOUT)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            pytest.fail(f'recorder did not end on signal {signum}:\n{self.text()}')
-
-    def close(self) -> None:
-        if self.alive():
-            self.process.kill()
-            self.process.wait()
-        self._log_stream.close()
-
-
 @pytest.fixture
 def recorders():
     started = []
@@ -119,29 +73,6 @@ def start_recorder(recorders, env, tmp_path, *parameters, name='run') -> Recorde
     recorder = RecorderProcess(env, tmp_path / name, tmp_path / f'{name}.log', *parameters)
     recorders.append(recorder)
     return recorder
-
-
-def wait_until(predicate, what: str, recorder: RecorderProcess, timeout=TIMEOUT) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if not recorder.alive():
-            pytest.fail(f'recorder exited ({recorder.process.returncode}) while waiting for '
-                        f'{what}:\n{recorder.text()}')
-        if time.monotonic() > deadline:
-            pytest.fail(f'timed out waiting for {what}:\n{recorder.text()}')
-        time.sleep(0.02)
-
-
-def wait_matched(publishers: dict, recorder, minimum=None) -> None:
-    for topic, publisher in publishers.items():
-        needed = (minimum or {}).get(topic, 1)
-        wait_until(lambda p=publisher, n=needed: p.get_subscription_count() >= n,
-                   f'the recorder to subscribe to {topic}', recorder)
-
-
-def wait_acked(publishers: dict) -> None:
-    for topic, publisher in publishers.items():
-        assert publisher.wait_for_all_acked(Duration(seconds=TIMEOUT)), topic
 
 
 def publish(publishers: dict, count: int, first: int = 0) -> dict:
@@ -276,7 +207,7 @@ def test_sigkill_then_reindex_keeps_every_complete_chunk(node, ros_env, tmp_path
 
     assert not (recorder.output / 'metadata.yaml').exists()
     killed = mcap_path.read_bytes()
-    kept = _messages_of_complete_chunks(killed)
+    kept = messages_of_complete_chunks(killed)
     assert len(kept) >= 80
     bag.reindex(recorder.output)
     metadata = assert_metadata_matches_file(recorder.output)

@@ -14,7 +14,8 @@ import subprocess
 import sys
 import time
 
-from helpers import claim_domains
+from helpers import claim_domains, DATA_QOS, make_message, RecorderProcess, rosbags_messages
+from helpers import TIMEOUT, TOPICS, wait_acked, wait_matched, wait_until
 from mcap.reader import make_reader
 from pendulum3d_ros import bag
 from pendulum3d_ros.ros.environment import ros_environment
@@ -22,15 +23,6 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.signals import SignalHandlerOptions
-from test_bag import make_message
-from test_bag import rosbags_messages
-from test_bag import TOPICS
-from test_recorder import DATA_QOS
-from test_recorder import RecorderProcess
-from test_recorder import TIMEOUT
-from test_recorder import wait_acked
-from test_recorder import wait_matched
-from test_recorder import wait_until
 import yaml
 
 pytestmark = pytest.mark.dds

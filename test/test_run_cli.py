@@ -15,41 +15,15 @@ import signal
 import subprocess
 import time
 
+from helpers import finish, node_pid, pendulum3d, wait_for_log
 from pendulum3d_ros.cli.main import build_parser
 from pendulum3d_ros.cli.run import LIVE_RATE, timing
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.ros.environment import executable, ros_environment
-from pendulum3d_ros.ros.launch import node_pids, ProgressLine, run_closed_loop
+from pendulum3d_ros.ros.launch import ProgressLine, run_closed_loop
 import pytest
 
 pytestmark = pytest.mark.dds
-
-
-def pendulum3d(*args, env, **kwargs):
-    return subprocess.Popen([str(executable('pendulum3d')), *args], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
-
-
-def wait_for_log(path: Path, text: str, timeout: float = 60.0) -> str:
-    deadline = time.monotonic() + timeout
-    while True:
-        content = path.read_text() if path.exists() else ''
-        if text in content:
-            return content
-        assert time.monotonic() < deadline, f'{text!r} not in {path}:\n{content}'
-        time.sleep(0.1)
-
-
-def node_pid(logs: Path, node: str) -> int:
-    """Return the pid of `node` started by the run whose logs are in `logs`."""
-    pids = node_pids(logs)
-    assert node in pids, f'no {node} process of the run in {logs}: {pids}'
-    return pids[node]
-
-
-def finish(proc, timeout=120):
-    out, err = proc.communicate(timeout=timeout)
-    return proc.returncode, out, err
 
 
 @pytest.fixture

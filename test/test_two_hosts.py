@@ -13,6 +13,7 @@ import os
 import signal
 import subprocess
 
+from helpers import offline_states
 import numpy as np
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.metrics import bag_metrics
@@ -21,7 +22,6 @@ from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros.convert import state_from_bytes
 from pendulum3d_ros.ros.environment import executable, ros_environment
 import pytest
-from test_nodes import offline_states
 import yaml
 
 pytestmark = pytest.mark.dds

@@ -63,35 +63,35 @@ def positive_int(text: str) -> int:
 
 
 def montecarlo_command(args) -> int:
-    from pendulum3d_ros.analysis import study
+    from pendulum3d_ros.analysis import study, study_report
     result = study.montecarlo(study.controller_names(args.controller), args.n, args.seed,
                               _runner(args), omega_max=args.omega_max,
                               duration=args.duration,
                               parameters=parse_assignments(args.parameters),
                               settle_tol=args.settle_tol, lift_limit=_lift(args))
     report = result['report']
-    table = study.montecarlo_table(report)
+    table = study_report.montecarlo_table(report)
     print(table)
     if args.json:
         _write_json(args.json, report)
     if args.out:
         out = _out_dir(args.out)
         (out / 'montecarlo.md').write_text(table + '\n')
-        study.cdf_figure(result['raw'], report['T_c'], report['bound_sup_s'],
-                         out / 'montecarlo_cdf.png',
-                         f'settling times, n = {args.n} per law, |w0| <= {args.omega_max:g} '
-                         f'rad/s, seed {args.seed}')
+        study_report.cdf_figure(result['raw'], report['T_c'], report['bound_sup_s'],
+                                out / 'montecarlo_cdf.png',
+                                f'settling times, n = {args.n} per law, |w0| <= '
+                                f'{args.omega_max:g} rad/s, seed {args.seed}')
         print(f'table and figure written to {out}', file=sys.stderr)
     return 0
 
 
 def sweep_command(args) -> int:
-    from pendulum3d_ros.analysis import study
+    from pendulum3d_ros.analysis import study, study_report
     result = study.sweep(args.param, study.parse_values(args.values), args.n, args.seed,
                          _runner(args), omega_max=args.omega_max, duration=args.duration,
                          parameters=parse_assignments(args.parameters),
                          settle_tol=args.settle_tol, lift_limit=_lift(args))
-    table = study.sweep_table(result)
+    table = study_report.sweep_table(result)
     print(table)
     if args.json:
         _write_json(args.json, result)
@@ -99,23 +99,23 @@ def sweep_command(args) -> int:
         out = _out_dir(args.out)
         name = args.param.replace('.', '_')
         (out / f'sweep_{name}.md').write_text(table + '\n')
-        study.sweep_figure(result, out / f'sweep_{name}.png')
+        study_report.sweep_figure(result, out / f'sweep_{name}.png')
         print(f'table and figure written to {out}', file=sys.stderr)
     return 0
 
 
 def compare_command(args) -> int:
-    from pendulum3d_ros.analysis import study
+    from pendulum3d_ros.analysis import study, study_report
     result = study.compare(_runner(args), duration=args.duration, settle_tol=args.settle_tol,
                            pareto_points=args.pareto_points)
-    table = study.compare_table(result)
+    table = study_report.compare_table(result)
     print(table)
     if args.json:
         _write_json(args.json, result)
     if args.out:
         out = _out_dir(args.out)
         (out / 'compare.md').write_text(table + '\n')
-        study.pareto_figure(result, out / 'compare_pareto.png')
+        study_report.pareto_figure(result, out / 'compare_pareto.png')
         print(f'table and figure written to {out}', file=sys.stderr)
     return 0
 
