@@ -26,9 +26,10 @@ writers, and message types not installed here (decoded from the schemas the bag 
 memory bounded by a chunk (info: by the files' summaries; plot: by a decimation buffer).
 
 The work is done by `pendulum3d_ros.bag`, `pendulum3d_ros.analysis` and (play, replay over
-DDS) `pendulum3d_ros.ros`, each imported when the command that needs it runs (the parser needs
-none: rclpy and matplotlib are the heaviest imports); an error of the package's raised there
-reaches the dispatcher, which prints it and exits with status 2.
+DDS) `pendulum3d_ros.ros`, each imported when the command that needs it runs: the parser needs
+only the bag floor's compression names, never rclpy or matplotlib (the heaviest imports). An
+error of the package's raised there reaches the dispatcher, which prints it and exits with
+status 2.
 """
 
 import argparse
