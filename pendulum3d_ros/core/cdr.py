@@ -76,9 +76,10 @@ def stamped_vector3(data: bytes, skip: int):
     None for bytes of another encapsulation or too short for the layout, for the caller to
     decode another way.
     """
-    order = byte_order(data)
-    if order is None or len(data) < HEADER_SIZE + 12:
+    # `byte_order` inline: this runs once per message of a long bag.
+    if len(data) < HEADER_SIZE + 12 or data[0] != 0 or data[1] not in (0, 1):
         return None
+    order = '<' if data[1] else '>'
     sec, nanosec, length = _STAMP_AND_LENGTH[order].unpack_from(data, HEADER_SIZE)
     start = HEADER_SIZE + 12 + length
     start += padding(start, 8) + 8 * skip
