@@ -16,10 +16,10 @@ import threading
 import time
 
 from geometry_msgs.msg import WrenchStamped
-from helpers import exit_code, ROSOUT_COMPLAINT, run_keeping_samples
+from helpers import exit_code, offline_states, ROSOUT_COMPLAINT, run_keeping_samples
 from nav_msgs.msg import Odometry
 import numpy as np
-from pendulum3d_ros.analysis.figures import bag_metrics
+from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.core.config import load_scenario, scenario_path
 from pendulum3d_ros.core.controllers import ControllerKind
@@ -27,8 +27,9 @@ from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros import qos
 from pendulum3d_ros.ros.environment import executable
+from pendulum3d_ros.ros.environment import REALTIME_PRIORITY
 from pendulum3d_ros.ros.final_report import read, REPORTS_ENV
-from pendulum3d_ros.ros.launch import REALTIME_PRIORITY, run_closed_loop
+from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.param_client import set_parameters
 from pendulum3d_ros.ros.processes import node_pids, reports
 import pytest
@@ -41,12 +42,6 @@ DURATION = 2.0
 PATIENT = {'torque_timeout': 120.0}
 SWITCH_RUN = 8.0        # [s] sim time of the switching run
 REFUSAL_RUN = 15.0      # [s] sim time of the run refusing parameters
-
-
-def offline_states(scenario, switches=None):
-    result = simulate(scenario, switches=switches)
-    dt_ns = dt_nanoseconds(scenario.dt)
-    return {k * dt_ns: (p, w) for k, (p, w) in enumerate(zip(result.series.p, result.series.w))}
 
 
 def max_state_difference(samples, offline):

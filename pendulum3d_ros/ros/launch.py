@@ -49,9 +49,6 @@ TURN = 0.05
 LIVE_TURN = 0.01
 # [s] after the plant's end, for the last torques and diagnostics still in flight.
 SETTLE = 5.0
-# The SCHED_FIFO priority of plant and controller the README's real-time figures were measured
-# with (`--realtime-priority`; off by default, see Speed): below the kernel's threads (50).
-REALTIME_PRIORITY = 10
 # What controller and reference publish: the recorder must have subscribed before the plant
 # starts, or the first samples would be missing from the bag.
 _CONTROLLER_TOPICS = tuple(t.name for t in published_by('controller') + published_by('reference'))
