@@ -5,11 +5,12 @@ The scalar core (`simulation.simulate`) is the reference. This module runs the s
 numpy arrays over the batch axis and, wherever it can, calls the *same* functions: a batch
 vector is a tuple of three arrays of shape (N,) (the layout of `vec3`, one array per
 component), so `vec3`, `attitude.mrp_to_dcm`, `attitude.sigma`, `plant.dynamics`, the
-Euler/RK4 steppers of `plant`, `error_dynamics.df1_dx1` and the laws' shared helpers evaluate
-unchanged, in the same order of operations, on whole batches. Only what branches per value
-or calls `math` is written again here: the norm, eq. (10) with its quaternion fallback, the
-shadow-set switch, the quaternion round trip, g_p1 (eq. 24) and its Jacobian, P(t)
-(eq. 29-30), sat(s), sig() and the three laws' `output`.
+Euler/RK4 steppers of `plant` and `error_dynamics.df1_dx1` evaluate unchanged, in the same
+order of operations, on whole batches. The three laws of `controllers` and the metrics of
+`summary.RunSummary` are the very objects the scalar core uses, given `ArrayMath` (numpy's
+sqrt, exp, pow and where) instead of `vec3.FloatMath`. Only what branches per value is
+written again here: eq. (10) with its quaternion fallback, the shadow-set switch, the lift,
+the quaternion round trip; and exact fast forms of the products with zeros (below).
 
 The results equal the scalar core's bit for bit where numpy's exp and power round as the C
 library's, and not always elsewhere: with AVX-512 numpy dispatches its own, one ulp off in
@@ -25,22 +26,20 @@ operation on contiguous rows.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 import math
 import time
 from typing import Callable, Dict, Optional, Tuple
 
 import numpy as np
-from pendulum3d_ros.core import controllers
 from pendulum3d_ros.core.attitude import (EQ10_MIN_ZETA_SQUARED, mrp_rate, mrp_to_dcm, mrp_to_quat,
                                           via_quaternion)
 from pendulum3d_ros.core.config import Scenario
-from pendulum3d_ros.core.controllers import (ControllerConfig, ControllerKind, GfntsmcGains,
-                                             Variant, x2_drift_in_x1)
 from pendulum3d_ros.core.error_dynamics import Command, ErrorState
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.plant import STEPPERS
 from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
+from pendulum3d_ros.core.summary import RunSummary
 from pendulum3d_ros.core.vec3 import add, cross, dot, matmul, matvec, scale, sub, transpose
 
 BVec = Tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -277,9 +276,9 @@ class FastPlant:
         total = add(sub(gravity, cross(w, self.jw(w))), torque)
         return mrp_rate(p, w), self.j_inv_times(total)
 
-    def apply_delta(self, e: ErrorState, sigma_inv, v: BVec) -> BVec:
+    def apply_delta(self, e: ErrorState, v: BVec) -> BVec:
         """Return -Delta v = -4 J Sigma(x1)^-1 v (eq. 33; controllers._apply_delta)."""
-        return scale(-4.0, self.jw(matvec(sigma_inv, v)))
+        return scale(-4.0, self.jw(matvec(fast_sigma_inverse(e.x1, e.sigma), v)))
 
 
 # --- error state (eq. 9-18) ------------------------------------------------------------------
@@ -317,112 +316,7 @@ def batch_error_state(p: BVec, w: BVec, command: Command, plant: FastPlant,
     return e, crossed, reanchor
 
 
-# --- the laws --------------------------------------------------------------------------------
-
-def sat(s: BVec, epsilon: float) -> BVec:
-    """Return s / (|s| + epsilon) per trajectory (controllers._sat)."""
-    return scale(1.0 / (norm(s) + epsilon), s)
-
-
-def g_p(x: BVec, T_c: float, p: float, delta: float = 0.0) -> BVec:
-    """Return g_p of eq. (24) per trajectory, regularized by delta (controllers.g_p)."""
-    rho = np.sqrt(dot(x, x) + delta * delta)
-    zero = rho == 0.0
-    rho = np.where(zero, 1.0, rho)
-    rp = rho ** p
-    k = np.where(zero, 0.0, np.exp(rp) / (T_c * p * rp))
-    return scale(k, x)
-
-
-def g_p_jacobian(x: BVec, T_c: float, p: float, delta: float = 0.0):
-    """Return dg_p/dx per trajectory (controllers.g_p_jacobian), zero where rho = 0."""
-    rho = np.sqrt(dot(x, x) + delta * delta)
-    zero = rho == 0.0
-    rho = np.where(zero, 1.0, rho)
-    rp = rho ** p
-    k = np.where(zero, 0.0, np.exp(rp) / (T_c * p))
-    inv_rp = 1.0 / rp
-    c = p * (1.0 - inv_rp) / (rho * rho)
-    # Element (i, j) = k ((1 / rp) I_ij + c (x_i x_j)), in the scalar function's order.
-    xx = {(i, j): x[i] * x[j] for i in range(3) for j in range(i, 3)}
-    rows = []
-    for i in range(3):
-        row = []
-        for j in range(3):
-            off = c * xx[(min(i, j), max(i, j))]
-            row.append(k * (inv_rp + off) if i == j else k * off)
-        rows.append(tuple(row))
-    return tuple(rows)
-
-
-def decay_P(tau, T: float):
-    """Return (p(tau), dp/dtau) of eq. (29)-(30) per trajectory (controllers.decay_P)."""
-    if isinstance(tau, float):
-        return controllers.decay_P(tau, T)
-    a = 1.0 - tau / T
-    after = tau > T
-    return np.where(after, 0.0, a * a), np.where(after, 0.0, -2.0 * a / T)
-
-
-def _where(mask: np.ndarray, new: BVec, old: BVec) -> BVec:
-    return tuple(np.where(mask, n, o) for n, o in zip(new, old))
-
-
-class _SigmaAnchored:
-    """A law whose s subtracts a decaying sigma(x1(t0)): t0 and sigma0 per row."""
-
-    def __init__(self, gains, n: int):
-        self.gains = gains
-        self.t0 = 0.0          # one number until a re-anchor of some rows makes it an array
-        self.n = n
-        self.sigma0 = None
-
-    def anchor(self, t: float, e: ErrorState, mask: Optional[np.ndarray] = None) -> None:
-        """Anchor every row (mask None) or the rows of `mask` at t: s(t) = 0 (eq. 43)."""
-        sigma0 = self.sigma_of(e)
-        if mask is None or self.sigma0 is None:
-            self.t0, self.sigma0 = t, sigma0
-        else:
-            self.t0 = np.where(mask, t, self.t0)
-            self.sigma0 = _where(mask, sigma0, self.sigma0)
-
-
-class BatchGptsmc(_SigmaAnchored):
-    """The GPTSMC of `controllers.Gptsmc` (eq. 27-33) on a batch; t0 and sigma0 per row."""
-
-    def sigma_of(self, e: ErrorState) -> BVec:
-        g = self.gains
-        return add(e.f1, g_p(e.x1, g.T_c, g.p1, g.delta))
-
-    def output(self, t: float, e: ErrorState, plant: FastPlant) -> Tuple[BVec, BVec]:
-        """Return (u, s) of eq. (32) (chain-rule form unless the variant is printed)."""
-        g = self.gains
-        P, P_dot = decay_P(t - self.t0, g.T)
-        s = sub(self.sigma_of(e), scale(P, self.sigma0))                # eq. (27)
-        jac = g_p_jacobian(e.x1, g.T_c, g.p1, g.delta)
-        if g.variant is Variant.CONSISTENT:
-            g_term = matvec(jac, e.f1)
-        else:
-            g_term = matvec(jac, g_p(e.x1, g.T_c, g.p1, g.delta))
-        v = add(add(x2_drift_in_x1(e), g_term),
-                sub(scale(g.kappa, sat(s, g.epsilon)), scale(P_dot, self.sigma0)))
-        return plant.apply_delta(e, fast_sigma_inverse(e.x1, e.sigma), v), s
-
-
-class BatchGsmc(_SigmaAnchored):
-    """The GSMC of `controllers.Gsmc` on a batch."""
-
-    def sigma_of(self, e: ErrorState) -> BVec:
-        return add(e.f1, scale(self.gains.c, e.x1))
-
-    def output(self, t: float, e: ErrorState, plant: FastPlant) -> Tuple[BVec, BVec]:
-        g = self.gains
-        decay = exp_of_time(self.t0, t, g.lam)
-        s = sub(self.sigma_of(e), scale(decay, self.sigma0))
-        v = add(add(x2_drift_in_x1(e), scale(g.c, e.f1)),
-                add(scale(g.lam * decay, self.sigma0), scale(g.kappa, sat(s, g.epsilon))))
-        return plant.apply_delta(e, fast_sigma_inverse(e.x1, e.sigma), v), s
-
+# --- the laws (controllers, evaluated on arrays) ----------------------------------------------
 
 _EXPONENTS: Dict[tuple, np.ndarray] = {}
 
@@ -444,59 +338,34 @@ def power(x: np.ndarray, a: float) -> np.ndarray:
     return np.power(x, exponent)
 
 
-def exp_of_time(t0, t: float, rate: float):
-    """Return exp(-rate (t - t0)); math.exp while t0 is one number for the whole batch."""
-    if isinstance(t0, float):
-        return math.exp(-rate * (t - t0))
-    return np.exp(-rate * (t - t0))
+def _exp(x):
+    # A time shared by the whole batch (every row anchored at one t0) is one float: math.exp
+    # rounds it as the scalar core does.
+    return math.exp(x) if isinstance(x, float) else np.exp(x)
 
 
-def sig(x: BVec, a: float) -> BVec:
-    """Return |x|^a sign(x) componentwise (controllers.sig)."""
-    return tuple(np.copysign(power(np.abs(v), a), v) for v in x)
+class ArrayMath:
+    """`vec3.FloatMath` on arrays of shape (N,): the laws' and the summary's `xp` on a batch."""
+
+    sqrt = staticmethod(np.sqrt)
+    exp = staticmethod(_exp)
+    fabs = staticmethod(np.abs)
+    copysign = staticmethod(np.copysign)
+    power = staticmethod(power)
+    maximum = staticmethod(np.maximum)
+    where = staticmethod(np.where)
 
 
-class BatchGfntsmc:
-    """The GFNTSMC of `controllers.Gfntsmc` on a batch."""
-
-    def __init__(self, gains: GfntsmcGains, n: int):
-        self.gains = gains
-        self.t0 = 0.0
-        self.n = n
-        self.a = self.b = None
-
-    def anchor(self, t: float, e: ErrorState, mask: Optional[np.ndarray] = None) -> None:
-        a, b = e.x1, add(e.f1, scale(self.gains.lam, e.x1))
-        if mask is None or self.a is None:
-            self.t0, self.a, self.b = t, a, b
+def anchor_rows(law, t: float, e: ErrorState, mask: np.ndarray) -> None:
+    """Anchor the rows of `mask` at t (s(t) = 0 there); the other rows keep their anchor."""
+    kept = {f.name: getattr(law, f.name) for f in fields(law) if f.name not in ('gains', 'xp')}
+    law.anchor(t, e)
+    for name, old in kept.items():
+        new = getattr(law, name)
+        if isinstance(new, tuple):
+            setattr(law, name, tuple(np.where(mask, n, o) for n, o in zip(new, old)))
         else:
-            self.t0 = np.where(mask, t, self.t0)
-            self.a, self.b = _where(mask, a, self.a), _where(mask, b, self.b)
-
-    def output(self, t: float, e: ErrorState, plant: FastPlant) -> Tuple[BVec, BVec]:
-        g = self.gains
-        lam, tau, a, b = g.lam, t - self.t0, self.a, self.b
-        decay = exp_of_time(self.t0, t, lam)
-        phi = scale(decay, add(a, scale(tau, b)))
-        phi_dot = scale(decay, sub(b, scale(lam, add(a, scale(tau, b)))))
-        phi_ddot = scale(decay * lam, sub(scale(lam, add(a, scale(tau, b))), scale(2.0, b)))
-        xi, xi_dot = sub(e.x1, phi), sub(e.f1, phi_dot)
-        s = add(add(xi, scale(g.k1, sig(xi, g.gamma1))), scale(g.k2, sig(xi_dot, g.gamma2)))
-        gain = tuple(1.0 + g.k1 * g.gamma1 * power(np.abs(v), g.gamma1 - 1.0) for v in xi)
-        terminal = scale(1.0 / (g.k2 * g.gamma2),
-                         tuple(u * v for u, v in zip(sig(xi_dot, 2.0 - g.gamma2), gain)))
-        v = add(sub(x2_drift_in_x1(e), phi_ddot),
-                add(terminal, scale(g.kappa, sat(s, g.epsilon))))
-        return plant.apply_delta(e, fast_sigma_inverse(e.x1, e.sigma), v), s
-
-
-_BATCH_LAWS = {ControllerKind.GPTSMC: BatchGptsmc, ControllerKind.GSMC: BatchGsmc,
-               ControllerKind.GFNTSMC: BatchGfntsmc}
-
-
-def make_batch_law(config: ControllerConfig, n: int):
-    """Return an unanchored batch law of the configuration's active kind for n rows."""
-    return _BATCH_LAWS[config.kind](config.gains(), n)
+            setattr(law, name, np.where(mask, new, old))
 
 
 # --- the loop --------------------------------------------------------------------------------
@@ -506,11 +375,10 @@ class BatchResult:
     """
     Per-trajectory outcome of a batch run.
 
-    `metrics` holds arrays of length N: settling_time_s (NaN: never settled),
-    attitude_error_at_tc, final_attitude_error, max_sliding_norm, peak_torque_norm,
-    torque_tv_after_settle (NaN where undefined), crossings (180 degree passages of the
-    attitude error), reanchors (lift limit exceeded: the law restarted). `series`, when
-    recorded, maps t, p, w, x1, x2, s, u to arrays of shape (steps, N, 3) (t: (steps,)).
+    `metrics` holds arrays of length N: the `summary.METRIC_KEYS` (NaN where the scalar summary
+    has None), crossings (180 degree passages of the attitude error), reanchors (lift limit
+    exceeded: the law restarted). `series`, when recorded, maps t, p, w, x1, x2, s, u to
+    arrays of shape (steps, N, 3) (t: (steps,)).
     """
 
     final_p: np.ndarray
@@ -560,25 +428,14 @@ def simulate_batch(scenario: Scenario, p0, w0, settle_tol: float = 1e-3,
     dt = dt_ns * 1e-9
     steps = step_count(scenario.duration, scenario.dt)
     stepper = STEPPERS[scenario.integrator]
-    law = make_batch_law(scenario.controller, n)
+    law = scenario.controller.make_law(ArrayMath)
+    summary = RunSummary(scenario.controller.gptsmc.T_c, settle_tol, ArrayMath)
     fast = FastPlant(plant)
-    T_c = scenario.controller.gptsmc.T_c
     x = (to_components(p_arr), to_components(w_arr))
     previous = None
-    last_above = np.full(n, -1)          # last step with |x1| >= settle_tol
-    cum_tv = np.zeros(n)                 # sum |u_{k+1} - u_k| up to the current step
-    tv_at_settle = np.zeros(n)           # cum_tv at the step after the last violation
-    peak_u = np.zeros(n)
-    max_s = np.zeros(n)
     crossings = np.zeros(n, dtype=int)
     reanchors = np.zeros(n, dtype=int)
-    at_tc = np.full(n, np.nan)
-    t_grid = [k * dt_ns * 1e-9 for k in range(steps)]
-    k_tc = int(np.searchsorted(t_grid, T_c - 1e-12))
-    k_mark = -1 if mark_time is None else int(np.searchsorted(t_grid, mark_time - 1e-12))
-    at_mark = np.full(n, np.nan)
-    u_prev = None
-    x1_norm = None
+    at_mark = None
     names = ('p', 'w', 'x1', 'x2', 's', 'u')
     series = {name: np.empty((steps, n, 3)) for name in names} if record else None
     start = time.perf_counter()
@@ -591,23 +448,15 @@ def simulate_batch(scenario: Scenario, p0, w0, settle_tol: float = 1e-3,
         if k == 0:
             law.anchor(t, e)
         elif reanchor.any():
-            law.anchor(t, e, reanchor)
+            anchor_rows(law, t, e, reanchor)
         crossings += crossed
         reanchors += reanchor
-        u, s = law.output(t, e, fast)
+        v, s = law.control(t, e)
+        u = fast.apply_delta(e, v)
         previous = e.x1
-        x1_norm = norm(e.x1)
-        last_above = np.where(x1_norm >= settle_tol, k, last_above)
-        if u_prev is not None:
-            cum_tv += norm(sub(u, u_prev))
-        tv_at_settle = np.where(last_above == k - 1, cum_tv, tv_at_settle)
-        u_prev = u
-        np.maximum(peak_u, norm(u), out=peak_u)
-        np.maximum(max_s, norm(s), out=max_s)
-        if k == k_tc:
-            at_tc = x1_norm
-        if k == k_mark:
-            at_mark = x1_norm
+        summary.add(t, e.x1, s, u)
+        if at_mark is None and mark_time is not None and t >= mark_time - 1e-12:
+            at_mark = norm(e.x1)
         if record:
             # Component by component: stacking the three arrays (from_components) costs five
             # times as much, 7 % of a recorded run of a small batch (N = 2).
@@ -621,29 +470,12 @@ def simulate_batch(scenario: Scenario, p0, w0, settle_tol: float = 1e-3,
         if progress is not None and k % 1000 == 0:
             progress(k)
     wall = time.perf_counter() - start
-    t_of = np.arange(steps) * dt_ns * 1e-9
-    settle_index = last_above + 1
-    settled = settle_index < steps
-    settling = np.where(settled, t_of[np.minimum(settle_index, steps - 1)], np.nan)
-    t_end = t_of[-1]
-    span = t_end - t_of[np.minimum(settle_index, steps - 1)]
-    tv_defined = settled & (span > 0.0)
-    tv_after = np.where(tv_defined, (cum_tv - tv_at_settle) / np.where(tv_defined, span, 1.0),
-                        np.nan)
-    # A run settled from its first step has tv_at_settle = 0 (nothing before it): correct.
-    metrics = {
-        'settling_time_s': settling,
-        'attitude_error_at_tc': np.asarray(at_tc, dtype=float) * np.ones(n),
-        'final_attitude_error': x1_norm,
-        'max_sliding_norm': max_s,
-        'peak_torque_norm': peak_u,
-        'torque_tv_after_settle': tv_after,
-        'crossings': crossings,
-        'reanchors': reanchors,
-    }
+    metrics = {key: np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+               for key, value in summary.metric_values().items()}
+    metrics.update(crossings=crossings, reanchors=reanchors)
     if mark_time is not None:
-        metrics['attitude_error_at_mark'] = np.asarray(at_mark, dtype=float) * np.ones(n)
+        metrics['attitude_error_at_mark'] = np.full(n, np.nan) if at_mark is None else at_mark
     if record:
-        series['t'] = t_of
+        series['t'] = np.arange(steps) * dt_ns * 1e-9
     return BatchResult(final_p=from_components(x[0]), final_w=from_components(x[1]),
                        metrics=metrics, steps=steps, wall_time_s=wall, series=series)

@@ -11,22 +11,27 @@ makes s(t0) = 0, so there is no reaching phase. `anchor(t0, e)` may be called at
 controller node re-anchors when the law or a gain changes); until then the first call of
 `output` anchors at its own instant. The switching function is the paper's boundary-layer
 sign(s) ~ s / (|s| + epsilon).
+
+Each law is one piece of code for both paths: `xp` (a law's field, see `vec3`) supplies sqrt,
+exp, powers and branches, so the controller node evaluates it on floats (`vec3.FloatMath`) and
+the batch engine on vectors whose components are arrays of N trajectories (`batch.ArrayMath`).
+`control` returns (v, s) with u = -Delta v; `output` applies Delta (the batch engine applies
+its own exact fast form of it).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
 import enum
-import math
-from typing import Optional, Union
+from typing import Optional, Tuple, Union
 
 from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import sigma_inverse
 from pendulum3d_ros.core.error_dynamics import ErrorState
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.plant import PlantParams
-from pendulum3d_ros.core.vec3 import (add, hadamard, IDENTITY, Mat, mat_add, mat_scale, matvec,
-                                      norm, outer, scale, sub, Vec, ZERO)
+from pendulum3d_ros.core.vec3 import (add, dot, FloatMath, hadamard, Mat, matvec, scale, sub, Vec,
+                                      ZERO)
 
 
 class ControllerKind(enum.Enum):
@@ -65,9 +70,9 @@ class ControlOutput:
     x2: Vec
 
 
-def _sat(s: Vec, epsilon: float) -> Vec:
+def _sat(s: Vec, epsilon: float, xp=FloatMath) -> Vec:
     """Return s / (|s| + epsilon), the paper's smooth stand-in for s / |s|."""
-    return scale(1.0 / (norm(s) + epsilon), s)
+    return scale(1.0 / (xp.sqrt(dot(s, s)) + epsilon), s)
 
 
 def _apply_delta(e: ErrorState, params: PlantParams, v: Vec) -> Vec:
@@ -81,10 +86,10 @@ def x2_drift_in_x1(e: ErrorState) -> Vec:
 
 
 def eq37_rate(e: ErrorState, params: PlantParams, d: Vec, s: Vec, kappa: float,
-              epsilon: float) -> Vec:
+              epsilon: float, xp=FloatMath) -> Vec:
     """Return df1/dx2 B d - kappa sat(s) = 1/4 Sigma(x1) J^-1 d - kappa sat(s) (eq. 37)."""
     return sub(scale(0.25, matvec(e.sigma, matvec(params.inertia_inv, d))),
-               scale(kappa, _sat(s, epsilon)))
+               scale(kappa, _sat(s, epsilon, xp)))
 
 
 # --- GPTSMC (eq. 24-33) ---------------------------------------------------------------------
@@ -124,7 +129,7 @@ class GptsmcGains:
         object.__setattr__(self, 'delta', checks.non_negative('delta', self.delta))
 
 
-def g_p(x: Vec, T_c: float, p: float, delta: float = 0.0) -> Vec:
+def g_p(x: Vec, T_c: float, p: float, delta: float = 0.0, xp=FloatMath) -> Vec:
     """
     Return the g_p of eq. (24), exp(rho^p) x / (T_c p rho^p), rho = sqrt(|x|^2 + delta^2).
 
@@ -138,14 +143,14 @@ def g_p(x: Vec, T_c: float, p: float, delta: float = 0.0) -> Vec:
     and Loukianov, "A Lyapunov-like characterization of predefined-time stability", IEEE
     Trans. Automatic Control 65(11), 2020 (the same group's g_p is eq. (24), ref. [46, 47]).
     """
-    rho = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + delta * delta)
-    if rho == 0.0:
-        return ZERO
-    rp = rho ** p
-    return scale(math.exp(rp) / (T_c * p * rp), x)
+    rho = xp.sqrt(dot(x, x) + delta * delta)
+    zero = rho == 0.0
+    rho = xp.where(zero, 1.0, rho)              # g_p(0) = 0; any finite rho keeps it so
+    rp = xp.power(rho, p)
+    return scale(xp.where(zero, 0.0, xp.exp(rp) / (T_c * p * rp)), x)
 
 
-def g_p_jacobian(x: Vec, T_c: float, p: float, delta: float = 0.0) -> Mat:
+def g_p_jacobian(x: Vec, T_c: float, p: float, delta: float = 0.0, xp=FloatMath) -> Mat:
     """
     Return dg_p/dx = exp(rho^p) / (T_c p) [rho^-p I + p (1 - rho^-p) x x' / rho^2].
 
@@ -155,21 +160,27 @@ def g_p_jacobian(x: Vec, T_c: float, p: float, delta: float = 0.0) -> Mat:
     |x|^-p at the origin, where it is returned as zero (it only ever multiplies vectors that
     vanish faster there); with delta > 0 it is bounded by exp(delta^p) / (T_c p delta^p).
     """
-    rho = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + delta * delta)
-    if rho == 0.0:
-        return mat_scale(0.0, IDENTITY)
-    rp = rho ** p
-    k = math.exp(rp) / (T_c * p)
-    return mat_scale(k, mat_add(mat_scale(1.0 / rp, IDENTITY),
-                                mat_scale(p * (1.0 - 1.0 / rp) / (rho * rho), outer(x, x))))
+    rho = xp.sqrt(dot(x, x) + delta * delta)
+    zero = rho == 0.0
+    rho = xp.where(zero, 1.0, rho)
+    rp = xp.power(rho, p)
+    k = xp.where(zero, 0.0, xp.exp(rp) / (T_c * p))
+    inv_rp = 1.0 / rp
+    c = p * (1.0 - inv_rp) / (rho * rho)
+    # k (rp^-1 I + c x x') without the identity's zeros (y + 0 = y): a third of the work on
+    # a batch, the same numbers.
+    x0, x1, x2 = x
+    m01, m02, m12 = k * (c * (x0 * x1)), k * (c * (x0 * x2)), k * (c * (x1 * x2))
+    return ((k * (inv_rp + c * (x0 * x0)), m01, m02),
+            (m01, k * (inv_rp + c * (x1 * x1)), m12),
+            (m02, m12, k * (inv_rp + c * (x2 * x2))))
 
 
-def decay_P(tau: float, T: float) -> tuple:
+def decay_P(tau: float, T: float, xp=FloatMath) -> tuple:
     """Return (p(tau), dp/dtau) of eq. (29)-(30): (1 - tau/T)^2 on [0, T], zero after."""
-    if tau > T:
-        return 0.0, 0.0
     a = 1.0 - tau / T
-    return a * a, -2.0 * a / T
+    after = tau > T
+    return xp.where(after, 0.0, a * a), xp.where(after, 0.0, -2.0 * a / T)
 
 
 @dataclass
@@ -192,10 +203,12 @@ class Gptsmc:
     gains: GptsmcGains = field(default_factory=GptsmcGains)
     t0: Optional[float] = None
     sigma0: Vec = ZERO
+    xp: type = field(default=FloatMath, repr=False, compare=False)
 
     def sigma_of(self, e: ErrorState) -> Vec:
+        """Return sigma(x1) of eq. (28)."""
         g = self.gains
-        return add(e.f1, g_p(e.x1, g.T_c, g.p1, g.delta))
+        return add(e.f1, g_p(e.x1, g.T_c, g.p1, g.delta, self.xp))
 
     def anchor(self, t0: float, e: ErrorState) -> None:
         """Start the law at t0: sigma(x10) := sigma(x1(t0)), so that s(t0) = 0 (eq. 43)."""
@@ -203,28 +216,35 @@ class Gptsmc:
 
     def sliding(self, t: float, e: ErrorState) -> Vec:
         """Return s of eq. (27)."""
-        P, _ = decay_P(t - self.t0, self.gains.T)
+        P, _ = decay_P(t - self.t0, self.gains.T, self.xp)
         return sub(self.sigma_of(e), scale(P, self.sigma0))
 
-    def output(self, t: float, e: ErrorState, params: PlantParams) -> ControlOutput:
-        """Return the torque of eq. (32) (chain-rule form by default) and s."""
-        if self.t0 is None:
-            self.anchor(t, e)
-        gains = self.gains
-        _, P_dot = decay_P(t - self.t0, gains.T)
-        s = self.sliding(t, e)
-        jac = g_p_jacobian(e.x1, gains.T_c, gains.p1, gains.delta)
-        if gains.variant is Variant.CONSISTENT:
+    def control(self, t: float, e: ErrorState) -> Tuple[Vec, Vec]:
+        """Return (v, s): u = -Delta v is eq. (32) (chain-rule form by default), s eq. (27)."""
+        g, xp = self.gains, self.xp
+        P, P_dot = decay_P(t - self.t0, g.T, xp)                          # (29), (30)
+        g_p1 = g_p(e.x1, g.T_c, g.p1, g.delta, xp)                        # (24)
+        s = sub(add(e.f1, g_p1), scale(P, self.sigma0))                   # (27), (28)
+        jac = g_p_jacobian(e.x1, g.T_c, g.p1, g.delta, xp)
+        if g.variant is Variant.CONSISTENT:
             g_term = matvec(jac, e.f1)                                      # d g / dt
         else:
-            g_term = matvec(jac, g_p(e.x1, gains.T_c, gains.p1, gains.delta))   # as printed
+            g_term = matvec(jac, g_p1)                                      # as printed
         v = add(add(x2_drift_in_x1(e), g_term),
-                sub(scale(gains.kappa, _sat(s, gains.epsilon)), scale(P_dot, self.sigma0)))
+                sub(scale(g.kappa, _sat(s, g.epsilon, xp)), scale(P_dot, self.sigma0)))
+        return v, s
+
+    def output(self, t: float, e: ErrorState, params: PlantParams) -> ControlOutput:
+        """Return the torque of eq. (32) and s, anchoring here if not anchored yet."""
+        if self.t0 is None:
+            self.anchor(t, e)
+        v, s = self.control(t, e)
         return ControlOutput(u=_apply_delta(e, params, v), s=s, x1=e.x1, x2=e.x2)
 
     def designed_s_rate(self, t: float, e: ErrorState, params: PlantParams, d: Vec) -> Vec:
         """Return s' that the law is built to produce: eq. (37)."""
-        return eq37_rate(e, params, d, self.sliding(t, e), self.gains.kappa, self.gains.epsilon)
+        return eq37_rate(e, params, d, self.sliding(t, e), self.gains.kappa, self.gains.epsilon,
+                         self.xp)
 
 
 # --- GSMC -----------------------------------------------------------------------------------
@@ -265,31 +285,41 @@ class Gsmc:
     gains: GsmcGains = field(default_factory=GsmcGains)
     t0: Optional[float] = None
     sigma0: Vec = ZERO
+    xp: type = field(default=FloatMath, repr=False, compare=False)
 
     def sigma_of(self, e: ErrorState) -> Vec:
+        """Return the linear surface sigma_L = f1 + c x1."""
         return add(e.f1, scale(self.gains.c, e.x1))
 
     def anchor(self, t0: float, e: ErrorState) -> None:
+        """Start the law at t0 with s(t0) = 0."""
         self.t0, self.sigma0 = t0, self.sigma_of(e)
 
     def sliding(self, t: float, e: ErrorState) -> Vec:
-        decay = math.exp(-self.gains.lam * (t - self.t0))
+        """Return s = sigma_L - sigma_L(t0) exp(-lam (t - t0))."""
+        decay = self.xp.exp(-self.gains.lam * (t - self.t0))
         return sub(self.sigma_of(e), scale(decay, self.sigma0))
 
+    def control(self, t: float, e: ErrorState) -> Tuple[Vec, Vec]:
+        """Return (v, s) with u = -Delta v (eq. 33)."""
+        g, xp = self.gains, self.xp
+        decay = xp.exp(-g.lam * (t - self.t0))
+        s = sub(self.sigma_of(e), scale(decay, self.sigma0))
+        v = add(add(x2_drift_in_x1(e), scale(g.c, e.f1)),
+                add(scale(g.lam * decay, self.sigma0), scale(g.kappa, _sat(s, g.epsilon, xp))))
+        return v, s
+
     def output(self, t: float, e: ErrorState, params: PlantParams) -> ControlOutput:
+        """Return the torque and s, anchoring here if not anchored yet."""
         if self.t0 is None:
             self.anchor(t, e)
-        gains = self.gains
-        decay = math.exp(-gains.lam * (t - self.t0))
-        s = self.sliding(t, e)
-        v = add(add(x2_drift_in_x1(e), scale(gains.c, e.f1)),
-                add(scale(gains.lam * decay, self.sigma0),
-                    scale(gains.kappa, _sat(s, gains.epsilon))))
+        v, s = self.control(t, e)
         return ControlOutput(u=_apply_delta(e, params, v), s=s, x1=e.x1, x2=e.x2)
 
     def designed_s_rate(self, t: float, e: ErrorState, params: PlantParams, d: Vec) -> Vec:
         """Return s' that the law is built to produce: eq. (37) as for the GPTSMC."""
-        return eq37_rate(e, params, d, self.sliding(t, e), self.gains.kappa, self.gains.epsilon)
+        return eq37_rate(e, params, d, self.sliding(t, e), self.gains.kappa, self.gains.epsilon,
+                         self.xp)
 
 
 # --- GFNTSMC --------------------------------------------------------------------------------
@@ -323,14 +353,16 @@ class GfntsmcGains:
         object.__setattr__(self, 'gamma2', gamma2)
 
 
-def sig(x: Vec, a: float) -> Vec:
+def sig(x: Vec, a: float, xp=FloatMath) -> Vec:
     """Return |x|^a sign(x) componentwise."""
-    return tuple(math.copysign(abs(v) ** a, v) for v in x)
+    x0, x1, x2 = x
+    return (xp.copysign(xp.power(xp.fabs(x0), a), x0), xp.copysign(xp.power(xp.fabs(x1), a), x1),
+            xp.copysign(xp.power(xp.fabs(x2), a), x2))
 
 
-def abs_pow(x: Vec, a: float) -> Vec:
+def abs_pow(x: Vec, a: float, xp=FloatMath) -> Vec:
     """Return |x|^a componentwise (a >= 0)."""
-    return tuple(abs(v) ** a for v in x)
+    return xp.power(xp.fabs(x[0]), a), xp.power(xp.fabs(x[1]), a), xp.power(xp.fabs(x[2]), a)
 
 
 @dataclass
@@ -356,15 +388,17 @@ class Gfntsmc:
     t0: Optional[float] = None
     a: Vec = ZERO
     b: Vec = ZERO
+    xp: type = field(default=FloatMath, repr=False, compare=False)
 
     def anchor(self, t0: float, e: ErrorState) -> None:
+        """Start the transient at t0 from x1(t0) and x1'(t0), so that s(t0) = 0."""
         self.t0, self.a = t0, e.x1
         self.b = add(e.f1, scale(self.gains.lam, e.x1))
 
     def transient(self, t: float) -> tuple:
         """Return (phi, phi', phi'') at t."""
         lam, tau, a, b = self.gains.lam, t - self.t0, self.a, self.b
-        decay = math.exp(-lam * tau)
+        decay = self.xp.exp(-lam * tau)
         phi = scale(decay, add(a, scale(tau, b)))
         phi_dot = scale(decay, sub(b, scale(lam, add(a, scale(tau, b)))))
         phi_ddot = scale(decay * lam, sub(scale(lam, add(a, scale(tau, b))), scale(2.0, b)))
@@ -375,31 +409,41 @@ class Gfntsmc:
         return sub(e.x1, phi), sub(e.f1, phi_dot), phi_ddot
 
     def _surface(self, xi: Vec, xi_dot: Vec) -> Vec:
-        g = self.gains
-        return add(add(xi, scale(g.k1, sig(xi, g.gamma1))), scale(g.k2, sig(xi_dot, g.gamma2)))
+        g, xp = self.gains, self.xp
+        return add(add(xi, scale(g.k1, sig(xi, g.gamma1, xp))),
+                   scale(g.k2, sig(xi_dot, g.gamma2, xp)))
 
     def sliding(self, t: float, e: ErrorState) -> Vec:
+        """Return s = xi + k1 sig^gamma1(xi) + k2 sig^gamma2(xi')."""
         xi, xi_dot, _ = self._xi(t, e)
         return self._surface(xi, xi_dot)
 
-    def output(self, t: float, e: ErrorState, params: PlantParams) -> ControlOutput:
-        if self.t0 is None:
-            self.anchor(t, e)
-        g = self.gains
+    def control(self, t: float, e: ErrorState) -> Tuple[Vec, Vec]:
+        """Return (v, s) with u = -Delta v (eq. 33)."""
+        g, xp = self.gains, self.xp
         xi, xi_dot, phi_ddot = self._xi(t, e)
         s = self._surface(xi, xi_dot)
-        gain = tuple(1.0 + g.k1 * g.gamma1 * v for v in abs_pow(xi, g.gamma1 - 1.0))
-        terminal = scale(1.0 / (g.k2 * g.gamma2), hadamard(sig(xi_dot, 2.0 - g.gamma2), gain))
+        k = g.k1 * g.gamma1
+        x0, x1, x2 = abs_pow(xi, g.gamma1 - 1.0, xp)
+        gain = (1.0 + k * x0, 1.0 + k * x1, 1.0 + k * x2)
+        terminal = scale(1.0 / (g.k2 * g.gamma2), hadamard(sig(xi_dot, 2.0 - g.gamma2, xp), gain))
         v = add(sub(x2_drift_in_x1(e), phi_ddot),
-                add(terminal, scale(g.kappa, _sat(s, g.epsilon))))
+                add(terminal, scale(g.kappa, _sat(s, g.epsilon, xp))))
+        return v, s
+
+    def output(self, t: float, e: ErrorState, params: PlantParams) -> ControlOutput:
+        """Return the torque and s, anchoring here if not anchored yet."""
+        if self.t0 is None:
+            self.anchor(t, e)
+        v, s = self.control(t, e)
         return ControlOutput(u=_apply_delta(e, params, v), s=s, x1=e.x1, x2=e.x2)
 
     def designed_s_rate(self, t: float, e: ErrorState, params: PlantParams, d: Vec) -> Vec:
         """Return s' = k2 gamma2 |xi'|^(gamma2 - 1) o (eq. 37's right-hand side)."""
         g = self.gains
         _, xi_dot, _ = self._xi(t, e)
-        rate = eq37_rate(e, params, d, self.sliding(t, e), g.kappa, g.epsilon)
-        return hadamard(scale(g.k2 * g.gamma2, abs_pow(xi_dot, g.gamma2 - 1.0)), rate)
+        rate = eq37_rate(e, params, d, self.sliding(t, e), g.kappa, g.epsilon, self.xp)
+        return hadamard(scale(g.k2 * g.gamma2, abs_pow(xi_dot, g.gamma2 - 1.0, self.xp)), rate)
 
 
 Gains = Union[GptsmcGains, GsmcGains, GfntsmcGains]
@@ -425,10 +469,10 @@ class ControllerConfig:
     def gains(self) -> Gains:
         return getattr(self, self.kind.value)
 
-    def make_law(self) -> Law:
-        """Return a fresh, unanchored law of the active kind."""
+    def make_law(self, xp=FloatMath) -> Law:
+        """Return a fresh, unanchored law of the active kind, on floats or (xp) on a batch."""
         law_type, _ = _LAWS[self.kind]
-        return law_type(gains=self.gains())
+        return law_type(gains=self.gains(), xp=xp)
 
     def with_values(self, values: dict) -> 'ControllerConfig':
         """

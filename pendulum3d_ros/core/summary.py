@@ -16,7 +16,7 @@ import heapq
 import math
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
-from pendulum3d_ros.core.vec3 import norm, sub, Vec
+from pendulum3d_ros.core.vec3 import dot, FloatMath, sub, Vec, ZERO
 
 #: The keys `RunSummary.metrics` returns, in the order of `simulate --json`.
 METRIC_KEYS = ('settling_time_s', 'attitude_error_at_tc', 'final_attitude_error',
@@ -43,7 +43,7 @@ OVERSHOOT_MIN_INITIAL = 1e-6
 
 class RunSummary:
     """
-    Streaming summary of one closed-loop run.
+    Streaming summary of one closed-loop run, or (xp = `batch.ArrayMath`) of N at once.
 
     - settling_time_s: the earliest sample time after which |x1| stays below `settle_tol` to
       the end (None if the last sample is not below it);
@@ -55,69 +55,86 @@ class RunSummary:
     - torque_tv_after_settle: the torque's total variation per second once settled,
       sum |u_{k+1} - u_k| over t_k >= settling time, divided by the time it spans [N m/s]
       (None if not settled, or settled at the last sample).
+
+    Given batch samples (vectors of arrays of N, `vec3`) it keeps every number per trajectory
+    and `metric_values` returns them with NaN for None; the branches are `xp.where`, so both
+    entries are this one code.
     """
 
-    def __init__(self, T_c: float, settle_tol: float = 1e-3):
-        self.T_c, self.settle_tol = T_c, settle_tol
+    def __init__(self, T_c: float, settle_tol: float = 1e-3, xp=FloatMath):
+        self.T_c, self.settle_tol, self.xp = T_c, settle_tol, xp
         self.steps = 0
         self._t_end = 0.0
         self._x1_end = 0.0
-        self._at_tc: Optional[float] = None
+        self._at_tc = None
         self._max_s = 0.0
         self._max_u = 0.0
         self._x1_first: Optional[Vec] = None
-        self._excursion = [-math.inf, -math.inf, -math.inf]
+        self._against: Vec = ZERO        # -sign of each initial x1 component
+        self._excursion = (-math.inf, -math.inf, -math.inf)
         self._u_prev: Optional[Vec] = None
         self._tv = 0.0                   # sum |u_{k+1} - u_k| up to the newest sample
-        self._settle: Optional[tuple] = None     # (t, tv) of the sample after the last above
+        self._settle_t = math.nan        # (t, tv) of the sample after the last above; NaN:
+        self._settle_tv = 0.0            # the newest sample is above
         self._settle_next = True         # the next sample is a settling candidate
 
     def add(self, t: float, x1: Vec, s: Vec, u: Vec) -> None:
         """Take the control step at t (samples must come in time order)."""
+        xp = self.xp
         if self._u_prev is not None:
-            self._tv += norm(sub(u, self._u_prev))
+            du = sub(u, self._u_prev)
+            self._tv = self._tv + xp.sqrt(dot(du, du))
         self._u_prev = u
-        e = norm(x1)
-        if self._settle_next:
-            self._settle = (t, self._tv)
+        e = xp.sqrt(dot(x1, x1))
+        self._settle_t = xp.where(self._settle_next, t, self._settle_t)
+        self._settle_tv = xp.where(self._settle_next, self._tv, self._settle_tv)
         self._settle_next = e >= self.settle_tol
-        if self._settle_next:
-            self._settle = None
+        self._settle_t = xp.where(self._settle_next, math.nan, self._settle_t)
         if self._at_tc is None and t >= self.T_c - 1e-12:
             self._at_tc = e
         if self._x1_first is None:
             self._x1_first = x1
-        for i in range(3):
-            initial = self._x1_first[i]
-            if abs(initial) >= OVERSHOOT_MIN_INITIAL:
-                self._excursion[i] = max(self._excursion[i], -math.copysign(1.0, initial) * x1[i])
-        self._max_s = max(self._max_s, norm(s))
-        self._max_u = max(self._max_u, norm(u))
+            self._against = tuple(-xp.copysign(1.0, c) for c in x1)
+        self._excursion = tuple(xp.maximum(m, a * c)
+                                for m, a, c in zip(self._excursion, self._against, x1))
+        self._max_s = xp.maximum(self._max_s, xp.sqrt(dot(s, s)))
+        self._max_u = xp.maximum(self._max_u, xp.sqrt(dot(u, u)))
         self._t_end, self._x1_end = t, e
         self.steps += 1
 
-    def metrics(self) -> dict:
-        """Return the `METRIC_KEYS`; ValueError before the first sample."""
+    def metric_values(self) -> dict:
+        """
+        Return the `METRIC_KEYS` with NaN where undefined: floats, or on a batch arrays of N.
+
+        (T_c past the end leaves attitude_error_at_tc one NaN for the whole batch.) ValueError
+        before the first sample.
+        """
         if not self.steps:
             raise ValueError('no control step was summarized')
+        xp = self.xp
         overshoot = 0.0
-        for i in range(3):
-            initial = abs(self._x1_first[i])
-            if initial >= OVERSHOOT_MIN_INITIAL:
-                overshoot = max(overshoot, 100.0 * self._excursion[i] / initial)
-        settled = self._settle
-        tv = None
-        if settled is not None and self._t_end > settled[0]:
-            tv = (self._tv - settled[1]) / (self._t_end - settled[0])
+        for excursion, initial in zip(self._excursion, self._x1_first):
+            initial = xp.fabs(initial)
+            counted = initial >= OVERSHOOT_MIN_INITIAL
+            overshoot = xp.maximum(overshoot, xp.where(
+                counted, 100.0 * excursion / xp.where(counted, initial, 1.0), 0.0))
+        defined = self._settle_t < self._t_end
+        span = xp.where(defined, self._t_end - self._settle_t, 1.0)
         return {
-            'settling_time_s': None if settled is None else settled[0],
-            'attitude_error_at_tc': self._at_tc,
+            'settling_time_s': self._settle_t,
+            'attitude_error_at_tc': math.nan if self._at_tc is None else self._at_tc,
             'final_attitude_error': self._x1_end,
             'max_sliding_norm': self._max_s,
             'peak_torque_norm': self._max_u,
             'overshoot_pct': overshoot,
-            'torque_tv_after_settle': tv,
+            'torque_tv_after_settle': xp.where(defined, (self._tv - self._settle_tv) / span,
+                                               math.nan),
         }
+
+    def metrics(self) -> dict:
+        """Return the `METRIC_KEYS` of a run fed floats, None where undefined."""
+        return {key: None if math.isnan(value) else value
+                for key, value in self.metric_values().items()}
 
     def summary(self, *, scenario, controller, integrator, dt, duration, wall_time_s,
                 laws: Optional[List[dict]] = None, unjoined: Optional[dict] = None) -> dict:

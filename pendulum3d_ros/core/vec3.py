@@ -4,11 +4,17 @@ Plain-float 3-vectors and 3x3 matrices for the per-step path.
 numpy on single 3-vectors is dominated by call overhead (about 20x slower per control step
 than plain floats on this machine, see DESIGN.md), so the core computes with tuples:
 a vector is ``(x, y, z)`` and a matrix is a tuple of three row tuples.
+
+The functions here use only indexing, +, - and *, so they run unchanged on a batch whose
+components are numpy arrays of shape (N,) (`batch`). What a formula needs beyond that (sqrt,
+exp, powers, a branch) it takes from a namespace `xp`: `FloatMath` on floats, `batch.ArrayMath`
+on arrays; the control laws and the run summary are written once that way.
 """
 
 from __future__ import annotations
 
 import math
+import operator
 from typing import Tuple
 
 Vec = Tuple[float, float, float]
@@ -16,6 +22,22 @@ Mat = Tuple[Vec, Vec, Vec]
 
 ZERO: Vec = (0.0, 0.0, 0.0)
 IDENTITY: Mat = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+class FloatMath:
+    """The elementwise functions a formula takes from `xp`, on floats (`math`'s)."""
+
+    sqrt = staticmethod(math.sqrt)
+    exp = staticmethod(math.exp)
+    fabs = staticmethod(math.fabs)
+    copysign = staticmethod(math.copysign)
+    power = staticmethod(operator.pow)        # x ** a
+    maximum = staticmethod(max)
+
+    @staticmethod
+    def where(condition, a, b):
+        """Return a if condition else b (numpy.where's order)."""
+        return a if condition else b
 
 
 def vec(values) -> Vec:
