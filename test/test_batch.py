@@ -55,7 +55,7 @@ import numpy as np
 from pendulum3d_ros.core import attitude, batch
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.controllers import ControllerKind
-from pendulum3d_ros.core.error_dynamics import df1_dx1, lift_mrp
+from pendulum3d_ros.core.error_dynamics import Command, df1_dx1, error_state, ErrorState, lift_mrp
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.plant import angular_acceleration, dynamics
 from pendulum3d_ros.core.simulation import simulate
@@ -76,7 +76,7 @@ BOUNDS = {
 # The torque's total variation after settling: batch / scalar within a factor 1 + this.
 TV_FACTOR = {LIPSCHITZ: 1e-9, TERMINAL: 5e-2, CONVERGED: 1.0}
 METRICS = ('settling_time_s', 'attitude_error_at_tc', 'final_attitude_error',
-           'max_sliding_norm', 'peak_torque_norm', 'torque_tv_after_settle')
+           'max_sliding_norm', 'peak_torque_norm', 'overshoot_pct', 'torque_tv_after_settle')
 
 # The re-run under other CPU dispatch (last test): set in its environment, so it does not
 # start another; and the scalar references of this process, which it reuses (the scalar core
@@ -189,6 +189,13 @@ def check_metrics(scenario, result, i: int, ref: Reference, regime: np.ndarray,
         at = [int(np.argmax(np.linalg.norm(series, axis=1)))
               for series in (result.series[name][:, i], ref.series[name])]
         checks.append((key, max(bound[name][k] for k in at)))
+    # overshoot = 100 E / I (E an excursion of a component of x1, I its initial magnitude):
+    # off by at most (100 + overshoot) b / I where x1 is off by b.
+    initial = np.abs(ref.series['x1'][0])
+    counted = initial[initial >= 1e-6]
+    if len(counted):
+        checks.append(('overshoot_pct', (100.0 + expected['overshoot_pct'])
+                       * float(bound['x1'].max()) / float(counted.min())))
     for key, allowed in checks:
         if expected[key] is None:
             assert np.isnan(got[key]), f'{key} of run {i}: {got[key]!r}, the scalar core none'
@@ -307,6 +314,64 @@ def test_shepperd_route_and_lift_equal_the_scalar_functions():
             ref = lift_mrp(tuple(p[i]), tuple(c[i] for c in previous), limit)
             assert tuple(c[i] for c in x1) == ref[0]
             assert (crossed[i], reanchor[i]) == ref[1:]
+
+
+def stacked(states):
+    """Return the ErrorStates of single rows as one batch ErrorState (components of N)."""
+    def stack(values):
+        if isinstance(values[0][0], tuple):
+            return tuple(stack([v[i] for v in values]) for i in range(3))
+        return tuple(np.array([v[i] for v in values]) for i in range(3))
+    return ErrorState(**{name: stack([getattr(e, name) for e in states])
+                         for name in ('x1', 'x2', 'f1', 'f2', 'sigma', 'df1_dx1')})
+
+
+@pytest.mark.parametrize('kind, parameters', [
+    ('gptsmc', {}), ('gptsmc', {'gptsmc.delta': 0.0}), ('gptsmc', {'gptsmc.variant': 'printed'}),
+    ('gsmc', {}), ('gfntsmc', {})])
+def test_the_laws_on_a_batch_equal_the_scalar_functions(kind, parameters):
+    """
+    One law object on arrays, rows anchored at different times, against the same on each row.
+
+    Rows 0 and 1 sit on x1 = 0 (g_p1's rho = 0 for the exact law) and x1' = 0 (GFNTSMC's
+    |xi'|^(2 - gamma2) at its infinite slope); half the rows are re-anchored later, so tau,
+    and P(tau) on either side of T, differ between rows. Equal to a few ulp of the terms'
+    scale where numpy's exp and pow are its own (AVX-512), bit for bit where they are the C
+    library's (the re-run with the dispatched features disabled).
+    """
+    scenario = load_scenario('upright', controller=kind, parameters=parameters)
+    rng = np.random.default_rng(8)
+    n = 40
+    p = Rotation.random(n, random_state=8).as_mrp()
+    w = rng.normal(size=(n, 3))
+    p[0], w[0] = 0.0, 0.0
+    p[1], w[1] = (0.1, -0.2, 0.3), 0.0
+    command = Command(p=(0.05, 0.0, -0.1), w=(0.2, 0.1, 0.0), w_dot=(0.0, 0.3, 0.1))
+    rows = [error_state(tuple(p[i]), tuple(w[i]), command, scenario.plant) for i in range(n)]
+    later = [error_state(tuple(p[i]), tuple(0.5 * w[i]), command, scenario.plant)
+             for i in range(n)]
+    mask = np.arange(n) % 2 == 1
+    t_a, t_b, t = 0.0, 0.5 + 0.3 * rng.random(), 1.0    # T = 0.8: t - t_a past it, t - t_b in
+    law = scenario.controller.make_law(batch.ArrayMath)
+    law.anchor(t_a, stacked(rows))
+    batch.anchor_rows(law, t_b, stacked(later), mask)
+    v, s = law.control(t, stacked(rows))
+    u = batch.FastPlant(scenario.plant).apply_delta(stacked(rows), v)
+    exact = bool(os.environ.get(RERUN_ENV)) or not dispatched_cpu_features()
+    for i in range(n):
+        scalar = scenario.controller.make_law()
+        scalar.anchor(t_a, rows[i])
+        if mask[i]:
+            scalar.anchor(t_b, later[i])
+        v_i, s_i = scalar.control(t, rows[i])
+        u_i = scalar.output(t, rows[i], scenario.plant).u
+        for name, got, expected in (('v', v, v_i), ('s', s, s_i), ('u', u, u_i)):
+            got = tuple(float(c[i]) for c in got)
+            if exact:
+                assert got == expected, f'{name} of row {i}: {got} != {expected}'
+            else:
+                np.testing.assert_allclose(got, expected, rtol=0.0, err_msg=f'{name}, row {i}',
+                                           atol=1e-13 * max(1.0, max(map(abs, expected))))
 
 
 @pytest.mark.parametrize('p0, w0, match', [
