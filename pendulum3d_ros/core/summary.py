@@ -95,8 +95,9 @@ class RunSummary:
         if self._x1_first is None:
             self._x1_first = x1
             self._against = tuple(-xp.copysign(1.0, c) for c in x1)
-        self._excursion = tuple(xp.maximum(m, a * c)
-                                for m, a, c in zip(self._excursion, self._against, x1))
+        (m0, m1, m2), (a0, a1, a2) = self._excursion, self._against
+        self._excursion = (xp.maximum(m0, a0 * x1[0]), xp.maximum(m1, a1 * x1[1]),
+                           xp.maximum(m2, a2 * x1[2]))
         self._max_s = xp.maximum(self._max_s, xp.sqrt(dot(s, s)))
         self._max_u = xp.maximum(self._max_u, xp.sqrt(dot(u, u)))
         self._t_end, self._x1_end = t, e
