@@ -21,8 +21,8 @@ on the law's regime at the step:
   peak (1, five times the worst measured).
 
 The per-run metrics: crossings and reanchors equal; the settling time within one step; |x1|
-at T_c and at the end, max |s| and peak |u| within what those bounds allow at the steps that
-set them; the torque's total variation after settling within a factor 1 + 1e-9 where every
+at T_c and at the end, max |s|, peak |u| and the overshoot within what those bounds allow at
+the steps that set them; the torque's total variation after settling within a factor 1 + 1e-9 where every
 step after settling is Lipschitz, 1 + 5e-2 for the GFNTSMC, 2 for the converged exact law (a
 chattering statistic, measured up to 1.26). And the batch's metrics are those `core.summary`
 computes from the batch's own series, exactly.
