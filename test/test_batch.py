@@ -24,8 +24,8 @@ The per-run metrics: crossings and reanchors equal; the settling time within one
 at T_c and at the end, max |s|, peak |u| and the overshoot within what those bounds allow at
 the steps that set them; the torque's total variation after settling within a factor
 1 + 1e-9 where every step after settling is Lipschitz, 1 + 5e-2 for the GFNTSMC, 2 for the
-converged exact law (a chattering statistic, measured up to 1.26). And the batch's metrics are those `core.summary`
-computes from the batch's own series, exactly.
+converged exact law (a chattering statistic, measured up to 1.26). And the batch's metrics
+are those `core.summary` computes from the batch's own series, exactly.
 
 Worst cases behind the bounds (fraction of the scale; on this AVX-512 Xeon with numpy 2.4.6,
 then over 60 runs per case of a model of other CPUs, every result of the engine's exp and pow
