@@ -36,6 +36,7 @@ import textwrap
 
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis import animate, figures
+from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, exit_codes, leaf
 from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.cli.simulate import write_json
 from pendulum3d_ros.core.exceptions import BagError, ParameterError
@@ -51,7 +52,8 @@ def register(subparsers) -> argparse.ArgumentParser:
 
     info = commands.add_parser(
         'info', help='topics, types, counts, rates, duration and size of a bag',
-        description='Print what a bag holds, as `ros2 bag info` does.')
+        description='Print what a bag holds, as `ros2 bag info` does.',
+        **leaf(('0', 'printed'), BAD_INPUT))
     info.add_argument('bag', metavar='DIR', help='the bag folder (or one .mcap file)')
     info.set_defaults(func=run_info)
 
@@ -59,7 +61,8 @@ def register(subparsers) -> argparse.ArgumentParser:
         'export', help='write one CSV per topic',
         description='Decode every message and write one CSV per topic (topic /a/b to '
                     'a.b.csv), columns log_time_ns, publish_time_ns and the message fields '
-                    'with flat names such as header.stamp.sec or vector.x.')
+                    'with flat names such as header.stamp.sec or vector.x.',
+        **leaf(('0', 'every topic written'), BAD_INPUT))
     export.add_argument('bag', metavar='DIR', help='the bag folder (or its .mcap file)')
     export.add_argument('--csv', required=True, metavar='OUT',
                         help='folder to write the CSV files into (created if missing)')
@@ -68,7 +71,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     reindex = commands.add_parser(
         'reindex', help='rebuild the summary and metadata.yaml of a killed recording',
         description='Rewrite the bag file from every message of its complete chunks, with '
-                    'a summary and index, and write metadata.yaml.')
+                    'a summary and index, and write metadata.yaml.',
+        **leaf(('0', 'rewritten'), BAD_INPUT))
     reindex.add_argument('bag', metavar='DIR', help='the bag folder (or its .mcap file)')
     reindex.set_defaults(func=run_reindex)
 
@@ -79,7 +83,8 @@ def register(subparsers) -> argparse.ArgumentParser:
                     "scenario, controller, integrator, dt, duration and T_c from the bag's "
                     'custom_data (else: controller from /active_controller, dt from the '
                     'median stamp step, duration = steps * dt, T_c = 4 s with a note). '
-                    "wall_time_s is custom_data's, else the bag's log time span.")
+                    "wall_time_s is custom_data's, else the bag's log time span.",
+        **leaf(('0', 'summary printed'), BAD_INPUT))
     metrics.add_argument('bag', metavar='DIR', help='the bag folder (or its .mcap file)')
     metrics.add_argument('--json', metavar='FILE', help='write the summary as JSON')
     metrics.add_argument('--settle-tol', type=float, metavar='X',
@@ -93,7 +98,8 @@ def register(subparsers) -> argparse.ArgumentParser:
                     'MRP against the command, ||x1|| and ||x2|| (linear and log, T_c and '
                     'the settle tolerance marked), sliding variable, torque. Bags of one '
                     'scenario are overlaid, one colour each; files are '
-                    'OUT/<scenario>_fig<N>_<what>.<format>.')
+                    'OUT/<scenario>_fig<N>_<what>.<format>.',
+        **leaf(('0', 'figures written'), BAD_INPUT))
     plot.add_argument('bags', nargs='+', metavar='DIR', help='bag folders (or .mcap files)')
     plot.add_argument('--out', required=True, metavar='OUT',
                       help='folder to write the figures into (created if missing)')
@@ -107,7 +113,8 @@ def register(subparsers) -> argparse.ArgumentParser:
                     'translucent ghost) beside a running ||x1|| trace (log scale), one 3D view '
                     'per bag side by side over one shared trace, from the bags alone. The '
                     'format is the extension of --out: .gif (pillow), .mp4 (the ffmpeg of '
-                    'imageio-ffmpeg), .png (one frame, at --at).')
+                    'imageio-ffmpeg), .png (one frame, at --at).',
+        **leaf(('0', 'clip written'), BAD_INPUT))
     clip.add_argument('bags', nargs='+', metavar='DIR', help='bag folders (or .mcap files)')
     clip.add_argument('--out', required=True, metavar='FILE', help='FILE.gif, .mp4 or .png')
     clip.add_argument('--speed', type=float, default=1.0,
@@ -140,7 +147,7 @@ def _register_replay(commands) -> None:
             'replayed torques, so the states stay those the recorded law produced.',
             "The law's gains come from the scenario's params file (the bag's custom_data "
             'scenario, or --scenario) and --set; give the --set values the run had.'),
-        epilog=_exit_codes(('0', 'compared (within --tolerance when given)'),
+        epilog=exit_codes(('0', 'compared (within --tolerance when given)'),
                            ('1', 'a step differs by more than --tolerance'),
                            ('2', 'bad input, named: no bag at BAG, no state, command or '
                                  'torque topic in it, no scenario or law known, a bad --set, '
@@ -208,7 +215,7 @@ def _register_play(commands) -> None:
             'Nodes with use_sim_time follow the playback with --clock. DDS stays on loopback '
             'unless ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise; the domain is '
             'ROS_DOMAIN_ID (default 0), as for ros2.'),
-        epilog=_exit_codes(('0', 'played to the end, or stopped by Ctrl-C/SIGTERM (the '
+        epilog=exit_codes(('0', 'played to the end, or stopped by Ctrl-C/SIGTERM (the '
                                  'summary says which)'),
                            ('2', 'bad input, named: no bag at BAG, a topic it does not hold, '
                                  'a bad --remap, a start past the end, no topic whose type is '
@@ -243,7 +250,8 @@ def _register_play(commands) -> None:
                       metavar='S', help='at the end, wait up to S seconds until reliable '
                                         'subscribers have acknowledged everything (default 5; '
                                         '0: do not wait)')
-    play.add_argument('--realtime-priority', type=int, choices=range(100), metavar='0-99',
+    play.add_argument('--realtime-priority', type=bounded_int(0, 99, 'SCHED_FIFO priority'),
+                      metavar='0-99',
                       default=0, help='play under SCHED_FIFO at this priority, on one CPU '
                       '(default 0: normal scheduling; refused without CAP_SYS_NICE, said)')
     play.add_argument('--json', metavar='FILE',
@@ -254,13 +262,6 @@ def _register_play(commands) -> None:
 def _paragraphs(*texts) -> str:
     """Return help paragraphs filled to 79 columns (for a RawDescriptionHelpFormatter)."""
     return '\n\n'.join(textwrap.fill(text, 79) for text in texts)
-
-
-def _exit_codes(*codes) -> str:
-    """Return the ``exit codes:`` block of a subcommand's help."""
-    return 'exit codes:\n' + '\n'.join(
-        textwrap.fill(text, 79, initial_indent=f'  {code:<4}', subsequent_indent=' ' * 6)
-        for code, text in codes)
 
 
 def _non_negative(kind, what: str):
@@ -286,7 +287,7 @@ def _register_convert(commands) -> None:
             'QoS and type hash: keep or drop topics, cut a log-time window, merge a split bag '
             'into one file (the default) or split one, change the chunk compression. OUT gets '
             'metadata.yaml (version 9), as `ros2 bag record -s mcap` writes it.'),
-        epilog=_exit_codes(('0', 'OUT written'),
+        epilog=exit_codes(('0', 'OUT written'),
                            ('2', 'bad input, named: no bag at IN, OUT exists, a topic IN '
                                  'does not hold, a window outside IN, a damaged file')))
     convert.add_argument('source', metavar='IN', help='the bag to read (folder or .mcap file; '

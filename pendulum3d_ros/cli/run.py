@@ -8,6 +8,7 @@ import time
 
 from pendulum3d_ros.analysis.animate import animate
 from pendulum3d_ros.analysis.figures import plot_bags
+from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, INTERRUPTED, leaf
 from pendulum3d_ros.cli.simulate import (add_scenario_arguments, format_summary, format_table,
                                          parse_assignments, write_json)
 from pendulum3d_ros.core.config import SCENARIOS
@@ -132,7 +133,14 @@ def _positive_rate(text: str) -> float:
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser('run', help='run a scenario through the nodes over DDS')
+    parser = subparsers.add_parser(
+        'run', help='run a scenario through the nodes over DDS',
+        description='Start plant, controller, reference (and recorder, viz) as ROS 2 nodes on '
+                    'this host, run the scenario to its duration (0: until Ctrl-C) and print '
+                    'the summary of what ran.',
+        **leaf(('0', 'the run ended at its duration or on Ctrl-C, every node well'),
+               ('1', 'a node exited early or the recorder lost messages (named, with its log)'),
+               BAD_INPUT, INTERRUPTED))
     add_scenario_arguments(parser)
     parser.add_argument('--mode', choices=('lockstep', 'realtime'),
                         help='lockstep (default): the plant waits for every torque, the '
@@ -143,12 +151,14 @@ def register(subparsers) -> None:
                         'real-time factor; the result stays the offline one, a busy machine '
                         'only slows it down). Default: as fast as possible; with --foxglove '
                         f'{LIVE_RATE:g} unless --mode is given')
-    parser.add_argument('--realtime-priority', type=int, choices=range(100), metavar='0-99',
+    parser.add_argument('--realtime-priority', type=bounded_int(0, 99, 'SCHED_FIFO priority'),
+                        metavar='0-99',
                         default=0, help='run plant and controller under SCHED_FIFO at this '
                         'priority, on one CPU (default 0: normal scheduling; Speed in the '
                         f'README measures {REALTIME_PRIORITY})')
     parser.add_argument('--record', metavar='DIR', help='record every topic to this bag')
-    parser.add_argument('--compression', choices=('none', 'zstd'), default='none')
+    parser.add_argument('--compression', choices=('none', 'zstd'), default='none',
+                        help='chunk compression of the --record bag (default none)')
     parser.add_argument('--composed', action='store_true',
                         help='controller, reference and plant in one process (see Speed)')
     parser.add_argument('--max-bag-size', type=_non_negative(int), default=0, metavar='BYTES',
@@ -170,7 +180,11 @@ def register(subparsers) -> None:
     parser.add_argument('--logs', metavar='DIR', help='node logs (default: a temp folder)')
     parser.set_defaults(func=run_command)
     parser = subparsers.add_parser(
-        'demo', help='both scenarios x three controllers over DDS: bags, table, figures')
+        'demo', help='both scenarios x three controllers over DDS: bags, table, figures',
+        description='Run both scenarios under each law over DDS, recorded; write the bags, '
+                    'node logs, summary.md/json, the figures and the upright race clip.',
+        **leaf(('0', 'all six runs ended well'), ('1', 'a run failed (said which)'),
+               ('2', 'bad input: --out is not empty, or another error, named')))
     parser.add_argument('--out', help='output folder, new or empty (default: a new '
                         'runs/demo/<date-time>, linked as runs/demo/latest)')
     parser.add_argument('--duration', type=float, help='sim time per run [s]')

@@ -4,6 +4,7 @@ import json
 import math
 import sys
 
+from pendulum3d_ros.cli.options import BAD_INPUT, leaf
 from pendulum3d_ros.core.config import load_scenario, SCENARIOS
 from pendulum3d_ros.core.controllers import ControllerKind
 from pendulum3d_ros.core.exceptions import ParameterError
@@ -28,7 +29,9 @@ def add_scenario_arguments(parser, default_duration=None) -> None:
                         help=f'{" | ".join(SCENARIOS)} or a params file (default upright)')
     parser.add_argument('--controller', choices=[k.value for k in ControllerKind],
                         help='override the params file (default: its controller)')
-    parser.add_argument('--integrator', choices=[i.value for i in Integrator])
+    parser.add_argument('--integrator', choices=[i.value for i in Integrator],
+                        help='euler (explicit Euler) | rk4 (classic Runge-Kutta), the torque held '
+                        'over each step (default: the params file, euler)')
     parser.add_argument('--dt', type=float, help='step [s] (default: the params file, 0.001)')
     parser.add_argument('--duration', type=float, default=default_duration,
                         help='sim time [s] (default: the params file)')
@@ -135,10 +138,17 @@ def compare_command(args) -> int:
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser('simulate', help='run a scenario offline (no DDS)')
+    parser = subparsers.add_parser(
+        'simulate', help='run a scenario offline (no DDS)',
+        description='Run one scenario through the offline simulator (the control step the '
+                    'controller node runs) and print its summary.',
+        **leaf(('0', 'summary printed'), BAD_INPUT))
     add_scenario_arguments(parser)
     parser.set_defaults(func=simulate_command)
     parser = subparsers.add_parser(
-        'compare', help='both scenarios x three controllers offline, as a table')
+        'compare', help='both scenarios x three controllers offline, as a table',
+        description='Run both scenarios under each of the three laws offline and print the '
+                    'summaries as one table.',
+        **leaf(('0', 'table printed'), BAD_INPUT))
     add_scenario_arguments(parser)
     parser.set_defaults(func=compare_command)

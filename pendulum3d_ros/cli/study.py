@@ -17,6 +17,7 @@ from pathlib import Path
 import sys
 
 from pendulum3d_ros.analysis import study
+from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, leaf
 from pendulum3d_ros.cli.simulate import parse_assignments
 from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
 
@@ -54,11 +55,7 @@ def _lift(args):
     return None if args.no_lift else args.lift_limit
 
 
-def positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise ValueError(text)
-    return value
+positive_int = bounded_int(1, 2 ** 31, 'a count of at least 1')
 
 
 def montecarlo_command(args) -> int:
@@ -147,17 +144,21 @@ def _common(parser, runs=True) -> None:
 def register(subparsers) -> None:
     parser = subparsers.add_parser('study', help='Monte Carlo, sweeps, equal-effort comparison')
     commands = parser.add_subparsers(dest='study_command', required=True)
-    mc = commands.add_parser('montecarlo', help='settling statistics over random starts')
+    done = leaf(('0', 'results printed (and written)'), BAD_INPUT)
+    mc = commands.add_parser('montecarlo', help='settling statistics over random starts',
+                             **done)
     mc.add_argument('--controller', default='gptsmc',
-                    choices=['gptsmc', 'gsmc', 'gfntsmc', 'all'])
+                    choices=['gptsmc', 'gsmc', 'gfntsmc', 'all'],
+                    help='the law to study, or all three (default gptsmc)')
     _common(mc)
     mc.set_defaults(func=montecarlo_command)
-    sw = commands.add_parser('sweep', help="settling against one parameter's values")
+    sw = commands.add_parser('sweep', help="settling against one parameter's values", **done)
     sw.add_argument('--param', required=True, help='e.g. gptsmc.T, gptsmc.T_c, gptsmc.p1')
     sw.add_argument('--values', required=True, help='comma-separated, e.g. 0.2,0.8,1.6')
     _common(sw)
     sw.set_defaults(func=sweep_command)
-    cp = commands.add_parser('compare', help='the laws at equal peak torque, Pareto figure')
+    cp = commands.add_parser('compare', help='the laws at equal peak torque, Pareto figure',
+                             **done)
     cp.add_argument('--pareto-points', type=positive_int, default=7,
                     help='gains per law in the Pareto figure (default 7)')
     _common(cp, runs=False)

@@ -1,0 +1,45 @@
+"""What every subcommand's help shares: the ``exit codes:`` epilog and bounded integer options."""
+
+import argparse
+import textwrap
+
+#: The codes every subcommand shares (`cli.main` maps a package error to 2, argparse a bad
+#: option to 2, an interruption before anything ran to 130).
+BAD_INPUT = ('2', 'bad input or a failure, named on stderr (a bad option, a missing file, a '
+                  'value out of range)')
+INTERRUPTED = ('130', 'Ctrl-C before anything ran')
+
+
+def exit_codes(*codes) -> str:
+    """Return the ``exit codes:`` block of a subcommand's help (use RawDescriptionHelpFormatter)."""
+    return 'exit codes:\n' + '\n'.join(
+        textwrap.fill(text, 79, initial_indent=f'  {code:<4}', subsequent_indent=' ' * 6)
+        for code, text in codes)
+
+
+class ExitCodesFormatter(argparse.HelpFormatter):
+    """Fill the description as argparse does; keep the ``exit codes:`` block as written."""
+
+    def _fill_text(self, text, width, indent):
+        if text.startswith('exit codes:'):
+            return ''.join(indent + line for line in text.splitlines(keepends=True))
+        return super()._fill_text(text, width, indent)
+
+
+def leaf(*codes) -> dict:
+    """Return add_parser keywords for a subcommand whose help ends with its exit codes."""
+    return {'formatter_class': ExitCodesFormatter, 'epilog': exit_codes(*codes)}
+
+
+def bounded_int(low: int, high: int, what: str):
+    """Return an argparse type: an integer in [low, high], refused naming the range and `what`."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{text!r} is not a whole number ({what})') from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f'{value} is outside [{low}, {high}] ({what})')
+        return value
+    parse.__name__ = what
+    return parse
