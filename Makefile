@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
 export MPLBACKEND := Agg
 
-.PHONY: setup demo test check lint bench bench-batch clean
+.PHONY: setup demo test check lint docs bench bench-batch clean
 
 setup: $(STAMP) $(AMENT)
 
@@ -57,6 +57,10 @@ check: $(STAMP) $(AMENT)
 # The linters alone: flake8 and pep257 as ament configures them, the import floors.
 lint: $(STAMP)
 	$(PY) -m pytest -q test/test_flake8.py test/test_pep257.py test/test_import_contract.py
+
+# The docs site (doc/), as rosdoc2 builds it with Sphinx; test/test_docs.py builds it with -W.
+docs: $(STAMP)
+	$(PY) -m sphinx -W --keep-going -b html doc build/doc/html
 
 bench: $(STAMP)
 	$(PY) benchmarks/lockstep.py

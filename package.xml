@@ -8,8 +8,14 @@
     mode controller (GPTSMC), with the GSMC and GFNTSMC comparison laws, MCAP recording and
     the paper's figures.
   </description>
-  <maintainer email="dev@pendulum3d-ros.invalid">pendulum3d_ros developers</maintainer>
+  <maintainer email="maintainers@pendulum3d-ros.org">pendulum3d_ros maintainers</maintainer>
   <license>Apache-2.0</license>
+
+  <url type="website">https://github.com/pendulum3d-ros/pendulum3d_ros</url>
+  <url type="repository">https://github.com/pendulum3d-ros/pendulum3d_ros</url>
+  <url type="bugtracker">https://github.com/pendulum3d-ros/pendulum3d_ros/issues</url>
+
+  <author email="maintainers@pendulum3d-ros.org">pendulum3d_ros maintainers</author>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
@@ -31,7 +37,6 @@
        mcap, mcap-ros2-support, zstandard, foxglove-sdk and imageio-ffmpeg, installed with pip at the versions of
        requirements.txt (the line is in README.md; test/test_dependencies.py PIP_ONLY). -->
 
-  <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>

@@ -22,11 +22,13 @@ setup(
     python_requires='>=3.10',
     install_requires=['setuptools'],
     zip_safe=True,
-    maintainer='pendulum3d_ros developers',
-    maintainer_email='dev@pendulum3d-ros.invalid',
+    author='pendulum3d_ros maintainers',
+    author_email='maintainers@pendulum3d-ros.org',
+    maintainer='pendulum3d_ros maintainers',
+    maintainer_email='maintainers@pendulum3d-ros.org',
+    url='https://github.com/pendulum3d-ros/pendulum3d_ros',
     description='3D pendulum under predefined-time global sliding mode control, over ROS 2.',
     license='Apache-2.0',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'pendulum3d = pendulum3d_ros.cli.main:main',
