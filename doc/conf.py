@@ -1,4 +1,4 @@
-"""Sphinx configuration of the pendulum3d_ros docs, laid out as rosdoc2 builds an ament_python package."""
+"""Sphinx configuration of the pendulum3d_ros docs, as rosdoc2 builds an ament_python package."""
 
 import importlib
 from pathlib import Path
@@ -11,7 +11,7 @@ sys.path.insert(0, str(ROOT))
 
 project = 'pendulum3d_ros'
 author = 'pendulum3d_ros maintainers'
-copyright = '2026, ' + author
+copyright = '2026, ' + author      # noqa: A001 (the name Sphinx reads)
 release = '0.1.0'
 
 extensions = ['sphinx.ext.autodoc', 'sphinx.ext.napoleon', 'sphinx.ext.mathjax', 'myst_parser']
@@ -66,9 +66,8 @@ def _api_pages(app) -> None:
     import pendulum3d_ros
     folder = Path(app.srcdir) / 'api'
     folder.mkdir(exist_ok=True)
-    names = sorted(m.name for m in pkgutil.walk_packages(pendulum3d_ros.__path__,
-                                                          'pendulum3d_ros.')
-                   if not m.name.rsplit('.', 1)[-1].startswith('_'))
+    modules = pkgutil.walk_packages(pendulum3d_ros.__path__, 'pendulum3d_ros.')
+    names = sorted(m.name for m in modules if not m.name.rsplit('.', 1)[-1].startswith('_'))
     for name in names:
         page = folder / f'{name}.rst'
         text = f'{name}\n{"=" * len(name)}\n\n.. automodule:: {name}\n'

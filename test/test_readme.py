@@ -22,11 +22,19 @@ def blocks(dds: bool):
 
 
 def run_block(text: str, folder: Path, env: dict) -> None:
-    # The venv's executables (pendulum3d) first on PATH, as after `source .venv/bin/activate`.
-    env = {**env, 'PATH': str(Path(sys.executable).parent) + os.pathsep + env['PATH']}
+    # `pendulum3d` is this interpreter running this checkout's command line, as the console
+    # script that `make setup` or colcon installs would.
+    bin_dir = folder / '.bin'
+    bin_dir.mkdir(exist_ok=True)
+    shim = bin_dir / 'pendulum3d'
+    shim.write_text(f'#!/bin/sh\nexec "{sys.executable}" -m pendulum3d_ros.cli "$@"\n')
+    shim.chmod(0o755)
+    env = {**env, 'PATH': str(bin_dir) + os.pathsep + env['PATH'],
+           'PYTHONPATH': os.pathsep.join(filter(None, (str(ROOT), env.get('PYTHONPATH'))))}
     result = subprocess.run(['bash', '-e', '-o', 'pipefail', '-c', text], cwd=folder, env=env,
                             capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, f'{text}\nexit {result.returncode}\n{result.stdout}\n{result.stderr}'
+    assert result.returncode == 0, (
+        f'{text}\nexit {result.returncode}\n{result.stdout}\n{result.stderr}')
 
 
 def test_the_readme_is_at_most_300_lines():

@@ -148,10 +148,10 @@ def _register_replay(commands) -> None:
             "The law's gains come from the scenario's params file (the bag's custom_data "
             'scenario, or --scenario) and --set; give the --set values the run had.'),
         epilog=exit_codes(('0', 'compared (within --tolerance when given)'),
-                           ('1', 'a step differs by more than --tolerance'),
-                           ('2', 'bad input, named: no bag at BAG, no state, command or '
-                                 'torque topic in it, no scenario or law known, a bad --set, '
-                                 'the controller node failing (--dds)')))
+                          ('1', 'a step differs by more than --tolerance'),
+                          ('2', 'bad input, named: no bag at BAG, no state, command or '
+                                'torque topic in it, no scenario or law known, a bad --set, '
+                                'the controller node failing (--dds)')))
     replay.add_argument('bag', metavar='BAG', help='the bag folder (or one .mcap file)')
     replay.add_argument('--controller', choices=[k.value for k in ControllerKind],
                         help='the law to run (default: the recorded one)')
@@ -216,10 +216,10 @@ def _register_play(commands) -> None:
             'unless ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise; the domain is '
             'ROS_DOMAIN_ID (default 0), as for ros2.'),
         epilog=exit_codes(('0', 'played to the end, or stopped by Ctrl-C/SIGTERM (the '
-                                 'summary says which)'),
-                           ('2', 'bad input, named: no bag at BAG, a topic it does not hold, '
-                                 'a bad --remap, a start past the end, no topic whose type is '
-                                 'installed')))
+                                'summary says which)'),
+                          ('2', 'bad input, named: no bag at BAG, a topic it does not hold, '
+                                'a bad --remap, a start past the end, no topic whose type is '
+                                'installed')))
     play.add_argument('bag', metavar='BAG', help='the bag folder (or one .mcap file)')
     play.add_argument('-r', '--rate', type=_rate, default=1.0, metavar='R',
                       help='play R times as fast as recorded; max: as fast as possible '
@@ -288,8 +288,8 @@ def _register_convert(commands) -> None:
             'into one file (the default) or split one, change the chunk compression. OUT gets '
             'metadata.yaml (version 9), as `ros2 bag record -s mcap` writes it.'),
         epilog=exit_codes(('0', 'OUT written'),
-                           ('2', 'bad input, named: no bag at IN, OUT exists, a topic IN '
-                                 'does not hold, a window outside IN, a damaged file')))
+                          ('2', 'bad input, named: no bag at IN, OUT exists, a topic IN '
+                                'does not hold, a window outside IN, a damaged file')))
     convert.add_argument('source', metavar='IN', help='the bag to read (folder or .mcap file; '
                          'a split bag reads as one)')
     convert.add_argument('target', metavar='OUT', help='the bag folder to create (never '

@@ -11,7 +11,7 @@ INTERRUPTED = ('130', 'Ctrl-C before anything ran')
 
 
 def exit_codes(*codes) -> str:
-    """Return the ``exit codes:`` block of a subcommand's help (use RawDescriptionHelpFormatter)."""
+    """Return the ``exit codes:`` block of a subcommand's help (kept as written, see leaf)."""
     return 'exit codes:\n' + '\n'.join(
         textwrap.fill(text, 79, initial_indent=f'  {code:<4}', subsequent_indent=' ' * 6)
         for code, text in codes)

@@ -103,7 +103,7 @@ def _add_verbs(parser: argparse.ArgumentParser) -> None:
     verbs = parser.add_subparsers(dest='param_command', metavar='VERB', required=True)
 
     setter = verbs.add_parser('set', parents=[common], help='set a parameter',
-                              **leaf(('0', 'set'), ('1', 'the node refused it (the reason printed)'),
+                              **leaf(('0', 'set'), ('1', 'the node refused it, saying why'),
                                      BAD_INPUT))
     setter.add_argument('parameter_name', metavar='NAME', help='name of the parameter')
     setter.add_argument('value', metavar='VALUE', help='new value, parsed as YAML')
