@@ -46,7 +46,7 @@ class _Closing:
 class _Node(final_report.FinalReportFile, _Closing):
     NODE_NAME = 'controller'
 
-    def figures(self):
+    def final_report(self):
         return {'laws': [[0, 'gptsmc']]}
 
 

@@ -61,14 +61,14 @@ def clear(where: os.PathLike) -> Path:
 
 
 class FinalReportFile:
-    """Mixin for a node with `figures()` and `NODE_NAME`: its `close()` writes the file too."""
+    """Mixin for a node with `final_report()` and `NODE_NAME`: `close()` writes the file too."""
 
     def close(self) -> None:
         """Write the final report's file once, then close as the next class does (the log)."""
         if not getattr(self, '_report_written', False):
             self._report_written = True
             try:
-                write(self.NODE_NAME, self.figures())
+                write(self.NODE_NAME, self.final_report())
             except OSError as error:
                 print(f'[{self.NODE_NAME}] error: the final report was not written: {error}',
                       file=sys.stderr)

@@ -331,8 +331,8 @@ def run(*node_types, args=None) -> int:
         rclpy.try_shutdown()
 
 
-class DoneMixin:
-    """A `done` future the node sets when its work is finished (the plant at the run's end)."""
+class SetNode:
+    """What every node of the set shares: `done`, scheduling wishes, `spin`, its final report."""
 
     realtime_priority = 0       # SCHED_FIFO priority the node asks for its process (0: none)
     background = False          # True: its process runs under SCHED_IDLE (run_in_background)
@@ -344,7 +344,7 @@ class DoneMixin:
         """Run callbacks until done; a node with a loop of its own (real time) overrides it."""
         spin_until_done(executor, self.done)
 
-    def figures(self) -> dict:
+    def final_report(self) -> dict:
         """Return what the node counted (rejections, ...): its final report."""
         return {}
 
@@ -352,4 +352,4 @@ class DoneMixin:
         """Log the final report once (`final report: {JSON}`, read by `pendulum3d run`)."""
         if not getattr(self, '_reported', False):
             self._reported = True
-            self.get_logger().info('final report: ' + json.dumps(self.figures()))
+            self.get_logger().info('final report: ' + json.dumps(self.final_report()))

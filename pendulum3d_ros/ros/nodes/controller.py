@@ -22,7 +22,7 @@ from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.vec3 import norm
 from pendulum3d_ros.ros import convert, params, qos, topics
 from pendulum3d_ros.ros.final_report import FinalReportFile
-from pendulum3d_ros.ros.node_main import DoneMixin, run
+from pendulum3d_ros.ros.node_main import run, SetNode
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -31,7 +31,7 @@ LAW_SPECS = node_params.law_params()
 SPECS = params.specs('controller')
 
 
-class Controller(FinalReportFile, params.ExplainedRefusals, Node, DoneMixin):
+class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
     """Answers each state with a torque (see module docstring)."""
 
     NODE_NAME = 'controller'
@@ -106,7 +106,7 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, DoneMixin):
             f'ignoring message ({sum(self.rejected.values())} so far): {error}',
             throttle_duration_sec=1.0)
 
-    def figures(self) -> dict:
+    def final_report(self) -> dict:
         """Return the final report: refusals by reason, dropped, lost, peak torque, laws."""
         step = self.step
         return {'rejected': {**self.rejected, 'not finite output': step.nonfinite},

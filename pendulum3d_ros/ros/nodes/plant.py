@@ -20,7 +20,7 @@ from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
 from pendulum3d_ros.core.topics import PROGRESS_TOPIC, WORLD_FRAME
 from pendulum3d_ros.ros import convert, params, qos, topics
 from pendulum3d_ros.ros.final_report import FinalReportFile
-from pendulum3d_ros.ros.node_main import DoneMixin, run, scheduling
+from pendulum3d_ros.ros.node_main import run, scheduling, SetNode
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Header
@@ -30,7 +30,7 @@ SPECS = [replace(s, high=qos.HISTORY * 2 // 3) if s.name == 'listener_window' el
          for s in params.specs('plant')]
 
 
-class Plant(FinalReportFile, params.ExplainedRefusals, Node, DoneMixin, LoopIO):
+class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
     """Publishes clock and state; applies torques through its `PlantLoop` (see the module)."""
 
     NODE_NAME = 'plant'
@@ -152,7 +152,7 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, DoneMixin, LoopIO):
                 break
             executor.spin_once(timeout_sec=0.01 if wait is None else wait)
 
-    def figures(self) -> dict:
+    def final_report(self) -> dict:
         """Return the final report: the loop's counts and the process's scheduling."""
         return {**self.loop.figures(), 'scheduling': scheduling()}
 

@@ -22,14 +22,14 @@ from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.topics import WORLD_FRAME
 from pendulum3d_ros.ros import convert, params, topics
 from pendulum3d_ros.ros.final_report import FinalReportFile
-from pendulum3d_ros.ros.node_main import DoneMixin, run
+from pendulum3d_ros.ros.node_main import run, SetNode
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 SPECS = params.specs('reference')
 
 
-class Reference(FinalReportFile, params.ExplainedRefusals, Node, DoneMixin):
+class Reference(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
     """Publishes `command` and `command_mrp` ahead of the plant's clock."""
 
     NODE_NAME = 'reference'
@@ -82,7 +82,7 @@ class Reference(FinalReportFile, params.ExplainedRefusals, Node, DoneMixin):
                 self.mrp_pub.publish(convert.vector_bytes(stamp, command.p, WORLD_FRAME))
         self.sent = (start, stamps[-1])
 
-    def figures(self) -> dict:
+    def final_report(self) -> dict:
         """Return the final report: the states refused, by reason."""
         return {'rejected': dict(self.rejected)}
 
