@@ -11,10 +11,9 @@ and metadata of a finished file by its `SeekingReader` and record classes; a fil
 summary (a recording killed hard) by its `StreamReader`, which stops at the first record that
 is cut off (EndOfFile) or damaged (a CRC, a decompression error): everything before it is
 kept. Hand-written here: the loop over the message records inside a decompressed chunk
-(`_chunk_records`), measured 12 times faster than ``mcap.stream_reader.breakup_chunk`` (1.23
-million against 0.106 million messages per second) and checked against it by the tests; and
-the log-time merge of the chunks (`_ordered`), since mcap's own ordering queue is 3 to 7 times
-slower than rosbags' reader (29 000 messages per second).
+(`_chunk_records`), an order of magnitude faster than ``mcap.stream_reader.breakup_chunk`` and
+checked against it by the tests; and the log-time merge of the chunks (`_ordered`), since
+mcap's own ordering queue is several times slower than rosbags' reader (benchmarks/bags.py).
 
 Memory: a chunk's messages at a time, plus those of chunks whose log times overlap it; across
 files the same, by a merge that only holds one message per file.

@@ -67,7 +67,7 @@ class PlantLoop:
     rate: float = described(0.0, 'lockstep: real-time factor, sim time paced to at most rate x '
                             'wall time (deterministic, as without it); 0 runs as fast as '
                             'possible', 0.0, 1e6, True)
-    # 5 s: on this shared 2-core machine a torque was once 1.6 s late under load 14.
+    # Long enough that a loaded machine's late torque is waited for, not replaced by zero.
     torque_timeout: float = described(5.0, 'lockstep: wall seconds to wait for a torque before '
                                       'applying zero', 1e-3, 3600.0)
     wait_for_recorders: int = described(0, 'start once this many recorders read every plant '

@@ -1,8 +1,8 @@
 """
 Plain-float 3-vectors and 3x3 matrices for the per-step path.
 
-numpy on single 3-vectors is dominated by call overhead (about 20x slower per control step
-than plain floats on this machine, see DESIGN.md), so the core computes with tuples:
+numpy on single 3-vectors is dominated by call overhead (many times slower per control step
+than plain floats), so the core computes with tuples:
 a vector is ``(x, y, z)`` and a matrix is a tuple of three row tuples.
 
 The functions here use only indexing, +, - and *, so they run unchanged on a batch whose

@@ -40,8 +40,8 @@ import rclpy
 from rclpy.signals import SignalHandlerOptions
 
 READY_TIMEOUT = 60.0         # [s] for the set to discover each other
-# [s] for the monitor to discover a set already running on the domain (2-2.5 s measured on
-# the loaded 2-core machine) before the plant starts.
+# [s] for the monitor to discover a set already running on the domain before the plant starts
+# (discovery takes a few seconds on a loaded machine).
 DISCOVERY_WINDOW = 3.0
 # [s] the monitor's turn waits for a callback before it takes the per-step messages; shorter
 # with the live view, whose batches go out each turn (its lag behind the loop, up to a turn).

@@ -265,12 +265,12 @@ class Prefetch:
     The window's messages, read by a thread of its own ahead of the playback.
 
     Reading is done a chunk at a time (decompressing it, splitting it into messages), which
-    took 1-8 ms per chunk of a recorded run on the 2-core machine: read in line, every chunk
-    made the messages after it that late. The thread hands them over in batches through a
+    takes milliseconds per chunk: read in line, every chunk would make the messages after it
+    that late. The thread hands them over in batches through a
     bounded queue (`AHEAD` batches of `BATCH`, more than a chunk holds); while it reads, the
     playback takes the GIL back within the switch interval (`SWITCH_INTERVAL`, set while it
-    runs). `wait_ready` waits until the queue is full (or the window read): filling it while
-    the playback ran made the first second's messages late (the thread read without pause).
+    runs). `wait_ready` waits until the queue is full (or the window read), so that the
+    first messages are not late while the thread reads without pause.
     """
 
     BATCH = 256

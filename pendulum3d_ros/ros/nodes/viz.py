@@ -10,12 +10,10 @@ commanded attitude, the torque as an arrow at the centre of mass, gravity pointi
 Foxglove's 3D panel reads transforms from either, and tf2_msgs has no wheel on the pip path.
 
 Off the critical path. Its process runs under SCHED_IDLE (`background`): only on CPU time
-the loop leaves, so its wake-ups never preempt the loop's processes (pairs of 5 s lockstep runs
-with / without it: 0.996 median against 0.972 at normal scheduling, six pairs each,
-alternating). A live view of paced lockstep (`pendulum3d run --foxglove`) runs it at normal
-scheduling instead (`background` false): there the CPU it takes changes the loop's pace, never
-its result, and under SCHED_IDLE the 3D view fell behind the loop by up to 0.67 s (p99 0.38 s)
-on the busy 2-core machine, at normal scheduling by 52 ms at most (benchmarks/live_lag.py).
+the loop leaves, so its wake-ups never preempt the loop's processes (doc/decisions/0007). A
+live view of paced lockstep (`pendulum3d run --foxglove`) runs it at normal scheduling instead
+(`background` false): there the CPU it takes changes the loop's pace, never its result, and
+under SCHED_IDLE a busy machine leaves the 3D view far behind the loop (benchmarks/live_lag.py).
 Every reader a writer has costs its `publish`, so it reads only plot-rate topics
 (one step in `plot_period`; the rate shown is at most theirs), the torque too: the plant's
 applied_torque rather than the per-step torque. The readers are newest-only and best effort
