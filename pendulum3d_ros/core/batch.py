@@ -165,14 +165,19 @@ def batch_lift_mrp(q: BVec, previous: Optional[BVec],
 # are the same to the last bit (x + 0 = x, 0 x + y = y, (-a) b = -(a b) in IEEE arithmetic,
 # up to the sign of a zero); test/test_batch.py compares them with the generic evaluation.
 
-def fast_mrp_to_dcm(p: BVec):
-    """Return attitude.mrp_to_dcm(p) on a batch: I + (8 [p x]^2 - 4 (1 - p'p) [p x]) k."""
+def _dcm_factors(p: BVec):
+    """Return (8 k, -4 (1 - p'p) k), k = 1 / (1 + p'p)^2: the factors of eq. (10)'s DCM."""
     p0, p1, p2 = p
     pp = p0 * p0 + p1 * p1 + p2 * p2
     q = 1.0 + pp
     k = 1.0 / (q * q)
-    k8 = 8.0 * k
-    c = -4.0 * (1.0 - pp) * k
+    return 8.0 * k, -4.0 * (1.0 - pp) * k
+
+
+def fast_mrp_to_dcm(p: BVec):
+    """Return attitude.mrp_to_dcm(p) on a batch: I + (8 [p x]^2 - 4 (1 - p'p) [p x]) k."""
+    p0, p1, p2 = p
+    k8, c = _dcm_factors(p)
     s00, s11, s22 = p0 * p0, p1 * p1, p2 * p2
     s01, s02, s12 = p0 * p1, p0 * p2, p1 * p2
     m00, m11, m22 = -s22 - s11, -s22 - s00, -s11 - s00
@@ -184,11 +189,7 @@ def fast_mrp_to_dcm(p: BVec):
 def fast_up_in_body(p: BVec) -> BVec:
     """Return D(p) e3, the third column of attitude.mrp_to_dcm(p), on a batch."""
     p0, p1, p2 = p
-    pp = p0 * p0 + p1 * p1 + p2 * p2
-    q = 1.0 + pp
-    k = 1.0 / (q * q)
-    k8 = 8.0 * k
-    c = -4.0 * (1.0 - pp) * k
+    k8, c = _dcm_factors(p)
     return (k8 * (p0 * p2) + c * p1, k8 * (p1 * p2) - c * p0,
             1.0 + k8 * (-(p1 * p1) - p0 * p0))
 

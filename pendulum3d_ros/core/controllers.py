@@ -194,8 +194,32 @@ def decay_P(tau: float, T: float, xp=FloatMath) -> tuple:
     return xp.where(after, 0.0, a * a), xp.where(after, 0.0, -2.0 * a / T)
 
 
+class _Law:
+    """What every law shares: its torque from (v, s) of `control`, u = -Delta v (eq. 33)."""
+
+    def output(self, t: float, e: ErrorState, params: PlantParams) -> ControlOutput:
+        """Return the torque and s, anchoring here if not anchored yet."""
+        if self.t0 is None:
+            self.anchor(t, e)
+        v, s = self.control(t, e)
+        return ControlOutput(u=_apply_delta(e, params, v), s=s, x1=e.x1, x2=e.x2)
+
+
+class _SigmaAnchored(_Law):
+    """A law with s = sigma(x1) - decay(t - t0) sigma(x1(t0)) and the s-dynamics of eq. (37)."""
+
+    def anchor(self, t0: float, e: ErrorState) -> None:
+        """Start the law at t0: sigma(x10) := sigma(x1(t0)), so that s(t0) = 0 (eq. 43)."""
+        self.t0, self.sigma0 = t0, self.sigma_of(e)
+
+    def designed_s_rate(self, t: float, e: ErrorState, params: PlantParams, d: Vec) -> Vec:
+        """Return s' that the law is built to produce: eq. (37)."""
+        return eq37_rate(e, params, d, self.sliding(t, e), self.gains.kappa, self.gains.epsilon,
+                         self.xp)
+
+
 @dataclass
-class Gptsmc:
+class Gptsmc(_SigmaAnchored):
     """
     Predefined-time global sliding mode control (eq. 27-33).
 
@@ -221,10 +245,6 @@ class Gptsmc:
         g = self.gains
         return add(e.f1, g_p(e.x1, g.T_c, g.p1, g.delta, self.xp))
 
-    def anchor(self, t0: float, e: ErrorState) -> None:
-        """Start the law at t0: sigma(x10) := sigma(x1(t0)), so that s(t0) = 0 (eq. 43)."""
-        self.t0, self.sigma0 = t0, self.sigma_of(e)
-
     def sliding(self, t: float, e: ErrorState) -> Vec:
         """Return s of eq. (27)."""
         P, _ = decay_P(t - self.t0, self.gains.T, self.xp)
@@ -244,18 +264,6 @@ class Gptsmc:
         v = add(add(x2_drift_in_x1(e), g_term),
                 sub(scale(g.kappa, _sat(s, g.epsilon, xp)), scale(P_dot, self.sigma0)))
         return v, s
-
-    def output(self, t: float, e: ErrorState, params: PlantParams) -> ControlOutput:
-        """Return the torque of eq. (32) and s, anchoring here if not anchored yet."""
-        if self.t0 is None:
-            self.anchor(t, e)
-        v, s = self.control(t, e)
-        return ControlOutput(u=_apply_delta(e, params, v), s=s, x1=e.x1, x2=e.x2)
-
-    def designed_s_rate(self, t: float, e: ErrorState, params: PlantParams, d: Vec) -> Vec:
-        """Return s' that the law is built to produce: eq. (37)."""
-        return eq37_rate(e, params, d, self.sliding(t, e), self.gains.kappa, self.gains.epsilon,
-                         self.xp)
 
 
 # --- GSMC -----------------------------------------------------------------------------------
@@ -281,7 +289,7 @@ class GsmcGains:
 
 
 @dataclass
-class Gsmc:
+class Gsmc(_SigmaAnchored):
     """
     Global sliding mode control with a linear surface (Choi et al.; Bartoszewicz).
 
@@ -302,10 +310,6 @@ class Gsmc:
         """Return the linear surface sigma_L = f1 + c x1."""
         return add(e.f1, scale(self.gains.c, e.x1))
 
-    def anchor(self, t0: float, e: ErrorState) -> None:
-        """Start the law at t0 with s(t0) = 0."""
-        self.t0, self.sigma0 = t0, self.sigma_of(e)
-
     def sliding(self, t: float, e: ErrorState) -> Vec:
         """Return s = sigma_L - sigma_L(t0) exp(-lam (t - t0))."""
         decay = self.xp.exp(-self.gains.lam * (t - self.t0))
@@ -319,18 +323,6 @@ class Gsmc:
         v = add(add(x2_drift_in_x1(e), scale(g.c, e.f1)),
                 add(scale(g.lam * decay, self.sigma0), scale(g.kappa, _sat(s, g.epsilon, xp))))
         return v, s
-
-    def output(self, t: float, e: ErrorState, params: PlantParams) -> ControlOutput:
-        """Return the torque and s, anchoring here if not anchored yet."""
-        if self.t0 is None:
-            self.anchor(t, e)
-        v, s = self.control(t, e)
-        return ControlOutput(u=_apply_delta(e, params, v), s=s, x1=e.x1, x2=e.x2)
-
-    def designed_s_rate(self, t: float, e: ErrorState, params: PlantParams, d: Vec) -> Vec:
-        """Return s' that the law is built to produce: eq. (37) as for the GPTSMC."""
-        return eq37_rate(e, params, d, self.sliding(t, e), self.gains.kappa, self.gains.epsilon,
-                         self.xp)
 
 
 # --- GFNTSMC --------------------------------------------------------------------------------
@@ -378,7 +370,7 @@ def abs_pow(x: Vec, a: float, xp=FloatMath) -> Vec:
 
 
 @dataclass
-class Gfntsmc:
+class Gfntsmc(_Law):
     """
     Global fast nonsingular terminal sliding mode control.
 
@@ -442,13 +434,6 @@ class Gfntsmc:
         v = add(sub(x2_drift_in_x1(e), phi_ddot),
                 add(terminal, scale(g.kappa, _sat(s, g.epsilon, xp))))
         return v, s
-
-    def output(self, t: float, e: ErrorState, params: PlantParams) -> ControlOutput:
-        """Return the torque and s, anchoring here if not anchored yet."""
-        if self.t0 is None:
-            self.anchor(t, e)
-        v, s = self.control(t, e)
-        return ControlOutput(u=_apply_delta(e, params, v), s=s, x1=e.x1, x2=e.x2)
 
     def designed_s_rate(self, t: float, e: ErrorState, params: PlantParams, d: Vec) -> Vec:
         """Return s' = k2 gamma2 |xi'|^(gamma2 - 1) o (eq. 37's right-hand side)."""
