@@ -38,7 +38,7 @@ import textwrap
 
 from pendulum3d_ros.analysis.figure_style import FORMATS
 from pendulum3d_ros.bag.writer import COMPRESSIONS
-from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, exit_codes, leaf
+from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, exit_codes, leaf, non_negative
 from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.cli.simulate import write_json
 from pendulum3d_ros.core.exceptions import BagError, ParameterError
@@ -174,7 +174,7 @@ def _register_replay(commands) -> None:
     replay.add_argument('--plot', metavar='FILE',
                         help='draw u replayed against u recorded and |delta u| (.png, .pdf, '
                              '.svg)')
-    replay.add_argument('--tolerance', type=_non_negative(float, 'N m'), metavar='X',
+    replay.add_argument('--tolerance', type=non_negative(float, 'N m'), metavar='X',
                         help='exit 1 when a step differs by more than X N m')
     replay.set_defaults(func=run_replay)
 
@@ -226,10 +226,10 @@ def _register_play(commands) -> None:
     play.add_argument('-r', '--rate', type=_rate, default=1.0, metavar='R',
                       help='play R times as fast as recorded; max: as fast as possible '
                            '(default 1)')
-    play.add_argument('--start-offset', type=_non_negative(float, 'seconds'), default=0.0,
+    play.add_argument('--start-offset', type=non_negative(float, 'seconds'), default=0.0,
                       metavar='S', help="start S seconds after the bag's first message "
                                         '(default 0)')
-    play.add_argument('--playback-duration', type=_non_negative(float, 'seconds'),
+    play.add_argument('--playback-duration', type=non_negative(float, 'seconds'),
                       metavar='D', help='play D seconds of bag time from the start, then stop '
                                         '(default: to the end)')
     play.add_argument('-l', '--loop', action='store_true',
@@ -243,12 +243,12 @@ def _register_play(commands) -> None:
     play.add_argument('--clock', type=_positive, nargs='?', const=40.0, metavar='HZ',
                       help='publish /clock with the bag time at HZ (default 40) of wall time, '
                            'for nodes with use_sim_time; the recorded /clock is left out')
-    play.add_argument('-d', '--delay', type=_non_negative(float, 'seconds'), default=0.0,
+    play.add_argument('-d', '--delay', type=non_negative(float, 'seconds'), default=0.0,
                       metavar='S', help='wait S seconds before playing (each loop; default 0)')
     play.add_argument('--wait-for-subscribers', action='store_true',
                       help='wait until every played topic has a subscriber before playing '
                            '(however long: Ctrl-C gives up)')
-    play.add_argument('--ack-timeout', type=_non_negative(float, 'seconds'), default=5.0,
+    play.add_argument('--ack-timeout', type=non_negative(float, 'seconds'), default=5.0,
                       metavar='S', help='at the end, wait up to S seconds until reliable '
                                         'subscribers have acknowledged everything (default 5; '
                                         '0: do not wait)')
@@ -264,18 +264,6 @@ def _register_play(commands) -> None:
 def _paragraphs(*texts) -> str:
     """Return help paragraphs filled to 79 columns (for a RawDescriptionHelpFormatter)."""
     return '\n\n'.join(textwrap.fill(text, 79) for text in texts)
-
-
-def _non_negative(kind, what: str):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-        if not value >= 0 or value == float('inf'):
-            raise argparse.ArgumentTypeError(f'{text} is negative or infinite ({what})')
-        return value
-    return parse
 
 
 def _register_convert(commands) -> None:
@@ -300,21 +288,19 @@ def _register_convert(commands) -> None:
                          help='keep only these topics (default: every topic)')
     convert.add_argument('--exclude-topics', nargs='+', metavar='TOPIC', default=[],
                          help='leave these topics out')
-    convert.add_argument('--start', type=_non_negative(float, 'seconds after the first '
-                                                              'message'),
+    convert.add_argument('--start', type=non_negative(float, 'seconds after the first message'),
                          metavar='S', help='keep messages from S seconds after the '
                          "bag's first message on (default: from its first)")
-    convert.add_argument('--end', type=_non_negative(float, 'seconds after the first '
-                                                            'message'),
+    convert.add_argument('--end', type=non_negative(float, 'seconds after the first message'),
                          metavar='S', help='keep messages up to S seconds after the '
                          "bag's first message (default: to its last)")
     convert.add_argument('--compression', choices=COMPRESSIONS,
                          help="chunk compression of OUT (default: IN's: zstd if IN has "
                               'compressed chunks, else none)')
-    convert.add_argument('--max-bag-size', type=_non_negative(int, '0: one file'), default=0,
+    convert.add_argument('--max-bag-size', type=non_negative(int, '0: one file'), default=0,
                          metavar='BYTES', help='split OUT into files of this size, as ros2 '
                          'bag record --max-bag-size (default 0: one file)')
-    convert.add_argument('--max-bag-duration', type=_non_negative(float, '0: one file'),
+    convert.add_argument('--max-bag-duration', type=non_negative(float, '0: one file'),
                          default=0.0, metavar='S', help='split OUT every S seconds of log '
                          'time (default 0: one file)')
     convert.set_defaults(func=run_convert)

@@ -43,3 +43,17 @@ def bounded_int(low: int, high: int, what: str):
         return value
     parse.__name__ = what
     return parse
+
+
+def non_negative(kind, what: str):
+    """Return an argparse type: a finite `kind` (int, float) >= 0, refused naming `what`."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+        if not value >= 0 or value == float('inf'):
+            raise argparse.ArgumentTypeError(f'{text} is negative or infinite ({what})')
+        return value
+    parse.__name__ = what
+    return parse

@@ -10,7 +10,7 @@ from pathlib import Path
 import sys
 import time
 
-from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, INTERRUPTED, leaf
+from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, INTERRUPTED, leaf, non_negative
 from pendulum3d_ros.cli.simulate import (add_scenario_arguments, format_summary, format_table,
                                          parse_assignments, write_json)
 from pendulum3d_ros.core.config import SCENARIOS
@@ -118,18 +118,6 @@ def demo_command(args) -> int:
     return 1 if failures else 0
 
 
-def _non_negative(kind):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-        if not value >= 0 or value == float('inf'):
-            raise argparse.ArgumentTypeError(f'{text} is negative or infinite (0: no split)')
-        return value
-    return parse
-
-
 def _positive_rate(text: str) -> float:
     try:
         value = float(text)
@@ -169,12 +157,13 @@ def register(subparsers) -> None:
                         help='chunk compression of the --record bag (default none)')
     parser.add_argument('--composed', action='store_true',
                         help='controller, reference and plant in one process (see Speed)')
-    parser.add_argument('--max-bag-size', type=_non_negative(int), default=0, metavar='BYTES',
+    parser.add_argument('--max-bag-size', type=non_negative(int, '0: no split'), default=0,
+                        metavar='BYTES',
                         help='split the recording into files of this size, as ros2 bag '
                              'record --max-bag-size (default 0: one file)')
-    parser.add_argument('--max-bag-duration', type=_non_negative(float), default=0.0,
-                        metavar='S', help='split the recording every S seconds of log time, '
-                        'as ros2 bag record --max-bag-duration (default 0: one file)')
+    parser.add_argument('--max-bag-duration', type=non_negative(float, '0: no split'),
+                        default=0.0, metavar='S', help='split the recording every S seconds of '
+                        'log time, as ros2 bag record --max-bag-duration (default 0: one file)')
     parser.add_argument('--no-viz', action='store_true',
                         help='do not start the viz node (markers and transform for a 3D view)')
     parser.add_argument('--foxglove', action='store_true',
