@@ -273,3 +273,30 @@ def test_topics_and_pattern_select_what_is_recorded(node, ros_env, tmp_path, rec
     assert recorder.stop(signal.SIGINT) == 0, recorder.text()
     del sent['/torque']
     assert_bag_holds(recorder.output, sent)
+
+
+def test_a_best_effort_publisher_joining_is_recorded_after_a_resubscription(
+        node, ros_env, tmp_path, recorders):
+    """The reader is made again with weaker QoS: the recorder lives on, nothing after is lost."""
+    reliable = node.create_publisher(_message_class('x1'), 'x1', DATA_QOS)
+    recorder = start_recorder(recorders, ros_env, tmp_path, 'topics:=[x1]')
+    wait_matched({'x1': reliable}, recorder)
+    publish({'x1': reliable}, 5)
+    wait_acked({'x1': reliable})
+    weak = node.create_publisher(_message_class('x1'), 'x1', QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
+    wait_until(lambda: 'subscribing again' in recorder.text(), 'the resubscription', recorder)
+    wait_until(lambda: weak.get_subscription_count() >= 1, 'the weak publisher matched',
+               recorder)
+    time.sleep(0.5)
+    for i in range(5, 10):
+        weak.publish(make_message('/x1', i))
+        time.sleep(0.02)
+    time.sleep(1.0)
+    assert recorder.alive(), recorder.text()
+    assert recorder.stop(signal.SIGINT) == 0, recorder.text()
+    assert 'Traceback' not in recorder.text(), recorder.text()
+    report = final_report.read(recorder.reports)['recorder']
+    assert report['resubscribed'] == 1, report
+    recorded = [flat['vector.x'] for flat, _, _ in decoded_by_topic(recorder.output)['/x1']]
+    assert recorded[-5:] == [bag.flatten(make_message('/x1', i))['vector.x'] for i in range(5, 10)]

@@ -116,6 +116,7 @@ import rclpy
 from rclpy.clock import Clock
 from rclpy.clock import ClockType
 from rclpy.event_handler import QoSSubscriptionEventType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidHandle
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.exceptions import ParameterUninitializedException
@@ -433,9 +434,12 @@ class Recorder(PolledReaders, Node):
             self._bag.add_topic(topic, type_name,
                                 dump_qos_profiles(offered_qos_dict(p) for p in offered),
                                 _type_hash_string(publishers))
+        # Without rclpy's default event handlers: the recorder answers an incompatible
+        # publisher itself (`_adapt`), and a handler the executor still held after `_unsubscribe`
+        # would be called on a destroyed subscription (InvalidHandle, ending the recorder).
         subscription = self.create_subscription(
             msg_type, topic, self._writer_for(topic, has_leading_stamp(type_name)), qos,
-            raw=True)
+            raw=True, event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.polled[topic] = subscription
         with subscription.handle:
             self._lost_status[topic] = _rclpy.EventHandle(
