@@ -113,7 +113,7 @@ def test_a_stopped_recorder_holds_the_lockstep_loop_back(domain_id, tmp_path, wi
 
 
 def test_ctrl_c_while_the_set_starts_is_an_interruption(domain_id, tmp_path):
-    """Ctrl-C reaches the whole process group, nodes still importing included."""
+    """Ctrl-C on the whole process group ends the set, nodes still importing included."""
     logs = tmp_path / 'logs'
     with busy_processes(2):
         run = subprocess.Popen(

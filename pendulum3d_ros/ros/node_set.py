@@ -28,7 +28,7 @@ import yaml
 PACKAGE = 'pendulum3d_ros'
 OVERRIDES = 'overrides.yaml'      # the run's node-specific values, beside the node logs
 MODES = ('lockstep', 'realtime')
-STOP_TIMEOUT = 15.0               # [s] for a node to end after SIGINT before it is killed
+STOP_TIMEOUT = 15.0               # [s] for a node to end once told to, before it is killed
 
 #: The launch file's arguments: (name, default, description). Empty: the scenario file's value
 #: (controller, integrator, dt, duration), no recording (record).

@@ -1,8 +1,11 @@
 """
 The node set's processes: started, watched for an early end, ended in order.
 
-Each is started with the run's params files and logs to a file of its own; at the end each
-is sent SIGINT in STOP_ORDER and killed if it hangs.
+Each is started with the run's params files and logs to a file of its own, in a process group
+of its own: a Ctrl-C in the terminal reaches only the supervisor, which ends the set in
+STOP_ORDER, each node with SIGTERM (killed if it hangs). SIGTERM rather than SIGINT: a node
+still starting Python, before it has handlers, then ends at once (-15, an interruption),
+where SIGINT raised a KeyboardInterrupt inside the interpreter's start-up (exit 1).
 
 Every process is told the run's reports folder (`final_report.REPORTS_ENV`), where each node
 writes its final report as it ends; `pendulum3d run` reads them from there, whatever the log
@@ -72,7 +75,7 @@ class Processes:
         log.flush()
         self._log_files.append(log)
         self.running[node] = subprocess.Popen(command, env=self.env, stdout=log,
-                                              stderr=subprocess.STDOUT,
+                                              stderr=subprocess.STDOUT, process_group=0,
                                               preexec_fn=end_with_parent)
 
     def problem(self) -> Optional[str]:
@@ -110,7 +113,7 @@ def end_with_parent() -> None:
 
 
 def stop_all(processes: Dict[str, subprocess.Popen], order):
-    """Send SIGINT in `order`, wait for each, kill what hangs; return (exit codes, killed)."""
+    """Send SIGTERM in `order`, wait for each, kill what hangs; return (exit codes, killed)."""
     codes, killed = {}, []
     for node in order:
         proc = processes.get(node)
@@ -119,7 +122,7 @@ def stop_all(processes: Dict[str, subprocess.Popen], order):
         if proc.poll() is None:
             if node in BACKGROUND:
                 normal_scheduling(proc.pid)     # or it may get no CPU time to stop
-            proc.send_signal(signal.SIGINT)
+            proc.send_signal(signal.SIGTERM)
         try:
             codes[node] = proc.wait(timeout=STOP_TIMEOUT)
         except subprocess.TimeoutExpired:
