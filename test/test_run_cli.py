@@ -135,6 +135,18 @@ def test_demo_twice_lands_in_two_folders(tmp_path, domain_id):
     assert (tmp_path / 'runs' / 'demo' / 'latest').resolve() == second.resolve()
 
 
+def test_ctrl_c_ends_the_demo_not_only_its_run(tmp_path, domain_id):
+    out = tmp_path / 'demo'
+    demo = pendulum3d('demo', '--duration', '60', '--out', str(out),
+                      env=ros_environment(domain_id), cwd=tmp_path)
+    wait_for_log(out / 'logs' / 'upright_gptsmc' / 'plant.log', 'starting', timeout=120)
+    demo.send_signal(signal.SIGINT)
+    code, _, err = finish(demo, timeout=120)
+    assert code == 130, err
+    assert 'pendulum3d demo: interrupted' in err, err
+    assert [p.name for p in (out / 'bags').iterdir()] == ['upright_gptsmc'], err
+
+
 def test_a_progress_line_stuck_in_a_full_pipe_holds_nothing_up():
     """
     A progress line blocked in its write holds up neither the monitor nor the run's end.

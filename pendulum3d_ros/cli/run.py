@@ -100,6 +100,10 @@ def demo_command(args) -> int:
             failures += bool(outcome.messages)
             for message in outcome.messages + outcome.notes:
                 print(f'  {message}', file=sys.stderr)
+            if outcome.interrupted:          # Ctrl-C or SIGTERM ends the demo, not one run
+                print(f'pendulum3d demo: interrupted; the runs so far are in {out}',
+                      file=sys.stderr)
+                return 130
     table = format_table(summaries)
     print(table)
     (out / 'summary.md').write_text(table + '\n')
@@ -181,7 +185,8 @@ def register(subparsers) -> None:
         description='Run both scenarios under each law over DDS, recorded; write the bags, '
                     'node logs, summary.md/json, the figures and the upright race clip.',
         **leaf(('0', 'all six runs ended well'), ('1', 'a run failed (said which)'),
-               ('2', 'bad input: --out is not empty, or another error, named')))
+               ('2', 'bad input: --out is not empty, or another error, named'),
+               ('130', 'Ctrl-C or SIGTERM: the demo stopped, the runs so far kept')))
     parser.add_argument('--out', help='output folder, new or empty (default: a new '
                         'runs/demo/<date-time>, linked as runs/demo/latest)')
     parser.add_argument('--duration', type=float, help='sim time per run [s]')
