@@ -142,9 +142,9 @@ def test_ctrl_c_ends_the_demo_not_only_its_run(tmp_path, domain_id):
     wait_for_log(out / 'logs' / 'upright_gptsmc' / 'plant.log', 'starting', timeout=120)
     demo.send_signal(signal.SIGINT)
     code, _, err = finish(demo, timeout=120)
-    assert code == 130, err
-    assert 'pendulum3d demo: interrupted' in err, err
-    assert [p.name for p in (out / 'bags').iterdir()] == ['upright_gptsmc'], err
+    assert code == 130, err                   # before or after the first step: interrupted
+    assert 'interrupted' in err, err
+    assert [p.name for p in (out / 'logs').iterdir()] == ['upright_gptsmc'], err   # no next run
 
 
 def test_a_progress_line_stuck_in_a_full_pipe_holds_nothing_up():

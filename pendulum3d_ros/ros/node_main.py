@@ -18,7 +18,7 @@ from pendulum3d_ros.ros import environment, qos
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from std_msgs.msg import Header
 
@@ -43,8 +43,9 @@ def make_executor(context=None):
 
 
 def spin_until_done(executor, done: Future) -> None:
-    """Run callbacks until `done` is set; ExternalShutdownException once shut down."""
+    """Run callbacks until `done` is set; ExternalShutdownException once asked to stop."""
     while not done.done():
+        stop_if_asked()
         executor.spin_once(timeout_sec=SPIN_PERIOD)
 
 
@@ -131,8 +132,7 @@ def return_free_memory() -> None:
         _MALLOC_TRIM(0)
 
 
-# The signals this process received. rclpy's handlers (installed by rclpy.init) shut the
-# context down and then call the handler that was there before: this one, which notes it.
+# The stop signals this process received (`_note_signal`).
 _signals = []
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 #: Sent to a node, it writes every thread's Python stack to its log (how a hang is diagnosed).
@@ -146,6 +146,12 @@ def enable_stack_dumps() -> None:
 
 def _note_signal(number, _frame) -> None:
     _signals.append(number)
+
+
+def stop_if_asked() -> None:
+    """Raise ExternalShutdownException once a stop signal has come (a spin loop calls it)."""
+    if _signals:
+        raise ExternalShutdownException()
 
 
 def bound_the_end() -> None:
@@ -266,11 +272,11 @@ def run(*node_types, args=None) -> int:
     ends the run (the plant, when several run composed). If a node asks for a real-time
     priority (`realtime_priority`), the process runs under SCHED_FIFO at the highest asked; if
     every node is `background` (the viz), under SCHED_IDLE.
-    rclpy's signal handlers turn SIGINT and SIGTERM into a context shutdown, which ends the
-    spin with ExternalShutdownException (or KeyboardInterrupt, or a bare RuntimeError from
-    rclpy, taken for the signal only if one came); either way each node is destroyed, then
-    its `close()` logs its final report (to the console and log file, not /rosout), and the
-    exit code is 0. A node that meets one of the package's
+    SIGINT and SIGTERM are noted only (not rclpy's handlers, which shut the context down at
+    any instant, a node then logging to a /rosout it can no longer publish on): the spin loop
+    ends at its next turn (`stop_if_asked`), each node is destroyed, its `close()` logs its
+    final report, the context is shut down last, and the exit code is 0. A node that meets
+    one of the package's
     errors (parameters refused at start-up, a bag it cannot write) exits with 2 and the
     reason, without a traceback.
     """
@@ -279,11 +285,7 @@ def run(*node_types, args=None) -> int:
     for signum in STOP_SIGNALS:
         signal.signal(signum, _note_signal)
     _bound_the_end_on_stop_signal()
-    # A stop signal is held until the nodes have started: one that shut the context down half-way
-    # would leave a node logging to a /rosout it can no longer publish on. Threads inherit the
-    # mask, so DDS's threads keep it blocked and the signal always lands on this one.
-    signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
     executor = None
     try:
@@ -300,7 +302,6 @@ def run(*node_types, args=None) -> int:
             run_at_realtime_priority(priority, nodes[-1].get_logger())
         elif all(node.background for node in nodes):
             run_in_background(nodes[-1].get_logger())
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
         nodes[-1].spin(executor)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -309,20 +310,11 @@ def run(*node_types, args=None) -> int:
         name = node_types[len(nodes)] if len(nodes) < len(node_types) else node_types[-1]
         print(f'[{getattr(name, "NODE_NAME", name.__name__)}] error: {error}', file=sys.stderr)
         return 2
-    except (_rclpy.RCLError, RuntimeError):
-        # A signal shuts the context down while a callback is publishing, or while the
-        # EventsExecutor waits: it then raises a bare pybind11 RuntimeError. Without a signal
-        # the error is the node's own, and is re-raised.
-        if not _signals:
-            raise
-        return 0
     finally:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
         if not _signals:
             bound_the_end()                 # (a signal bounded it when it came)
-        # The executor let go of the nodes and each destroyed before its final report: its
-        # logger then no longer publishes to /rosout, whose publisher a signal has already
-        # invalidated with the context (a node the executor holds is destroyed only later).
+        # The executor let go of the nodes and each destroyed before its final report (a node
+        # the executor holds is destroyed only later).
         if executor is not None:
             executor.shutdown(timeout_sec=SPIN_PERIOD * 10)
         for node in reversed(nodes):

@@ -20,7 +20,7 @@ from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
 from pendulum3d_ros.core.topics import PROGRESS_TOPIC, WORLD_FRAME
 from pendulum3d_ros.ros import convert, params, qos, topics
 from pendulum3d_ros.ros.final_report import FinalReportFile
-from pendulum3d_ros.ros.node_main import run, scheduling, SetNode
+from pendulum3d_ros.ros.node_main import run, scheduling, SetNode, stop_if_asked
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Header
@@ -147,6 +147,7 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
     def spin(self, executor) -> None:
         """Run callbacks until done, waking for the loop's deadlines (real time, paced)."""
         while not self.done.done():
+            stop_if_asked()
             wait = self.loop.run_due()
             if self.done.done():
                 break

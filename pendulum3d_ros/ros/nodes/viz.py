@@ -38,7 +38,7 @@ from pendulum3d_ros.core.scene import pose, to_world, TORQUE_SCALE
 from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
 from pendulum3d_ros.core.vec3 import add, norm, scale
 from pendulum3d_ros.ros import convert, params, qos, topics
-from pendulum3d_ros.ros.node_main import run, SetNode
+from pendulum3d_ros.ros.node_main import run, SetNode, stop_if_asked
 from pendulum3d_ros.ros.wire import Template
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -89,9 +89,10 @@ class Viz(Node, SetNode):
             qos.VIEWER, raw=True) for name in ('applied_torque', 'command_mrp', 'attitude_mrp')]
 
     def spin(self, executor) -> None:
-        """Poll the readers until shut down (the node leaves the executor: nothing to run)."""
+        """Poll the readers until stopped (the node leaves the executor: nothing to run)."""
         executor.remove_node(self)
         while self.context.ok() and not self.done.done():
+            stop_if_asked()
             time.sleep(self.poll_s)
             for reader in self.readers:
                 with reader.handle:
