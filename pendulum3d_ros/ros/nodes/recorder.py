@@ -434,9 +434,7 @@ class Recorder(PolledReaders, Node):
             self._bag.add_topic(topic, type_name,
                                 dump_qos_profiles(offered_qos_dict(p) for p in offered),
                                 _type_hash_string(publishers))
-        # Without rclpy's default event handlers: the recorder answers an incompatible
-        # publisher itself (`_adapt`), and a handler the executor still held after `_unsubscribe`
-        # would be called on a destroyed subscription (InvalidHandle, ending the recorder).
+        # No rclpy default event handlers: one left behind by `_unsubscribe` raises InvalidHandle.
         subscription = self.create_subscription(
             msg_type, topic, self._writer_for(topic, has_leading_stamp(type_name)), qos,
             raw=True, event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
