@@ -276,9 +276,8 @@ def run(*node_types, args=None) -> int:
     any instant, a node then logging to a /rosout it can no longer publish on): the spin loop
     ends at its next turn (`stop_if_asked`), each node is destroyed, its `close()` logs its
     final report, the context is shut down last, and the exit code is 0. A node that meets
-    one of the package's
-    errors (parameters refused at start-up, a bag it cannot write) exits with 2 and the
-    reason, without a traceback.
+    one of the package's errors (parameters refused at start-up, a bag it cannot write) exits
+    with 2 and the reason, without a traceback.
     """
     environment.apply_to_this_process()     # loopback DDS before the participant exists
     enable_stack_dumps()
