@@ -9,7 +9,11 @@ topic, in its own process; `--no-recorder`: none, so DDS sends nothing) at each 
 (``max``: as fast as possible), the player in this process. For each rate it prints how late
 the messages went out against their absolute deadlines (p50, p99, max, ms), the rate achieved
 (bag time over wall time) and messages per second; at the end, how many messages the recorder
-got of those played. Numbers only: nothing here passes or fails.
+got of those played. Before each rate it runs the floor: the same deadlines (the bag's distinct
+log times at that rate), waited for as the player waits (sleep, then spin the last
+`SPIN_NS`), nothing published: how late a paced Python loop wakes on this machine at this
+moment, the limit the player's lateness is to be read against. Numbers only: nothing here
+passes or fails.
 
     .venv/bin/python benchmarks/play.py [--duration 10] [--rates 1,2,5,10,max]
         [--bag BAG] [--no-recorder] [--realtime-priority 10] [--quiet-below 0.5]
@@ -28,14 +32,32 @@ import tempfile
 import time
 
 from pendulum3d_ros import bag
+from pendulum3d_ros.core.pace import Lateness
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.launch import run_closed_loop
-from pendulum3d_ros.ros.player import Player, PlayOptions
+from pendulum3d_ros.ros.player import Player, PlayOptions, SPIN_NS
 
 
 def parse_rates(text: str) -> list:
     return [math.inf if item == 'max' else float(item) for item in text.split(',')]
+
+
+def floor(log_times, rate: float) -> dict:
+    """Return the lateness (ms) of waiting for `log_times`' deadlines at `rate`, as the player."""
+    lateness = Lateness()
+    first = log_times[0]
+    t0 = time.monotonic_ns()
+    for log_time in log_times:
+        deadline = t0 + round((log_time - first) / rate)
+        while True:
+            gap = deadline - time.monotonic_ns()
+            if gap <= 0:
+                break
+            if gap > SPIN_NS:
+                time.sleep((gap - SPIN_NS) * 1e-9)
+        lateness.add(time.monotonic_ns() - deadline)
+    return lateness.summary()
 
 
 def wait_quiet(below, limit: float = 600.0) -> float:
@@ -83,14 +105,16 @@ def main() -> int:
         [str(executable('recorder')), '--ros-args', '-p', f'output:={work / "replayed"}',
          '-p', 'discovery_period:=0.1'],
         env=dict(os.environ), stdout=open(work / 'recorder.log', 'w'), stderr=subprocess.STDOUT)
+    log_times = sorted({message.log_time for message in bag.read_messages(source)})
     figures = {'bag_messages': summary.message_count, 'bag_s': span,
                'load_average': os.getloadavg(), 'rates': {}}
     played = 0
     try:
         print(f'{"rate":>6}  {"late p50 ms":>11}  {"p99 ms":>8}  {"max ms":>8}  '
-              f'{"achieved":>9}  {"messages/s":>10}  load before')
+              f'{"achieved":>9}  {"messages/s":>10}  {"floor p50":>9}  {"p99":>6}  load before')
         for number, rate in enumerate(args.rates):
             load = wait_quiet(args.quiet_below)
+            paced = floor(log_times, rate) if math.isfinite(rate) else None
             options = PlayOptions(rate=rate, keyboard=False, ack_timeout=30.0,
                                   realtime_priority=args.realtime_priority,
                                   wait_for_subscribers=recorder is not None and number == 0)
@@ -98,10 +122,12 @@ def main() -> int:
             played += report.messages
             result = report.figures()
             name = 'max' if math.isinf(rate) else f'{rate:g}'
-            figures['rates'][name] = {**result, 'load_before': load}
+            figures['rates'][name] = {**result, 'load_before': load, 'floor': paced}
+            limit = (f'{paced["late_p50_ms"]:9.3f}  {paced["late_p99_ms"]:6.3f}' if paced
+                     else f'{"-":>9}  {"-":>6}')
             print(f'{name:>6}  {result["late_p50_ms"]:11.3f}  {result["late_p99_ms"]:8.3f}  '
                   f'{result["late_max_ms"]:8.3f}  {result["achieved_rate"]:8.2f}x  '
-                  f'{result["messages_per_s"]:10.0f}  {load:.2f}')
+                  f'{result["messages_per_s"]:10.0f}  {limit}  {load:.2f}')
     finally:
         if recorder is not None:
             time.sleep(1.0)

@@ -29,6 +29,7 @@ from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.launch import run_closed_loop
+from pendulum3d_ros.ros.player import Prefetch
 import pytest
 import rclpy
 from rclpy.context import Context
@@ -175,6 +176,38 @@ def test_rosbag2s_split_bag_plays_completely(context, domain_id):
             # The stored bytes, in order; DDS pads a payload to a multiple of 4 bytes (the
             # writer of wbag did not), with zeros.
             assert got[:len(stored)] == stored and got[len(stored):] == bytes(-len(stored) % 4)
+
+
+def test_the_read_ahead_keeps_to_its_budget_and_hands_every_message_over(monkeypatch):
+    source = fixture('wbag')
+    expected = mcap_by_topic(source)
+    monkeypatch.setattr(Prefetch, 'AHEAD_BYTES', 2048)
+    monkeypatch.setattr(Prefetch, 'BATCH', 8)
+    prefetch = Prefetch(source, list(expected), 0, 2 ** 63 - 1)
+    try:
+        prefetch.wait_ready()
+        held = [prefetch._held]
+        got = {}
+        log_times = []
+        for message in prefetch:
+            got.setdefault(message.topic, []).append(message.data)
+            log_times.append(message.log_time)
+            held.append(prefetch._held)
+    finally:
+        prefetch.close()
+    assert got == expected
+    assert log_times == sorted(log_times)
+    # Full before the clock starts, never more than the budget plus the batch that filled it.
+    biggest_batch = 8 * max(len(data) for messages in expected.values() for data in messages)
+    assert 2048 - biggest_batch <= held[0] and max(held) <= 2048 + biggest_batch
+
+
+def test_closing_the_read_ahead_stops_a_reader_waiting_for_room(monkeypatch):
+    monkeypatch.setattr(Prefetch, 'AHEAD_BYTES', 1)
+    prefetch = Prefetch(fixture('wbag'), None, 0, 2 ** 63 - 1)
+    prefetch.wait_ready()
+    prefetch.close()
+    assert not prefetch._thread.is_alive()
 
 
 def test_a_split_rosbags_bag_plays_as_one(context, domain_id, tmp_path):

@@ -14,7 +14,8 @@ Pace: each message is due at an absolute wall deadline, ``t0 + (log_time - first
 (`core.pace.Pace`); the player sleeps towards it (``time.sleep`` for all but the last
 `SPIN_NS`, which it spins, since a sleep overshoots by 50-100 us) and publishes at once every
 message whose deadline has passed, so a late message makes none after it later. A thread
-reads the messages ahead (`Prefetch`), so that reading a chunk makes no message late. How late each
+reads the messages ahead (`Prefetch`, up to 64 MiB before the clock starts), so that reading a
+chunk makes no message late. How late each
 message went out is kept (`core.pace.Lateness`); at rates above 1 the report gives the rate
 achieved (bag time played over wall time), which is what the machine could do.
 
@@ -31,6 +32,7 @@ acknowledged what was published, so that the last messages reach a recorder befo
 publishers go.
 """
 
+import collections
 from dataclasses import dataclass
 from dataclasses import field
 import gc
@@ -266,21 +268,24 @@ class Prefetch:
 
     Reading is done a chunk at a time (decompressing it, splitting it into messages), which
     takes milliseconds per chunk: read in line, every chunk would make the messages after it
-    that late. The thread hands them over in batches through a
-    bounded queue (`AHEAD` batches of `BATCH`, more than a chunk holds); while it reads, the
-    playback takes the GIL back within the switch interval (`SWITCH_INTERVAL`, set while it
-    runs). `wait_ready` waits until the queue is full (or the window read), so that the
-    first messages are not late while the thread reads without pause.
+    that late, and read beside the playback it takes the GIL from it (the playback gets it
+    back within the switch interval, `SWITCH_INTERVAL`, set while it runs). So the thread
+    reads up to `AHEAD_BYTES` of message data before the clock starts (`wait_ready`): a
+    recording of a minute at 1 kHz is then played with nothing read beside it. A longer one
+    is read on as the playback frees the budget, in batches of `BATCH` messages.
     """
 
     BATCH = 256
-    AHEAD = 16
+    #: Message data held ahead of the playback (a 1 kHz run of this package logs ~1.1 MB/s).
+    AHEAD_BYTES = 64 << 20
     #: [s] the interpreter's thread switch interval while prefetching (Python's is 5 ms).
     SWITCH_INTERVAL = 0.0002
 
     def __init__(self, bag_path, topics, start: int, end: int):
-        self._queue: queue.Queue = queue.Queue(maxsize=self.AHEAD)
-        self._closed = threading.Event()
+        self._batches: collections.deque = collections.deque()
+        self._held = 0                        # bytes of message data in `_batches`
+        self._changed = threading.Condition()
+        self._closed = False
         self._ready = threading.Event()
         self._interval = sys.getswitchinterval()
         sys.setswitchinterval(self.SWITCH_INTERVAL)
@@ -288,21 +293,25 @@ class Prefetch:
                                         name='prefetch', daemon=True)
         self._thread.start()
 
-    def _put(self, item) -> bool:
-        while not self._closed.is_set():
-            try:
-                self._queue.put(item, timeout=0.1 if self._ready.is_set() else 0.0)
-                return True
-            except queue.Full:
+    def _put(self, item, size: int = 0) -> bool:
+        """Hand `item` over once the budget has room; False when closed."""
+        with self._changed:
+            while self._held + size > self.AHEAD_BYTES and self._batches and not self._closed:
                 self._ready.set()
-        return False
+                self._changed.wait()
+            if self._closed:
+                return False
+            self._batches.append((item, size))
+            self._held += size
+            self._changed.notify_all()
+            return True
 
     def wait_ready(self, timeout: float = 60.0) -> None:
-        """Wait until the queue is full or the window read (or `timeout` s)."""
+        """Wait until the budget is full or the window read (or `timeout` s)."""
         self._ready.wait(timeout)
 
     def _read(self, bag_path, topics, start, end) -> None:
-        batch = []
+        batch, size = [], 0
         try:
             for message in bag.read_messages(bag_path, topics=topics):
                 if message.log_time < start:
@@ -310,22 +319,32 @@ class Prefetch:
                 if message.log_time > end:
                     break
                 batch.append(message)
+                size += len(message.data)
                 if len(batch) >= self.BATCH:
-                    if not self._put(batch):
+                    if not self._put(batch, size):
                         return
-                    batch = []
+                    batch, size = [], 0
             if batch:
-                self._put(batch)
+                self._put(batch, size)
             self._put(None)
         except Exception as error:       # handed to the playback, which raises it there
             self._put(error)
         finally:
             self._ready.set()
 
+    def _get(self):
+        with self._changed:
+            while not self._batches:
+                self._changed.wait()
+            item, size = self._batches.popleft()
+            self._held -= size
+            self._changed.notify_all()
+            return item
+
     def __iter__(self):
         """Yield the messages in log-time order; raise what the reading raised."""
         while True:
-            batch = self._queue.get()
+            batch = self._get()
             if batch is None:
                 return
             if isinstance(batch, Exception):
@@ -334,7 +353,9 @@ class Prefetch:
 
     def close(self) -> None:
         """Stop the reading thread (what it has read is dropped)."""
-        self._closed.set()
+        with self._changed:
+            self._closed = True
+            self._changed.notify_all()
         self._thread.join(timeout=5.0)
         sys.setswitchinterval(self._interval)
 
