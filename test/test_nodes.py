@@ -223,10 +223,22 @@ def test_refused_parameters_and_bad_messages_leave_the_loop_untouched(domain_id,
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
 
 
-def start_node(name, env, log, *extra):
-    return subprocess.Popen(
-        [str(executable(name)), '--ros-args', '--params-file',
-         str(scenario_path('upright')), *extra], env=env, stdout=log, stderr=subprocess.STDOUT)
+@pytest.fixture
+def start_node():
+    """Return a function starting a node on the upright scenario; what is left is killed."""
+    started = []
+
+    def start(name, env, log, *extra):
+        started.append(subprocess.Popen(
+            [str(executable(name)), '--ros-args', '--params-file',
+             str(scenario_path('upright')), *extra], env=env, stdout=log,
+            stderr=subprocess.STDOUT))
+        return started[-1]
+    yield start
+    for proc in started:               # a failed test leaves no node running
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def wait_for_text(path, text, timeout=30.0):
@@ -237,7 +249,7 @@ def wait_for_text(path, text, timeout=30.0):
 
 
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
-def test_signal_ends_every_node_with_exit_code_0(domain_id, tmp_path, signum):
+def test_signal_ends_every_node_with_exit_code_0(domain_id, tmp_path, signum, start_node):
     env = environment.ros_environment(domain_id)
     unlimited = tmp_path / 'unlimited.yaml'          # run until the signal comes
     unlimited.write_text('plant:\n  ros__parameters:\n    duration: 0.0\n')
@@ -256,7 +268,7 @@ def test_signal_ends_every_node_with_exit_code_0(domain_id, tmp_path, signum):
         assert 'FATAL' not in log and ROSOUT_COMPLAINT not in log, log
 
 
-def test_missing_torque_falls_back_to_zero_and_never_hangs(domain_id, tmp_path):
+def test_missing_torque_falls_back_to_zero_and_never_hangs(domain_id, tmp_path, start_node):
     env = environment.ros_environment(domain_id)
     overrides = tmp_path / 'short.yaml'
     # Long enough that the controller dies mid-run however fast the loop runs (~1000 steps/s).
