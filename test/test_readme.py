@@ -63,3 +63,4 @@ def test_the_commands_over_dds_run(tmp_path, domain_id):
         run_block(text, tmp_path, ros_environment(domain_id))
     assert (tmp_path / 'my_bag' / 'metadata.yaml').is_file()
     assert (tmp_path / 'metrics.json').is_file()
+    assert (tmp_path / 'my_window' / 'metadata.yaml').is_file()
