@@ -37,6 +37,7 @@ from pendulum3d_ros.core.attitude import (EQ10_MIN_ZETA_SQUARED, mrp_rate, mrp_t
 from pendulum3d_ros.core.config import Scenario
 from pendulum3d_ros.core.error_dynamics import Command, ErrorState
 from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.perturbation import Actuator, sensor_for, true_plant
 from pendulum3d_ros.core.plant import STEPPERS
 from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
 from pendulum3d_ros.core.summary import RunSummary
@@ -317,6 +318,13 @@ def batch_error_state(p: BVec, w: BVec, command: Command, plant: FastPlant,
     return e, crossed, reanchor
 
 
+def true_error(p: BVec, command_p) -> BVec:
+    """Return the short MRP of D(p) D(p_c)' (attitude.mrp_error), the error noise hides."""
+    d_p = fast_mrp_to_dcm(p)
+    return batch_dcm_to_mrp(d_p if _is_zero(command_p) else
+                            matmul(d_p, transpose(mrp_to_dcm(command_p))))
+
+
 # --- the laws (controllers, evaluated on arrays) ----------------------------------------------
 
 _EXPONENTS: Dict[tuple, np.ndarray] = {}
@@ -408,7 +416,8 @@ def _check_initial(name: str, a) -> np.ndarray:
 def simulate_batch(scenario: Scenario, p0, w0, settle_tol: float = 1e-3,
                    lift_limit: Optional[float] = None, record: bool = False,
                    progress: Optional[Callable[[int], None]] = None,
-                   mark_time: Optional[float] = None) -> BatchResult:
+                   mark_time: Optional[float] = None,
+                   first_noise_seed: Optional[int] = None) -> BatchResult:
     """
     Run N closed loops of `scenario` from the initial MRPs p0 and rates w0, each (N, 3).
 
@@ -418,6 +427,8 @@ def simulate_batch(scenario: Scenario, p0, w0, settle_tol: float = 1e-3,
     180 degree handling of `error_dynamics.lift_mrp` (None: eq. (10) as printed).
     `progress(k)` is called every 1000 steps. `mark_time` adds the metric
     attitude_error_at_mark, |x1| at the first step at or after it (the sweep's |x1(T)|).
+    The scenario's perturbation applies as in the scalar core; row i's noise stream has the
+    seed first_noise_seed + i (default: the perturbation's noise_seed + i).
     """
     p_arr, w_arr = _check_initial('p0', p0), _check_initial('w0', w0)
     if p_arr.shape != w_arr.shape:
@@ -432,20 +443,30 @@ def simulate_batch(scenario: Scenario, p0, w0, settle_tol: float = 1e-3,
     law = scenario.controller.make_law(ArrayMath)
     summary = RunSummary(scenario.controller.gptsmc.T_c, settle_tol, ArrayMath)
     fast = FastPlant(plant)
+    perturbation = scenario.perturbation
+    actual = true_plant(plant, perturbation)
+    moved = fast if actual is plant else FastPlant(actual)
+    sensor = sensor_for(perturbation, n, first_noise_seed)
+    actuator = Actuator(perturbation, (np.zeros(n),) * 3)
     x = (to_components(p_arr), to_components(w_arr))
     previous = None
     crossings = np.zeros(n, dtype=int)
     reanchors = np.zeros(n, dtype=int)
     at_mark = None
-    names = ('p', 'w', 'x1', 'x2', 's', 'u')
+    names = ('p', 'w', 'x1', 'x2', 's', 'u', 'u_applied')
     series = {name: np.empty((steps, n, 3)) for name in names} if record else None
     start = time.perf_counter()
     for k in range(steps):
         t = k * dt_ns * 1e-9
         command = reference.at(t)
         seen = Command(p=via_quaternion(command.p), w=command.w, w_dot=command.w_dot)
-        e, crossed, reanchor = batch_error_state(batch_via_quaternion(x[0]), x[1], seen, fast,
-                                                 previous, lift_limit)
+        if sensor is None:
+            p_seen, w_seen = batch_via_quaternion(x[0]), x[1]
+        else:
+            q, w_seen = sensor.measure(k, x[0], x[1])
+            p_seen = batch_quat_to_mrp(q)
+        e, crossed, reanchor = batch_error_state(p_seen, w_seen, seen, fast, previous,
+                                                 lift_limit)
         if k == 0:
             law.anchor(t, e)
         elif reanchor.any():
@@ -453,20 +474,21 @@ def simulate_batch(scenario: Scenario, p0, w0, settle_tol: float = 1e-3,
         crossings += crossed
         reanchors += reanchor
         v, s = law.control(t, e)
-        u = fast.apply_delta(e, v)
+        u_law = fast.apply_delta(e, v)
+        u = actuator.apply(u_law)
         previous = e.x1
-        summary.add(t, e.x1, s, u)
+        summary.add(t, e.x1 if sensor is None else true_error(x[0], command.p), s, u)
         if at_mark is None and mark_time is not None and t >= mark_time - 1e-12:
             at_mark = norm(e.x1)
         if record:
             # Component by component: stacking the three arrays (from_components) costs five
             # times as much, 7 % of a recorded run of a small batch (N = 2).
             for name, value in (('p', x[0]), ('w', x[1]), ('x1', e.x1), ('x2', e.x2),
-                                ('s', s), ('u', u)):
+                                ('s', s), ('u', u_law), ('u_applied', u)):
                 row = series[name][k]
                 for c in range(3):
                     row[:, c] = value[c]
-        p_new, w_new = stepper(lambda ts, y: fast.dynamics(ts, y, u), t, x, dt)
+        p_new, w_new = stepper(lambda ts, y: moved.dynamics(ts, y, u), t, x, dt)
         x = (batch_short_mrp(p_new), w_new)
         if progress is not None and k % 1000 == 0:
             progress(k)

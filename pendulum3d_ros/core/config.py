@@ -28,6 +28,7 @@ from pendulum3d_ros.core.controllers import ControllerConfig, parse_enum
 from pendulum3d_ros.core.exceptions import ConfigError, ParameterError
 from pendulum3d_ros.core.node_params import by_name, defaults, NODE_PARAMS
 from pendulum3d_ros.core.param import range_error, type_error
+from pendulum3d_ros.core.perturbation import Perturbation
 from pendulum3d_ros.core.plant import Disturbance, Integrator, PlantParams, State
 from pendulum3d_ros.core.reference import (ConstantReference, Reference, ReferenceKind,
                                            SinusoidReference)
@@ -162,6 +163,11 @@ def plant_from_values(values: Values) -> PlantParams:
         raise ParameterError(f'model.{error}') from None
 
 
+def perturbation_from_values(values: Values) -> Perturbation:
+    """Return the plant's departures from the paper's setting from ``perturbation.*``."""
+    return Perturbation(**_given(Perturbation, 'perturbation.', values))
+
+
 def initial_state_from_values(values: Values) -> State:
     """Return (p0, w0) from ``initial.euler123_deg`` and ``initial.rate`` [rad/s]."""
     angles = checks.finite_vector('initial.euler123_deg', _get(values, 'initial.euler123_deg'))
@@ -205,6 +211,7 @@ class Scenario:
     dt: float                      # [s]
     duration: float                # [s] sim time; 0 runs until stopped (nodes only)
     integrator: Integrator
+    perturbation: Perturbation = Perturbation()
     values: Dict[str, Values] = field(default_factory=dict, compare=False, repr=False)
 
 
@@ -213,7 +220,8 @@ def load_scenario(scenario: str = 'upright', **overrides) -> Scenario:
     Return the scenario of a name or params file; `overrides` replace plant-level settings.
 
     Recognised overrides: controller (name), integrator, dt, duration, and `parameters`, a
-    dict of controller parameters such as {'gptsmc.variant': 'printed'}.
+    dict of controller parameters such as {'gptsmc.variant': 'printed'}; its
+    ``perturbation.*`` entries are the plant's (``perturbation.saturation: 30.0``).
     """
     path = scenario_path(scenario)
     values = read_params_file(path)
@@ -224,7 +232,12 @@ def load_scenario(scenario: str = 'upright', **overrides) -> Scenario:
             plant_values[key] = overrides[key]
     if overrides.get('controller') is not None:
         controller_values['controller'] = overrides['controller']
-    controller_values.update(overrides.get('parameters') or {})
+    for key, value in (overrides.get('parameters') or {}).items():
+        if key.startswith('perturbation.'):
+            _check_block('--set', 'plant', {key: value})
+            plant_values[key] = value
+        else:
+            controller_values[key] = value
     values = {**values, 'plant': plant_values, 'controller': controller_values}
     loaded = Scenario(
         name=path.stem,
@@ -235,6 +248,7 @@ def load_scenario(scenario: str = 'upright', **overrides) -> Scenario:
         dt=time_step(plant_values),
         duration=checks.non_negative('duration', _get(plant_values, 'duration')),
         integrator=integrator_from_values(plant_values),
+        perturbation=perturbation_from_values(plant_values),
         values=values)
     check_ranges(path, values)
     return loaded

@@ -2,7 +2,8 @@
 Every parameter of the set's nodes, from the core's dataclasses: one definition each.
 
 The model, disturbance, reference and gains are the fields of `PlantParams`, `Disturbance`,
-`ConstantReference`, `SinusoidReference` and the laws' gains (`param.described`). What belongs
+`ConstantReference`, `SinusoidReference` and the laws' gains (`param.described`); the plant's
+departures from the paper's setting those of `Perturbation` (``perturbation.*``). What belongs
 to no model (the step, the run, the initial state, each node's loop settings) is a field of
 the dataclasses below. `NODE_PARAMS` gives each node's list: the nodes declare exactly these
 (ros/params.py translates them), and the offline loader (core/config.py) fills a params file's
@@ -17,6 +18,7 @@ from typing import Dict, List, Tuple
 from pendulum3d_ros.core.controllers import (ControllerConfig, GfntsmcGains, GptsmcGains,
                                              GsmcGains)
 from pendulum3d_ros.core.param import described, fields_of, Param
+from pendulum3d_ros.core.perturbation import Perturbation
 from pendulum3d_ros.core.plant import Disturbance, PlantParams
 from pendulum3d_ros.core.reference import ConstantReference, SinusoidReference
 from pendulum3d_ros.core.vec3 import Vec, ZERO
@@ -137,7 +139,8 @@ def reference_params() -> List[Param]:
 #: Each node's parameters.
 NODE_PARAMS: Dict[str, Tuple[Param, ...]] = {
     'plant': tuple(model_params() + fields_of(Disturbance, 'disturbance.') + fields_of(Timing)
-                   + fields_of(Run) + fields_of(PlantLoop) + fields_of(Scheduling)),
+                   + fields_of(Run) + fields_of(PlantLoop) + fields_of(Scheduling)
+                   + fields_of(Perturbation, 'perturbation.', read_only=True)),
     'controller': tuple(model_params() + fields_of(Timing) + law_params()
                         + fields_of(ControllerLoop) + fields_of(Scheduling)),
     'reference': tuple(fields_of(Timing) + reference_params()),

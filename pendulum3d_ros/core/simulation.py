@@ -4,6 +4,9 @@ Offline closed-loop simulation of a scenario: plant, reference and law in one pr
 The loop is the one the nodes run over DDS in lockstep: at t_k = k dt the controller sees the
 state and the command at t_k, its torque is held over [t_k, t_k + dt] and the plant steps.
 Times are integer nanoseconds (t_k = k * dt_ns), as ROS stamps are, so both agree exactly.
+The scenario's `perturbation` (core/perturbation.py) may make the plant differ from the law's
+model, the sensing noisy and the torque saturated or late; the summary then takes the true
+attitude error and the applied torque, the series `u_applied` the torque held over each step.
 """
 
 from __future__ import annotations
@@ -12,12 +15,13 @@ from dataclasses import dataclass, field, replace
 import time
 from typing import Callable, Dict, List, Optional
 
-from pendulum3d_ros.core.attitude import via_quaternion
+from pendulum3d_ros.core.attitude import mrp_error, quat_to_mrp, via_quaternion
 from pendulum3d_ros.core.config import Scenario
 from pendulum3d_ros.core.control_step import ControlStep
 from pendulum3d_ros.core.controllers import ControllerConfig
 from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
 from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.perturbation import Actuator, sensor_for, true_plant
 from pendulum3d_ros.core.plant import step
 from pendulum3d_ros.core.summary import law_list, RunSummary, unjoined_steps
 from pendulum3d_ros.core.vec3 import Vec
@@ -46,6 +50,7 @@ class TimeSeries:
     s: List[Vec] = field(default_factory=list)
     u: List[Vec] = field(default_factory=list)
     d: List[Vec] = field(default_factory=list)
+    u_applied: List[Vec] = field(default_factory=list)
 
 
 @dataclass
@@ -85,6 +90,10 @@ def simulate(scenario: Scenario, settle_tol: float = 1e-3,
     dt_ns = dt_nanoseconds(dt)
     steps = step_count(scenario.duration, dt)
     x = scenario.initial_state
+    perturbation = scenario.perturbation
+    actual = true_plant(plant, perturbation)
+    sensor = sensor_for(perturbation)
+    actuator = Actuator(perturbation, (0.0, 0.0, 0.0))
     series = TimeSeries()
     summary = RunSummary(scenario.controller.gptsmc.T_c, settle_tol)
     start = time.perf_counter()
@@ -98,13 +107,20 @@ def simulate(scenario: Scenario, settle_tol: float = 1e-3,
         seen = replace(command, p=via_quaternion(command.p))
         if switches and k in switches:
             control.request(switches[k])
-        out = control.answer(ns, via_quaternion(x[0]), x[1], seen).output
+        if sensor is None:
+            p_seen, w_seen = via_quaternion(x[0]), x[1]
+        else:
+            q, w_seen = sensor.measure(k, x[0], x[1], scalar=True)
+            p_seen = quat_to_mrp(q)
+        out = control.answer(ns, p_seen, w_seen, seen).output
+        u = actuator.apply(out.u)
         for name, value in (('t', t), ('p', x[0]), ('w', x[1]), ('p_command', command.p),
                             ('x1', out.x1), ('x2', out.x2), ('s', out.s), ('u', out.u),
-                            ('d', plant.disturbance.at(t))):
+                            ('d', actual.disturbance.at(t)), ('u_applied', u)):
             getattr(series, name).append(value)
-        summary.add(t, out.x1, out.s, out.u)
-        x = step(t, x, out.u, dt_ns * 1e-9, plant, scenario.integrator)
+        # With noise the law's x1 is of the attitude it saw: the summary takes the true one.
+        summary.add(t, out.x1 if sensor is None else mrp_error(x[0], command.p), out.s, u)
+        x = step(t, x, u, dt_ns * 1e-9, actual, scenario.integrator)
         if progress is not None and k % 1000 == 0:
             progress(t)
     wall = time.perf_counter() - start
