@@ -81,12 +81,15 @@ class Chunk:
     settle_tol: float
     lift_limit: Optional[float]
     mark_time: Optional[float] = None
+    first_row: int = 0          # of the whole batch: row i's noise seed is noise_seed + i
 
 
 def run_chunk(chunk: Chunk) -> dict:
     """Run one chunk on the batch engine; return its metrics and timing (picklable)."""
     result = simulate_batch(chunk.scenario, chunk.p0, chunk.w0, settle_tol=chunk.settle_tol,
-                            lift_limit=chunk.lift_limit, mark_time=chunk.mark_time)
+                            lift_limit=chunk.lift_limit, mark_time=chunk.mark_time,
+                            first_noise_seed=chunk.scenario.perturbation.noise_seed
+                            + chunk.first_row)
     return {'metrics': result.metrics, 'wall_time_s': result.wall_time_s,
             'trajectory_steps': result.steps * len(chunk.p0)}
 
@@ -177,7 +180,7 @@ def run_batch(scenario: Scenario, p0, w0, runner: Runner, settle_tol: float = 1e
                  for i in range(0, len(p0), runner.chunk_size)]
     for size in sizes:
         chunks.append(Chunk(scenario, p0[start:start + size], w0[start:start + size],
-                            settle_tol, lift_limit, mark_time))
+                            settle_tol, lift_limit, mark_time, start))
         start += size
     began = time.perf_counter()
     parts = runner.run_all(run_chunk, chunks, desc=desc)

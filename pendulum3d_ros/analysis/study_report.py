@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Dict
 
 import numpy as np
+from pendulum3d_ros.analysis.figure_style import CONTROLLER_COLOURS
 from pendulum3d_ros.analysis.study import EFFORT_GAIN
 
 
@@ -136,4 +137,38 @@ def compare_table(result: dict) -> str:
                          f'{_fmt(r["settling_time_s"])} | {r["final_attitude_error"]:.1e} | '
                          f'{r["energy_u2"]:.0f} | {r["torque_tv"]:.1f} | '
                          f'{_fmt(r["torque_tv_after_settle"], "{:.3g}")} |')
+    return '\n'.join(lines)
+
+
+def robustness_figure(result: dict, path):
+    """Write the fraction of runs settled within T_c against the perturbation, per law."""
+    figure, ax = _figure()
+    for law in dict.fromkeys(r['controller'] for r in result['rows']):
+        rows = [r for r in result['rows'] if r['controller'] == law]
+        ax.plot([r['value'] for r in rows], [r['within_tc'] for r in rows], 'o-', label=law,
+                color=CONTROLLER_COLOURS.get(law))
+    ax.set_xlabel(f'perturbation.{result["perturb"]}')
+    ax.set_ylabel(f'fraction settled within T_c = {result["T_c"]:g} s')
+    ax.set_ylim(-0.03, 1.03)
+    ax.set_title(f'robustness to {result["perturb"]} (n = {result["n"]} per law and value, '
+                 f'seed {result["seed"]})')
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    figure.savefig(path, dpi=150)
+    return path
+
+
+def robustness_table(result: dict) -> str:
+    """Return the robustness study as a Markdown table, one row per law and value."""
+    lines = [f'| law | {result["perturb"]} | n | within T_c | within bound | never | '
+             'settle median / p90 / max [s] | final ‖x1‖ median / max | max ‖s‖ | '
+             'peak ‖u‖ [N m] | TV(u) settled median [N m/s] |',
+             '|---|---|---|---|---|---|---|---|---|---|---|']
+    for r in result['rows']:
+        st, fe = r['settling_time_s'], r['final_error']
+        lines.append(f'| {r["controller"]} | {r["value"]:g} | {r["n"]} | {r["within_tc"]:.3f} | '
+                     f'{r["within_bound"]:.3f} | {r["never"]} | {_fmt(st["median"])} / '
+                     f'{_fmt(st["p90"])} / {_fmt(st["max"])} | {fe["median"]:.1e} / '
+                     f'{fe["max"]:.1e} | {r["max_s"]:.1e} | {r["peak_torque"]["max"]:.1f} | '
+                     f'{_fmt(r["tv_after_settle"]["median"], "{:.3g}")} |')
     return '\n'.join(lines)

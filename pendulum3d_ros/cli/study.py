@@ -6,6 +6,8 @@
 - ``sweep --param gptsmc.T --values 0.2,0.8,...``: worst and median settling per value
   against T_c and the design's bound.
 - ``compare``: the laws at equal peak torque, and a Pareto figure.
+- ``robustness --perturb saturation --values 20,40,66``: each law's Monte Carlo under one
+  perturbation's values (``core.perturbation``), the fraction within T_c against the value.
 
 Runs go to a process pool (one worker per core) unless ``--workers 1`` or
 ``--scheduler tcp://HOST:PORT`` (a Dask cluster) says otherwise. `pendulum3d_ros.analysis.study`
@@ -103,6 +105,27 @@ def compare_command(args) -> int:
     return 0
 
 
+def robustness_command(args) -> int:
+    from pendulum3d_ros.analysis import robustness, study, study_report
+    result = robustness.robustness(study.controller_names(args.controller), args.perturb,
+                                   study.parse_values(args.values), args.n, args.seed, _runner(args),
+                                   omega_max=args.omega_max, duration=args.duration,
+                                   parameters=parse_assignments(args.parameters),
+                                   settle_tol=args.settle_tol, lift_limit=_lift(args))
+    table = study_report.robustness_table(result)
+    print(table)
+    print(f'\nwhat kappa covers: {result["kappa_bound"]["text"]}')
+    print(f'first value settling < 99 % within T_c: {robustness.thresholds(result)}')
+    if args.json:
+        _write_json(args.json, result)
+    if args.out:
+        out = _out_dir(args.out)
+        (out / f'robustness-{args.perturb}.md').write_text(table + '\n')
+        study_report.robustness_figure(result, out / f'robustness-{args.perturb}.png')
+        print(f'table and figure written to {out}', file=sys.stderr)
+    return 0
+
+
 def _common(parser, runs=True) -> None:
     parser.add_argument('--duration', type=float, default=10.0,
                         help='sim time per run [s] (default 10)')
@@ -153,3 +176,15 @@ def register(subparsers) -> None:
                     help='gains per law in the Pareto figure (default 7)')
     _common(cp, runs=False)
     cp.set_defaults(func=compare_command)
+    rb = commands.add_parser('robustness', help='each law under one perturbation\'s values',
+                             **done)
+    rb.add_argument('--controller', default='all', choices=['gptsmc', 'gsmc', 'gfntsmc', 'all'],
+                    help='the law to study, or all three (default all)')
+    rb.add_argument('--perturb', required=True, metavar='NAME',
+                    help='the perturbation.* field to sweep: saturation, mass_scale, '
+                    'inertia_scale, inertia_rotation, r_cm_scale, attitude_noise, rate_noise, '
+                    'delay_steps, disturbance_scale, disturbance_frequency_scale')
+    rb.add_argument('--values', required=True,
+                    help='comma-separated values of it, e.g. 0,20,40 (saturation, N m)')
+    _common(rb)
+    rb.set_defaults(func=robustness_command)

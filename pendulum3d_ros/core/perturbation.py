@@ -27,7 +27,6 @@ from dataclasses import dataclass, replace
 import math
 from typing import Optional, Sequence
 
-import numpy as np
 from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import mrp_to_quat, quat_multiply
 from pendulum3d_ros.core.exceptions import ParameterError
@@ -143,6 +142,7 @@ def true_plant(nominal: PlantParams, perturbation: Perturbation) -> PlantParams:
 
 def saturate(u, limit: float, per_axis: bool = False):
     """Return u clipped to |u| <= limit (per axis: |u_i| <= limit); floats or arrays."""
+    import numpy as np          # here: loading a scenario (core.config) must not load numpy
     if all(type(c) is float for c in u):
         return tuple(float(c) for c in saturate(tuple(np.float64(c) for c in u), limit,
                                                 per_axis))
@@ -191,14 +191,16 @@ class Sensor:
     """Per-row noise streams: n_a, n_w ~ N(0, I_3) per step, seeded per row."""
 
     def __init__(self, perturbation: Perturbation, seeds: Sequence[int]):
+        import numpy as np
         self.perturbation = perturbation
         self.streams = [np.random.default_rng(int(s)) for s in seeds]
-        self.block: Optional[np.ndarray] = None       # (NOISE_BLOCK, 6, rows)
+        self.block = None           # (NOISE_BLOCK, 6, rows) draws
         self.first = -NOISE_BLOCK
 
-    def draws(self, k: int) -> np.ndarray:
+    def draws(self, k: int):
         """Return the (6, rows) normal draws of step k (steps are taken in order)."""
         if k >= self.first + NOISE_BLOCK:
+            import numpy as np
             self.first = k
             self.block = np.ascontiguousarray(np.stack(
                 [s.standard_normal((NOISE_BLOCK, 6)) for s in self.streams], axis=2))
