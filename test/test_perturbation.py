@@ -188,10 +188,10 @@ def test_noise_shrinking_to_zero_converges_to_the_clean_run():
     assert errors[2] < 1e-9
 
 
-FAMILIES = [dict(saturation=40.0), dict(saturation=15.0, per_axis=True),
-            dict(attitude_noise=2e-3, rate_noise=5e-3, noise_seed=11), dict(delay_steps=3),
-            dict(mass_scale=1.3, inertia_rotation=0.3, r_cm_scale=0.8),
-            dict(disturbance_scale=5.0, disturbance_frequency_scale=3.0)]
+FAMILIES = [{'saturation': 40.0}, {'saturation': 15.0, 'per_axis': True},
+            {'attitude_noise': 2e-3, 'rate_noise': 5e-3, 'noise_seed': 11},
+            {'delay_steps': 3}, {'mass_scale': 1.3, 'inertia_rotation': 0.3, 'r_cm_scale': 0.8},
+            {'disturbance_scale': 5.0, 'disturbance_frequency_scale': 3.0}]
 
 
 @pytest.mark.parametrize('law', ['gsmc', 'gptsmc'])
@@ -243,7 +243,7 @@ def test_a_params_file_block_and_set_carry_the_perturbation(tmp_path):
 
 @pytest.mark.parametrize('values, error, match', [
     ({'perturbation.saturaton': 1.0}, ConfigError, r"no parameter 'perturbation.saturaton'.*"
-     r"perturbation.saturation"),
+     r'perturbation.saturation'),
     ({'perturbation.saturation': -1.0}, ParameterError, r'perturbation.saturation'),
     ({'perturbation.attitude_noise': 5.0}, ParameterError,
      r'perturbation.attitude_noise must lie in \[0, 1\]'),

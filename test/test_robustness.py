@@ -15,7 +15,7 @@ from pendulum3d_ros.cli.main import main
 import pytest
 
 RUNNER = study.Runner(workers=1, progress=False)
-KW = dict(n=4, seed=4, duration=1.0)
+KW = {'n': 4, 'seed': 4, 'duration': 1.0}
 
 
 def without_wall(row):
@@ -49,14 +49,14 @@ def test_a_saturation_below_the_gravity_torque_holds_the_peak_and_slows_the_runs
 
 
 def test_thresholds_are_the_first_value_below_the_fraction():
-    rows = [dict(controller=law, value=v, within_tc=f) for law, v, f in (
+    rows = [{'controller': law, 'value': v, 'within_tc': f} for law, v, f in (
         ('gsmc', 0, 1.0), ('gsmc', 1, 0.995), ('gsmc', 2, 0.5), ('gsmc', 3, 1.0),
         ('gptsmc', 0, 1.0), ('gptsmc', 1, 1.0))]
     assert robustness.thresholds({'rows': rows}) == {'gsmc': 2, 'gptsmc': None}
 
 
 def test_noise_rows_do_not_depend_on_the_chunks():
-    kw = dict(KW, n=7, duration=1.0)
+    kw = {**KW, 'n': 7}
     whole = robustness.robustness(['gsmc'], 'rate_noise', [0.05], runner=RUNNER, **kw)
     split = robustness.robustness(['gsmc'], 'rate_noise', [0.05],
                                   runner=study.Runner(workers=1, progress=False, chunk_size=3),
@@ -96,12 +96,14 @@ def test_robustness_cli_writes_the_issue_shape(tmp_path, capsys):
 
 
 @pytest.mark.parametrize('argv, match', [
-    (['--perturb', 'noise', '--values', '1'], "unknown perturbation 'noise'; known: saturation"),
+    (['--perturb', 'noise', '--values', '1'],
+     "unknown perturbation 'noise'; known: saturation"),
     (['--perturb', 'saturation', '--values', '1,x'], 'must be numbers separated by commas'),
     (['--perturb', 'delay_steps', '--values', '0.5'], 'delay_steps must be whole numbers'),
     (['--perturb', 'attitude_noise', '--values', '5'],
      'perturbation.attitude_noise must lie in [0, 1], got 5.0'),
-    (['--perturb', 'saturation', '--values', '-3'], 'perturbation.saturation must be >= 0, got -3'),
+    (['--perturb', 'saturation', '--values', '-3'],
+     'perturbation.saturation must be >= 0, got -3'),
 ])
 def test_bad_robustness_input_is_refused_with_a_reason(argv, match, capsys):
     assert main(['study', 'robustness'] + argv + ['--n', '2', '--duration', '0.01',

@@ -44,7 +44,7 @@ def kappa_bound(scenario) -> dict:
             'text': (f'kappa = {gains.kappa:g}, epsilon = {gains.epsilon:g} (all three laws): '
                      f'eq. (40) kappa > |Sigma(x1)/4| |J^-1| rho holds for rho < '
                      f'{rho_max(1.0):.3g} N m at |x1| = 1 and {rho_max(0.0):.3g} N m at '
-                     f'x1 = 0, any frequency; the paper\'s rho = |d| = {rho:.4g} N m, so '
+                     f"x1 = 0, any frequency; the paper's rho = |d| = {rho:.4g} N m, so "
                      f'disturbance_scale up to {rho_max(1.0) / rho:.3g} ... '
                      f'{rho_max(0.0) / rho:.3g} is within the design. No bound covers '
                      'saturation, model error, noise or delay.')}

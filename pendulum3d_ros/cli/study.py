@@ -108,7 +108,8 @@ def compare_command(args) -> int:
 def robustness_command(args) -> int:
     from pendulum3d_ros.analysis import robustness, study, study_report
     result = robustness.robustness(study.controller_names(args.controller), args.perturb,
-                                   study.parse_values(args.values), args.n, args.seed, _runner(args),
+                                   study.parse_values(args.values), args.n, args.seed,
+                                   _runner(args),
                                    omega_max=args.omega_max, duration=args.duration,
                                    parameters=parse_assignments(args.parameters),
                                    settle_tol=args.settle_tol, lift_limit=_lift(args))
@@ -176,9 +177,10 @@ def register(subparsers) -> None:
                     help='gains per law in the Pareto figure (default 7)')
     _common(cp, runs=False)
     cp.set_defaults(func=compare_command)
-    rb = commands.add_parser('robustness', help='each law under one perturbation\'s values',
+    rb = commands.add_parser('robustness', help="each law under one perturbation's values",
                              **done)
-    rb.add_argument('--controller', default='all', choices=['gptsmc', 'gsmc', 'gfntsmc', 'all'],
+    rb.add_argument('--controller', default='all',
+                    choices=['gptsmc', 'gsmc', 'gfntsmc', 'all'],
                     help='the law to study, or all three (default all)')
     rb.add_argument('--perturb', required=True, metavar='NAME',
                     help='the perturbation.* field to sweep: saturation, mass_scale, '
