@@ -24,6 +24,7 @@ from pendulum3d_ros.core.exceptions import ConfigError, ParameterError
 from pendulum3d_ros.core.perturbation import (Perturbation, rotation_matrix, saturate, Sensor,
                                               true_plant, with_value)
 from pendulum3d_ros.core.plant import step
+from pendulum3d_ros.core.plant_loop import MATCH_GRACE, Mode, PlantLoop
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 import pytest
 from scipy.spatial.transform import Rotation
@@ -269,3 +270,49 @@ def test_the_true_error_under_noise_is_the_attitude_not_the_measurement():
     assert result.summary['final_attitude_error'] == pytest.approx(np.linalg.norm(p[-1]),
                                                                    rel=1e-12)
     assert abs(np.linalg.norm(x1[-1]) - np.linalg.norm(p[-1])) > 1e-3
+
+
+class LoopIO:
+    """A plant loop's io that answers each state at once with the law, as the controller."""
+
+    def __init__(self, sc):
+        self.sc, self.control = sc, ControlStep(sc.controller, sc.plant)
+        self.loop, self.p, self.applied = None, [], []
+
+    def send_state(self, k, ns, x, seen=None):
+        p, w = x if seen is None else seen
+        command = self.sc.reference.at(ns * 1e-9)
+        command = replace(command, p=via_quaternion(command.p))
+        self.p.append(x[0])
+        self.pending = (ns, self.control.answer(ns, via_quaternion(p), w, command).output.u)
+
+    def send_applied(self, k, ns, u):
+        self.applied.append(u)
+
+    def subscribers_ready(self):
+        return True
+
+    def say(self, level, text):
+        pass
+
+    def loop_finished(self):
+        pass
+
+
+def test_the_plant_loop_applies_the_perturbation_as_the_offline_simulator():
+    sc = scenario('gptsmc', 0.5, saturation=40.0, attitude_noise=1e-3, rate_noise=2e-3,
+                  delay_steps=1, mass_scale=1.1, noise_seed=9)
+    io = LoopIO(sc)
+    dt_ns = dt_nanoseconds(sc.dt)
+    steps = int(round(sc.duration / sc.dt))
+    now = [0.0]
+    loop = PlantLoop(sc.initial_state, sc.plant, sc.integrator, dt_ns, steps, Mode.LOCKSTEP, io,
+                     clock=lambda: now[0], perturbation=sc.perturbation)
+    loop.tick(5.0)
+    now[0] += MATCH_GRACE + 0.01
+    loop.tick(5.0)
+    while not loop.finished:
+        loop.torque(*io.pending)
+    a = arrays(simulate(sc))
+    assert np.array_equal(np.array(io.applied), a['u_applied'])
+    assert np.array_equal(np.array(io.p), a['p'])

@@ -464,7 +464,7 @@ def simulate_batch(scenario: Scenario, p0, w0, settle_tol: float = 1e-3,
             p_seen, w_seen = batch_via_quaternion(x[0]), x[1]
         else:
             q, w_seen = sensor.measure(k, x[0], x[1])
-            p_seen = batch_quat_to_mrp(q)
+            p_seen = batch_via_quaternion(batch_quat_to_mrp(q))
         e, crossed, reanchor = batch_error_state(p_seen, w_seen, seen, fast, previous,
                                                  lift_limit)
         if k == 0:

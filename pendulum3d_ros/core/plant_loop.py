@@ -22,6 +22,10 @@ is late; none, or one older than `torque_max_age`, is missing (zero torque). A r
 torque stamped after the newest state (future) or not newer than the one held (stale) is
 refused, as is, in either mode, one larger than `torque_limit` in norm (too large).
 
+A `Perturbation` (core/perturbation.py) applies here as in the offline simulator: the state
+sent is the measurement (noisy, the attitude through the message's quaternion), the torque
+applied is the answer saturated and `delay_steps` late, the plant stepped is the true one.
+
 The node (`ros/nodes/plant.py`) is the loop's `io` (see `LoopIO`): it publishes, answers the
 graph questions and logs; it calls `torque`, `refuse`, `progress`, `tick` (its watchdog timer)
 and `run_due` (its spin loop). Wall time comes from `clock` (monotonic seconds).
@@ -39,6 +43,8 @@ from pendulum3d_ros.core.exceptions import BadMessage, ParameterError
 from pendulum3d_ros.core.flow import ProgressWindow
 from pendulum3d_ros.core.messages import reason
 from pendulum3d_ros.core.pacing import Pacer
+from pendulum3d_ros.core.perturbation import Actuator, Perturbation, sensor_for, true_plant
+from pendulum3d_ros.core.attitude import quat_to_mrp
 from pendulum3d_ros.core.plant import Integrator, PlantParams, State, step
 from pendulum3d_ros.core.summary import LatencyHistogram
 from pendulum3d_ros.core.vec3 import norm, Vec
@@ -64,8 +70,8 @@ class Mode(enum.Enum):
 class LoopIO:
     """What the loop asks of its node; the methods a node implements (here: do nothing)."""
 
-    def send_state(self, k: int, ns: int, x: State) -> None:
-        """Publish the state of step k, stamped `ns`."""
+    def send_state(self, k: int, ns: int, x: State, seen: Optional[State] = None) -> None:
+        """Publish the state of step k, stamped `ns` (`seen`: the noisy measurement of x)."""
 
     def send_applied(self, k: int, ns: int, u: Vec) -> None:
         """Publish the torque applied over step k (after the next state, off the critical path)."""
@@ -110,13 +116,18 @@ class PlantLoop:
     def __init__(self, x: State, params: PlantParams, integrator: Integrator, dt_ns: int,
                  steps: int, mode: Mode, io: LoopIO, *, listener_window: int = 500,
                  rate: float = 0.0, torque_limit: float = 1e5, torque_max_age_ns: int = 50_000_000,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic,
+                 perturbation: Perturbation = Perturbation()):
         if dt_ns <= 0:
             raise ParameterError(f'dt must be > 0, not {dt_ns} ns')
         if rate and mode is not Mode.LOCKSTEP:
             raise ParameterError(f'rate = {rate:g} paces lockstep; real time runs at 1 x wall '
                                  'time by itself (rate must be 0 there)')
         self.x, self.params, self.integrator = x, params, integrator
+        self.actual = true_plant(params, perturbation)      # the plant the torque acts on
+        self.sensor = sensor_for(perturbation)
+        self.actuator = Actuator(perturbation, ZERO)
+        self.seen: Optional[Tuple[int, State]] = None      # (k, the measurement of step k)
         self.dt_ns, self.steps, self.mode, self.io, self.clock = dt_ns, steps, mode, io, clock
         self.k = 0
         self.torque_limit = torque_limit
@@ -200,20 +211,27 @@ class PlantLoop:
     def publish_state(self) -> None:
         """Send the state at t_k and note when (latency, the lockstep timeout)."""
         ns = self.stamp()
-        self.io.send_state(self.k, ns, self.x)
+        if self.sensor is None:
+            self.io.send_state(self.k, ns, self.x)
+        else:
+            if self.seen is None or self.seen[0] != self.k:     # a re-sent state: the same
+                q, w = self.sensor.measure(self.k, *self.x, scalar=True)
+                self.seen = (self.k, (quat_to_mrp(q), w))
+            self.io.send_state(self.k, ns, self.x, seen=self.seen[1])
         self.last_state_ns = ns
         now = self.clock()
         self.published_at[ns] = now
         self.waiting_since = now
 
     def advance(self, u: Vec) -> None:
-        """Step over [t_k, t_k + dt] with u held (Euler or RK4); finish or publish t_k+1."""
+        """Step over [t_k, t_k + dt] with u (saturated, delayed); finish or publish t_k+1."""
         ns, k = self.stamp(), self.k
+        u = self.actuator.apply(u)
         self.max_torque = max(self.max_torque, norm(u))
         forgotten = ns - LATENCY_WINDOW * self.dt_ns
         if self.published_at.pop(forgotten, None) is not None:
             self.latency.add(math.inf)     # its torque never came within the window
-        self.x = step(ns * 1e-9, self.x, u, self.dt_ns * 1e-9, self.params, self.integrator)
+        self.x = step(ns * 1e-9, self.x, u, self.dt_ns * 1e-9, self.actual, self.integrator)
         self.k += 1
         self.stats['steps'] += 1
         self.waiting_since = None

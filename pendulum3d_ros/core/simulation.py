@@ -111,7 +111,7 @@ def simulate(scenario: Scenario, settle_tol: float = 1e-3,
             p_seen, w_seen = via_quaternion(x[0]), x[1]
         else:
             q, w_seen = sensor.measure(k, x[0], x[1], scalar=True)
-            p_seen = quat_to_mrp(q)
+            p_seen = via_quaternion(quat_to_mrp(q))     # measured, then sent as the plant does
         out = control.answer(ns, p_seen, w_seen, seen).output
         u = actuator.apply(out.u)
         for name, value in (('t', t), ('p', x[0]), ('w', x[1]), ('p_command', command.p),

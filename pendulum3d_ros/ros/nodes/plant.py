@@ -52,7 +52,8 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
             parse_enum(Mode, 'mode', values['mode']), self,
             listener_window=values['listener_window'], rate=values['rate'],
             torque_limit=values['torque_limit'],
-            torque_max_age_ns=int(values['torque_max_age'] * 1e9))
+            torque_max_age_ns=int(values['torque_max_age'] * 1e9),
+            perturbation=config.perturbation_from_values(values))
 
         self.clock_pub = topics.create_publisher(self, '/clock')
         self.state_pub = topics.create_publisher(self, 'state')
@@ -75,14 +76,15 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
 
     # --- what the loop asks of the node (LoopIO) ---------------------------------------------
 
-    def send_state(self, k: int, ns: int, x) -> None:
-        self.state_pub.publish(convert.state_bytes(ns, *x))      # the critical path first
+    def send_state(self, k: int, ns: int, x, seen=None) -> None:
+        # The critical path first: what the sensor measures; the plots get the true attitude.
+        self.state_pub.publish(convert.state_bytes(ns, *(x if seen is None else seen)))
         if k % self.clock_period == 0:
             self.clock_pub.publish(convert.clock_bytes(ns))
         if params.plot_step(ns, self.loop.dt_ns, self.plot_period):
             self.mrp_pub.publish(convert.vector_bytes(ns, x[0], WORLD_FRAME))
             self.disturbance_pub.publish(convert.vector_bytes(
-                ns, self.params.disturbance.at(ns * 1e-9)))
+                ns, self.loop.actual.disturbance.at(ns * 1e-9)))
 
     def send_applied(self, k: int, ns: int, u) -> None:
         if params.plot_step(ns, self.loop.dt_ns, self.plot_period):
