@@ -316,3 +316,14 @@ def test_the_plant_loop_applies_the_perturbation_as_the_offline_simulator():
     a = arrays(simulate(sc))
     assert np.array_equal(np.array(io.applied), a['u_applied'])
     assert np.array_equal(np.array(io.p), a['p'])
+
+
+def test_set_sends_the_perturbation_to_the_plant_and_not_the_controller():
+    from pendulum3d_ros.ros.node_set import NodeSet
+    sections = NodeSet.load('upright', parameters={'perturbation.saturation': 40,
+                                                   'perturbation.per_axis': True,
+                                                   'gptsmc.kappa': 1}).overrides()
+    assert {k: v for k, v in sections['plant'].items() if k.startswith('perturbation.')} == {
+        'perturbation.saturation': 40.0, 'perturbation.per_axis': True}
+    assert type(sections['plant']['perturbation.saturation']) is float
+    assert not any(k.startswith('perturbation.') for k in sections['controller'])

@@ -234,6 +234,9 @@ def load_scenario(scenario: str = 'upright', **overrides) -> Scenario:
         controller_values['controller'] = overrides['controller']
     for key, value in (overrides.get('parameters') or {}).items():
         if key.startswith('perturbation.'):
+            known = by_name('plant').get(key)
+            if known and isinstance(known.default, float) and type(value) is int:
+                value = float(value)            # --set perturbation.saturation=40 means 40.0
             _check_block('--set', 'plant', {key: value})
             plant_values[key] = value
         else:

@@ -23,6 +23,7 @@ from typing import Dict, List, Mapping, Optional, Tuple
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.controllers import flat_values
 from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.param import plain
 import yaml
 
 PACKAGE = 'pendulum3d_ros'
@@ -59,7 +60,14 @@ def controller_values(scenario: config.Scenario, parameters: Mapping) -> dict:
     """
     checked = flat_values(scenario.controller)
     return {'controller': scenario.controller.kind.value,
-            **{name: checked.get(name, value) for name, value in parameters.items()}}
+            **{name: checked.get(name, value) for name, value in parameters.items()
+               if not name.startswith('perturbation.')}}
+
+
+def perturbation_values(scenario: config.Scenario, parameters: Mapping) -> dict:
+    """Return the plant's ``perturbation.*`` overrides among `parameters`, as checked."""
+    return {name: plain(getattr(scenario.perturbation, name.partition('.')[2]))
+            for name in parameters if name.startswith('perturbation.')}
 
 
 #: [s] of sim time a lockstep loop may run ahead of what the live view has been sent.
@@ -146,7 +154,8 @@ class NodeSet:
             # The live view is a listener too (ros/foxglove.py): the loop stays this close to it.
             plant['listener_window'] = max(1, int(round(LIVE_WINDOW_S / s.dt)))
         sections = {
-            'plant': {**plant, **self.plant_parameters},
+            'plant': {**plant, **perturbation_values(s, self.parameters),
+                      **self.plant_parameters},
             '/**': {'dt': s.dt},
             # Real time: answer the newest state (see qos.newest).
             'controller': {**controller_values(s, self.parameters),
