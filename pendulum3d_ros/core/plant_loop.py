@@ -39,12 +39,12 @@ import math
 import time
 from typing import Callable, Dict, Iterable, Optional, Tuple
 
+from pendulum3d_ros.core.attitude import quat_to_mrp
 from pendulum3d_ros.core.exceptions import BadMessage, ParameterError
 from pendulum3d_ros.core.flow import ProgressWindow
 from pendulum3d_ros.core.messages import reason
 from pendulum3d_ros.core.pacing import Pacer
 from pendulum3d_ros.core.perturbation import Actuator, Perturbation, sensor_for, true_plant
-from pendulum3d_ros.core.attitude import quat_to_mrp
 from pendulum3d_ros.core.plant import Integrator, PlantParams, State, step
 from pendulum3d_ros.core.summary import LatencyHistogram
 from pendulum3d_ros.core.vec3 import norm, Vec
