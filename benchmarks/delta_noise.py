@@ -9,7 +9,7 @@ blows up near x1 = 0 multiplies it), the median final |x1| (true attitude), and 
 each delta's variation to delta = 1e-6's at the same sigma.
 
     .venv/bin/python benchmarks/delta_noise.py [--n 50] [--deltas 1e-6,1e-4,1e-2]
-        [--sigmas 0,1e-4,1e-3,1e-2] [--json FILE]
+        [--sigmas 0,1e-4,1e-3,1e-2] [--epsilon 1e-3] [--json FILE]
 """
 
 import argparse
@@ -33,6 +33,8 @@ def main(argv=None) -> int:
     parser.add_argument('--window', type=float, default=4.0)
     parser.add_argument('--deltas', type=numbers, default=[1e-6, 1e-4, 1e-2])
     parser.add_argument('--sigmas', type=numbers, default=[0.0, 1e-4, 1e-3, 1e-2])
+    parser.add_argument('--epsilon', type=float, default=1e-3,
+                        help="the boundary layer of s / (|s| + epsilon) (default the paper's)")
     parser.add_argument('--json', metavar='FILE')
     args = parser.parse_args(argv)
     p0, w0 = initial_conditions(args.n, args.seed)
@@ -40,7 +42,8 @@ def main(argv=None) -> int:
     for sigma in args.sigmas:
         for delta in args.deltas:
             scenario = study_scenario('gptsmc', args.duration, {
-                'gptsmc.delta': delta, 'perturbation.attitude_noise': sigma,
+                'gptsmc.delta': delta, 'gptsmc.epsilon': args.epsilon,
+                'perturbation.attitude_noise': sigma,
                 'perturbation.rate_noise': sigma})
             result = simulate_batch(scenario, p0, w0, record=True, lift_limit=3.0)
             u = result.series['u_applied']
@@ -68,6 +71,7 @@ def main(argv=None) -> int:
     if args.json:
         with open(args.json, 'w') as stream:
             json.dump({'n': args.n, 'seed': args.seed, 'duration': args.duration,
+                       'epsilon': args.epsilon,
                        'window': args.window, 'rows': rows}, stream, indent=1)
     return 0
 
