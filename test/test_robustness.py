@@ -52,7 +52,12 @@ def test_thresholds_are_the_first_value_below_the_fraction():
     rows = [{'controller': law, 'value': v, 'within_tc': f} for law, v, f in (
         ('gsmc', 0, 1.0), ('gsmc', 1, 0.995), ('gsmc', 2, 0.5), ('gsmc', 3, 1.0),
         ('gptsmc', 0, 1.0), ('gptsmc', 1, 1.0))]
-    assert robustness.thresholds({'rows': rows}) == {'gsmc': 2, 'gptsmc': None}
+    assert robustness.thresholds({'perturb': 'delay_steps', 'rows': rows}) == {
+        'gsmc': 2, 'gptsmc': None}
+    for row in rows:
+        row['value'] = 10 - row['value']       # saturation: lower is farther from none
+    assert robustness.thresholds({'perturb': 'saturation', 'rows': rows}) == {
+        'gsmc': 8, 'gptsmc': None}
 
 
 def test_noise_rows_do_not_depend_on_the_chunks():

@@ -108,12 +108,22 @@ def robustness(controllers: Sequence[str], perturb: str, values: Sequence, n: in
 
 
 def thresholds(result: dict, fraction: float = 0.99) -> dict:
-    """Return per law the first value (in the given order) whose within_tc falls below it."""
+    """
+    Return per law the first value, walking away from the paper's setting, whose within_tc
+    falls below `fraction` (None: none does).
+
+    Away from the paper's setting is downwards for the saturation (none = infinitely high),
+    else by the distance from the field's default (0 or scale 1).
+    """
+    name = result['perturb']
+    default = getattr(Perturbation(), name)
+
+    def distance(value):
+        return -value if name == 'saturation' else abs(value - default)
+
     out = {}
-    for row in result['rows']:
+    for row in sorted(result['rows'], key=lambda r: distance(r['value'])):
         law = row['controller']
-        if law not in out:
-            out[law] = None
-        if out[law] is None and row['within_tc'] < fraction:
-            out[law] = row['value']
+        if out.get(law) is None:
+            out[law] = row['value'] if row['within_tc'] < fraction else None
     return out

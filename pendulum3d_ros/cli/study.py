@@ -116,7 +116,8 @@ def robustness_command(args) -> int:
     table = study_report.robustness_table(result)
     print(table)
     print(f'\nwhat kappa covers: {result["kappa_bound"]["text"]}')
-    print(f'first value settling < 99 % within T_c: {robustness.thresholds(result)}')
+    print("first value, away from the paper's setting, with < 99 % within T_c: "
+          f'{robustness.thresholds(result)}')
     if args.json:
         _write_json(args.json, result)
     if args.out:
