@@ -2,11 +2,12 @@
 The delta of the GPTSMC's regularized g_p1 under sensor noise: chattering against sigma.
 
 For each delta and each noise sigma (sigma rad on the attitude, sigma rad/s on the rate),
-runs the upright GPTSMC from `--n` seeded random starts on the batch engine and prints, per (delta, sigma): the median over runs of the applied
-torque's total variation per second over the last `--window` seconds (chattering: the noise
-alone, through a Lipschitz law, gives a variation that grows with sigma; a law whose slope
-blows up near x1 = 0 multiplies it), the median final |x1| (true attitude), and the ratio of
-each delta's variation to delta = 1e-6's at the same sigma.
+runs the upright GPTSMC from `--n` seeded random starts on the batch engine and prints, per
+(delta, sigma): the median over runs of the applied torque's total variation per second over
+the last `--window` seconds (chattering: the noise alone, through a Lipschitz law, gives a
+variation that grows with sigma; a law whose slope blows up near x1 = 0 multiplies it), the
+median final |x1| (true attitude), and the ratio of each delta's variation to the first
+delta's at the same sigma.
 
     .venv/bin/python benchmarks/delta_noise.py [--n 50] [--deltas 1e-6,1e-4,1e-2]
         [--sigmas 0,1e-4,1e-3,1e-2] [--epsilon 1e-3] [--json FILE]

@@ -109,11 +109,10 @@ def robustness(controllers: Sequence[str], perturb: str, values: Sequence, n: in
 
 def thresholds(result: dict, fraction: float = 0.99) -> dict:
     """
-    Return per law the first value, walking away from the paper's setting, whose within_tc
-    falls below `fraction` (None: none does).
+    Return per law the first value away from the paper's setting with within_tc < fraction.
 
-    Away from the paper's setting is downwards for the saturation (none = infinitely high),
-    else by the distance from the field's default (0 or scale 1).
+    None: no value falls below. Away from the paper's setting is downwards for the saturation
+    (none = infinitely high), else by the distance from the field's default (0 or scale 1).
     """
     name = result['perturb']
     default = getattr(Perturbation(), name)
