@@ -83,9 +83,11 @@ def test_a_monitor_keeping_samples_is_waited_for_as_a_recorder():
     sections = NodeSet.load('upright', monitor=True, monitor_samples=True).overrides()
     assert (sections['plant']['wait_for_recorders'], sections['plant']['wait_for_monitors']) == (
         1, 0)
-    sections = NodeSet.load('upright', monitor=True).overrides()
+    # The run monitor alone reads no per-step topic (the controller keeps the summary).
+    sections = NodeSet.load('upright', monitor=True, settle_tol=0.01).overrides()
     assert (sections['plant']['wait_for_recorders'], sections['plant']['wait_for_monitors']) == (
-        0, 1)
+        0, 0)
+    assert sections['controller']['settle_tol'] == 0.01
 
 
 def test_why_the_set_ends():

@@ -24,6 +24,7 @@ from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.core.config import load_scenario, scenario_path
 from pendulum3d_ros.core.controllers import ControllerKind
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
+from pendulum3d_ros.core.topics import PER_STEP
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros import qos
 from pendulum3d_ros.ros.environment import executable
@@ -101,7 +102,7 @@ def test_paced_lockstep_matches_offline_simulator_at_its_rate(domain_id, tmp_pat
     offline = offline_states(load_scenario('upright', duration=DURATION))
     assert max_state_difference(outcome.samples, offline) < 1e-9
     # Pacing can only slow the loop down: an upper bound on its speed, which no load breaks.
-    # wall_time_s spans the first to the last torque, (steps - 1) dt of sim time.
+    # wall_time_s spans the first to the last answer of the controller, (steps - 1) dt of sim.
     summary = outcome.summary
     sim_span = (summary['steps'] - 1) * summary['dt']
     print(f'paced at {rate:g}: {sim_span:.3f} s sim in {summary["wall_time_s"]:.3f} s wall')
@@ -302,12 +303,17 @@ def thread_policies(pid: int) -> set:
 
 def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
     policies = {}
+    seen = {'read': set(), 'progress': -1}
 
     def scheduled(node: str) -> bool:
         log = tmp_path / f'{node}.log'
         return log.exists() and re.search(r'running SCHED_\w+|refused', log.read_text())
 
     def look(monitor, elapsed):
+        # The run monitor reads no per-step topic, and its progress follows the controller's.
+        read = monitor.get_subscriber_names_and_types_by_node('monitor', '/')
+        seen['read'].update(name for name, _ in read)
+        seen['progress'] = max(seen['progress'], monitor.latest_ns)
         # Once each node has said how it is scheduled (on a loaded machine a process may take
         # seconds to get there).
         if not policies and all(scheduled(n) for n in ('plant', 'controller', 'viz')):
@@ -318,6 +324,9 @@ def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
                               progress=False, log_dir=str(tmp_path), during=look,
                               realtime_priority=REALTIME_PRIORITY, viz=True)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0, 'viz': 0}
+    assert '/active_controller' in seen['read']
+    assert not seen['read'] & {'/' + name for name in PER_STEP}, seen['read']
+    assert seen['progress'] > 1e9          # sim time 1 s of the 3 s run, at least, seen live
     # Plant and controller run every thread (theirs and Fast DDS's) under SCHED_FIFO on one and
     # the same CPU, the last of this machine's, where the machine allows it (else at normal
     # scheduling, said in the log); the reference stays normal, on every CPU; the viz runs

@@ -1,10 +1,12 @@
 """The streaming run summary against hand-built series with known answers."""
 
+import json
 import math
 
-from pendulum3d_ros.core.summary import (explain_unjoined, format_laws, LatencyHistogram,
-                                         law_list, METRIC_KEYS, RunSummary, StampJoin,
-                                         summarize_series, SUMMARY_KEYS, UNJOINED_WHY)
+from pendulum3d_ros.core.summary import (AnswerSummary, explain_unjoined, format_laws,
+                                         LatencyHistogram, law_list, METRIC_KEYS, RunSummary,
+                                         StampJoin, summarize_series, SUMMARY_KEYS, summary_of,
+                                         UNJOINED_WHY)
 import pytest
 
 ZERO = (0.0, 0.0, 0.0)
@@ -225,3 +227,26 @@ def test_total_variation_from_its_own_settling_time():
     metrics = summarize_series(t, x1, [(0, 0, 0)] * 5, u, T_c=4.0, settle_tol=1e-3)
     assert metrics['settling_time_s'] == 0.2
     assert metrics['torque_tv_after_settle'] == pytest.approx(2.0 / 0.2)
+
+
+def test_the_controllers_summary_travels_as_json_and_completes_to_the_same_summary():
+    # Ground truth: a RunSummary fed the steps directly. The controller's copy sees a re-sent
+    # answer and an older one too (both not counted again), and its report goes through JSON.
+    x1 = [(1.0, 0.2, 0), (0.5, 0, 0.1), (1e-4, 0, 0), (0, 1e-5, 0)]
+    u = [(3.0, 0, 0), (1.0, 2.0, 0), (0, 0, 0.5), (0.1, 0, 0)]
+    s = [(0.3, 0, 0), (0, 0.1, 0), (0, 0, 0), (1e-3, 0, 0)]
+    direct = RunSummary(T_c=1.0)
+    walls = iter([10.0, 10.5, 11.0, 12.25])
+    answered = AnswerSummary(RunSummary(T_c=1.0), clock=lambda: next(walls))
+    assert answered.report() is None
+    order = [0, 1, 1, 0, 2, 3]
+    for k in order:
+        answered.add(k * 500_000_000, x1[k], s[k], u[k])
+    for k in range(4):
+        direct.add(k * 0.5, x1[k], s[k], u[k])
+    report = json.loads(json.dumps(answered.report()))
+    assert report['newest_ns'] == 1_500_000_000 and report['wall_time_s'] == 2.25
+    described = {'scenario': 'a', 'controller': 'gsmc', 'integrator': 'euler', 'dt': 0.5,
+                 'duration': 2.0, 'wall_time_s': 2.25}
+    assert summary_of(report, **described) == direct.summary(**described)
+    assert report['steps'] == 4 and report['max_sliding_norm'] == 0.3

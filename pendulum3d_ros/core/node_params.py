@@ -99,6 +99,14 @@ class ControllerLoop:
 
 
 @dataclass(frozen=True)
+class Summary:
+    """What the controller's run summary counts as settled (core/summary.py)."""
+
+    settle_tol: float = described(1e-3, '|x1| below which the run summary counts the run as '
+                                  'settled', 0.0, 1e6, True)
+
+
+@dataclass(frozen=True)
 class Shape:
     """Which reference shape the reference node streams."""
 
@@ -139,7 +147,8 @@ NODE_PARAMS: Dict[str, Tuple[Param, ...]] = {
     'plant': tuple(model_params() + fields_of(Disturbance, 'disturbance.') + fields_of(Timing)
                    + fields_of(Run) + fields_of(PlantLoop) + fields_of(Scheduling)),
     'controller': tuple(model_params() + fields_of(Timing) + law_params()
-                        + fields_of(ControllerLoop) + fields_of(Scheduling)),
+                        + fields_of(ControllerLoop) + fields_of(Summary)
+                        + fields_of(Scheduling)),
     'reference': tuple(fields_of(Timing) + reference_params()),
     'viz': tuple(model_params() + fields_of(Viz)),
 }

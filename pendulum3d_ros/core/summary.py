@@ -2,8 +2,9 @@
 The run summary (the metric keys of `pendulum3d simulate --json`), computed sample by sample.
 
 One `RunSummary` is fed every control step's (t, x1, s, u) in time order by whoever has them:
-the offline simulator, the `run` monitor over DDS and `bag metrics` reading a recording. It
-keeps a fixed handful of numbers, so a run of any length summarizes in constant memory.
+the offline simulator, the controller node over DDS (its answers, for `pendulum3d run`) and
+`bag metrics` reading a recording. It keeps a fixed handful of numbers, so a run of any length
+summarizes in constant memory; `figures()` are those a node sends and `summary_of` completes.
 `StampJoin` pairs x1, s and u that arrive on separate topics, keyed by their stamp, and counts
 the steps it could not join and why (`unjoined`). `controller` names the law a run started with,
 `laws` every law and the sim time it took over from.
@@ -14,7 +15,8 @@ from __future__ import annotations
 from collections import Counter
 import heapq
 import math
-from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+import time
+from typing import Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
 from pendulum3d_ros.core.vec3 import dot, FloatMath, sub, Vec, ZERO
 
@@ -139,18 +141,62 @@ class RunSummary:
 
     def summary(self, *, scenario, controller, integrator, dt, duration, wall_time_s,
                 laws: Optional[List[dict]] = None, unjoined: Optional[dict] = None) -> dict:
-        """
-        Return the run's `SUMMARY_KEYS`: its description, its step count, `metrics()`.
+        """Return the run's `SUMMARY_KEYS`: its description, its step count, `metrics()`."""
+        return summary_of(self.figures(), scenario=scenario, controller=controller,
+                          integrator=integrator, dt=dt, duration=duration,
+                          wall_time_s=wall_time_s, laws=laws, unjoined=unjoined)
 
-        `laws` defaults to `controller` from 0 s; `unjoined` (`StampJoin.unjoined`) to none.
-        """
-        if laws is None:
-            laws = [] if controller is None else law_list([(0, controller)])
-        if unjoined is None:
-            unjoined = unjoined_steps(None, {})
-        return {'scenario': scenario, 'controller': controller, 'laws': laws,
-                'integrator': integrator, 'dt': dt, 'duration': duration, 'steps': self.steps,
-                'unjoined': unjoined, 'wall_time_s': wall_time_s, **self.metrics()}
+    def figures(self) -> dict:
+        """Return what `summary_of` needs of the samples: 'steps' and `metrics()` (JSON-able)."""
+        return {'steps': self.steps, **self.metrics()}
+
+
+def summary_of(figures: dict, *, scenario, controller, integrator, dt, duration, wall_time_s,
+               laws: Optional[List[dict]] = None, unjoined: Optional[dict] = None) -> dict:
+    """
+    Return a run's `SUMMARY_KEYS` from `RunSummary.figures()` (kept here or sent by a node).
+
+    `laws` defaults to `controller` from 0 s; `unjoined` (`StampJoin.unjoined`) to none.
+    """
+    if laws is None:
+        laws = [] if controller is None else law_list([(0, controller)])
+    if unjoined is None:
+        unjoined = unjoined_steps(None, {})
+    return {'scenario': scenario, 'controller': controller, 'laws': laws,
+            'integrator': integrator, 'dt': dt, 'duration': duration,
+            'steps': figures['steps'], 'unjoined': unjoined, 'wall_time_s': wall_time_s,
+            **{key: figures[key] for key in METRIC_KEYS}}
+
+
+class AnswerSummary:
+    """
+    A controller's `RunSummary` of the steps it answered, with their stamps and wall times.
+
+    Each answer counts once, in stamp order (one re-sent, or older than the newest, not again).
+    `report()` is what the controller sends and writes in its final report (JSON-able): the
+    newest stamp, the wall time from its first to its newest answer, `RunSummary.figures()`.
+    """
+
+    def __init__(self, summary: RunSummary, clock: Callable[[], float] = time.monotonic):
+        self.summary, self.clock = summary, clock
+        self.newest_ns = -1
+        self._wall = (0.0, 0.0)      # monotonic [s] of the first and the newest answer
+
+    def add(self, ns: int, x1: Vec, s: Vec, u: Vec) -> None:
+        """Take the answer to the state stamped `ns`."""
+        if ns <= self.newest_ns:
+            return
+        now = self.clock()
+        self._wall = (self._wall[0] if self.summary.steps else now, now)
+        self.newest_ns = ns
+        self.summary.add(ns * 1e-9, x1, s, u)
+
+    def report(self) -> Optional[dict]:
+        """Return {'newest_ns', 'wall_time_s', 'steps', METRIC_KEYS...}; None before a step."""
+        if not self.summary.steps:
+            return None
+        return {'newest_ns': self.newest_ns, 'wall_time_s': self._wall[1] - self._wall[0],
+                **self.summary.figures()}
 
 
 def law_list(anchors: Iterable[Tuple[int, str]]) -> List[dict]:

@@ -74,6 +74,9 @@ PER_STEP: Tuple[str, ...] = tuple(t.name for t in TOPICS if t.rate == 'per step'
 #: Hidden (not recorded by default, not in the table): each listener's progress, a
 #: std_msgs/Header whose stamp is the newest step it holds and frame_id its node's name.
 PROGRESS_TOPIC = '_progress'
+#: Hidden too: the controller's run summary of its answers (`core.summary.RunSummary`), a
+#: latched std_msgs/String of JSON sent every plot_period steps; the final one is in its report.
+SUMMARY_TOPIC = '_run_summary'
 
 
 def topic(name: str) -> Topic:

@@ -4,9 +4,9 @@ Bring the node set up as separate processes (as `ros2 launch` would) and watch t
 Each part does one job: `ros/node_set.py` says what runs and what each node is told (the
 overrides file, which the launch file writes too); `ros/processes.py` starts the processes,
 notices one that ends early and ends them all in order; `_Watch` here is this process's side,
-the in-process monitor (`nodes/monitor.py`: the summary of what travels over DDS, progress)
-and the live view; `ros/run_outcome.py` builds the summary and judges the exits from the
-monitor and the nodes' final reports, which they write as files (`ros/final_report.py`).
+the in-process monitor (`nodes/monitor.py`: the controller's run summary as it goes, for the
+progress line; the laws) and the live view; `ros/run_outcome.py` builds the summary and judges
+the exits from the nodes' final reports, which they write as files (`ros/final_report.py`).
 
 `run_node_set` sequences them: controller, reference and (optionally) viz first, until their
 topics are discovered; it refuses to go on when another set is publishing on the same
@@ -27,7 +27,6 @@ from typing import List, Optional
 
 from pendulum3d_ros.core.exceptions import Interrupted, Pendulum3dError
 from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
-from pendulum3d_ros.core.summary import RunSummary
 from pendulum3d_ros.core.topics import published_by
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.node_main import make_executor
@@ -35,7 +34,7 @@ from pendulum3d_ros.ros.node_set import NodeSet
 from pendulum3d_ros.ros.nodes.monitor import Monitor
 from pendulum3d_ros.ros.processes import Processes, stop_signals, tail
 from pendulum3d_ros.ros.progress import format_progress, ProgressLine
-from pendulum3d_ros.ros.run_outcome import judge_exits, RunOutcome, summarize
+from pendulum3d_ros.ros.run_outcome import answered_summary, judge_exits, RunOutcome, summarize
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
@@ -106,8 +105,7 @@ class _Watch:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.summary = RunSummary(nodes.scenario.controller.gptsmc.T_c, nodes.settle_tol)
-        self.monitor = Monitor(self.context, self.summary, nodes.monitor_samples)
+        self.monitor = Monitor(self.context, nodes.monitor_samples)
         self.executor = make_executor(self.context)     # the nodes' executor: see node_main.py
         self.executor.add_node(self.monitor)
         self.bridge = None
@@ -239,11 +237,13 @@ def _follow(nodes: NodeSet, processes: Processes, watch: _Watch, line, during,
 
 
 def _settle(nodes: NodeSet, watch: _Watch) -> None:
-    """Take the last torques and diagnostics still in flight after the driver's end."""
+    """Wait for the controller's summary of the last steps still in flight after the end."""
     scenario = nodes.scenario
-    last_ns = (step_count(scenario.duration, scenario.dt) - 1) * dt_nanoseconds(scenario.dt)
+    dt_ns = dt_nanoseconds(scenario.dt)
+    last_ns = (step_count(scenario.duration, scenario.dt) - 1) * dt_ns
+    period_ns = scenario.values['controller']['plot_period'] * dt_ns    # how often it is sent
     deadline = time.monotonic() + SETTLE
-    while time.monotonic() < deadline and watch.monitor.join.newest < last_ns:
+    while time.monotonic() < deadline and watch.monitor.latest_ns < last_ns - last_ns % period_ns:
         watch.turn()
 
 
@@ -302,16 +302,16 @@ def run_node_set(nodes: NodeSet, *, domain_id: Optional[int] = None,
 
     reports = processes.final_reports()
     notes = judge_exits(exit_codes, killed, interrupted, messages, logs, reports)
-    summary, monitor = watch.summary, watch.monitor
-    if not summary.steps and interrupted and not messages:
+    monitor = watch.monitor
+    answered = answered_summary(reports, monitor)
+    if answered is None and interrupted and not messages:
         raise Interrupted('interrupted before the run started: nothing ran')
-    if not summary.steps:
+    if answered is None:
         raise LaunchError('\n'.join(messages + [
-            'the run produced no data: no control step with x1, s and torque all present; '
+            'the run produced no data: the controller answered no state; '
             f'see the node logs in {logs}']))
-    first, last = monitor.torque_wall
-    wall = last - first if first is not None and last > first else wall_end - wall_start
-    return RunOutcome(summary=summarize(nodes, summary, monitor, reports, wall),
+    wall = answered['wall_time_s'] or wall_end - wall_start
+    return RunOutcome(summary=summarize(nodes, answered, monitor, reports, wall),
                       samples=monitor.samples, active_controllers=list(monitor.active),
                       exit_codes=exit_codes, log_dir=logs, interrupted=interrupted,
                       messages=messages, notes=notes, reports=reports)

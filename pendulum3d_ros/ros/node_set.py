@@ -76,15 +76,15 @@ class NodeSet:
     record: Optional[str] = None         # the bag folder; None: no recorder
     viz: bool = False
     composed: bool = False               # controller, reference and plant in one process
-    settle_tol: float = 1e-3             # for the bag's readers (custom_data)
+    settle_tol: float = 1e-3             # the controller's run summary, the bag's readers
     compression: str = 'none'
     max_bag_size: int = 0                # [bytes] 0: one file
     max_bag_duration: float = 0.0        # [s] of log time, 0: one file
     realtime_priority: int = 0           # SCHED_FIFO of plant and controller, 0: normal
     rate: float = 0.0                    # lockstep paced to at most rate x wall time; 0: free
     live_view: bool = False              # a Foxglove bridge listens (ros/foxglove.py)
-    # `pendulum3d run`'s run monitor, a listener the plant waits for; keeping every sample it
-    # reads every plant topic, as a recorder does.
+    # `pendulum3d run`'s run monitor: it reads no per-step topic (the controller keeps the
+    # summary); keeping every sample it reads every plant topic and is waited for as a recorder.
     monitor: bool = False
     monitor_samples: bool = False
     parameters: Mapping = field(default_factory=dict)        # controller's, as given
@@ -140,7 +140,7 @@ class NodeSet:
         recorders = int(self.record is not None) + int(self.monitor and self.monitor_samples)
         plant = {'duration': s.duration, 'integrator': s.integrator.value,
                  'mode': self.mode, 'rate': float(self.rate), 'wait_for_recorders': recorders,
-                 'wait_for_monitors': int(self.monitor and not self.monitor_samples),
+                 'wait_for_monitors': 0,
                  'realtime_priority': self.realtime_priority}
         if self.live_view and self.mode == 'lockstep':
             # The live view is a listener too (ros/foxglove.py): the loop stays this close to it.
@@ -151,6 +151,7 @@ class NodeSet:
             # Real time: answer the newest state (see qos.newest).
             'controller': {**controller_values(s, self.parameters),
                            'realtime_priority': self.realtime_priority,
+                           'settle_tol': float(self.settle_tol),
                            **({'state_queue_depth': 1} if self.mode == 'realtime' else {})},
         }
         if self.live_view and self.rate and self.viz:

@@ -1,10 +1,10 @@
 """
 What a closed-loop run produced: the summary, and the verdict on how its nodes ended.
 
-Built from what the run monitor summarized and from the nodes' final reports
-(`ros/final_report.py`): the controller's gives the laws and the steps each answered first,
-the plant's how many states it published and its real-time or pacing figures, the
-recorder's what it lost.
+Built from the nodes' final reports (`ros/final_report.py`): the controller's gives the run
+summary of the steps it answered (or, when it left none, the newest the run monitor holds),
+the laws and the steps each answered first; the plant's how many states it published and its
+real-time or pacing figures; the recorder's what it lost.
 """
 
 from dataclasses import dataclass, field
@@ -13,7 +13,7 @@ import signal
 from typing import Dict, List, Optional
 
 from pendulum3d_ros.core.simulation import describe, dt_nanoseconds
-from pendulum3d_ros.core.summary import law_list
+from pendulum3d_ros.core.summary import law_list, summary_of, unjoined_steps
 from pendulum3d_ros.ros.node_set import NodeSet, STOP_TIMEOUT
 from pendulum3d_ros.ros.processes import BACKGROUND
 
@@ -40,14 +40,26 @@ class RunOutcome:
     reports: Dict[str, dict] = field(default_factory=dict)    # {node: final report}
 
 
-def summarize(nodes: NodeSet, summary, monitor, reports: Dict[str, dict],
+def answered_summary(reports: Dict[str, dict], monitor) -> Optional[dict]:
+    """
+    Return the controller's `AnswerSummary.report()`: its final report's, else the monitor's.
+
+    None when the controller answered no state.
+    """
+    return (reports.get('controller') or {}).get('summary') or monitor.answered
+
+
+def summarize(nodes: NodeSet, answered: dict, monitor, reports: Dict[str, dict],
               wall: float) -> dict:
-    """Return the run's summary: the monitor's `RunSummary` with the nodes' reports."""
+    """Return the run's summary: the controller's `answered_summary` with the nodes' reports."""
     scenario = nodes.scenario
     plant = reports.get('plant')
-    result = summary.summary(**describe(scenario), wall_time_s=wall,
-                             laws=laws(reports.get('controller'), monitor.active),
-                             unjoined=monitor.join.unjoined(plant_states(plant, scenario)))
+    states = plant_states(plant, scenario)
+    unanswered = 0 if states is None else states - answered['steps']
+    result = summary_of(answered, **describe(scenario), wall_time_s=wall,
+                        laws=laws(reports.get('controller'), monitor.active),
+                        unjoined=unjoined_steps(states, {'no answer': unanswered}
+                                                if unanswered > 0 else {}))
     if nodes.mode == 'realtime':
         result['realtime'] = plant and {key: plant[key] for key in REALTIME_KEYS}
     if nodes.rate and plant and plant.get('paced'):

@@ -11,14 +11,22 @@ undecodable or stamped more than 1 s after the node's sim time is refused and co
 an answer whose output is not finite (no torque is published for it). The counts go into the
 final report at the end (`ros/final_report.py`), with each law and the stamp of the step it
 answered first (`laws`, which the run summary gives).
+
+The run summary of `pendulum3d run` is kept here, by the node that has x1, s and u of every
+step (`core.summary.AnswerSummary`): sent latched on the hidden `_run_summary` every
+plot_period steps (the supervisor's progress) and written in the final report (its figures),
+so no other process needs to read a per-step topic to summarize the run.
 """
 
 from collections import Counter
+import json
 
 from pendulum3d_ros.core import config, node_params
 from pendulum3d_ros.core.control_step import ControlStep
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.simulation import dt_nanoseconds
+from pendulum3d_ros.core.summary import AnswerSummary, RunSummary
+from pendulum3d_ros.core.topics import SUMMARY_TOPIC
 from pendulum3d_ros.core.vec3 import norm
 from pendulum3d_ros.ros import convert, params, qos, topics
 from pendulum3d_ros.ros.final_report import FinalReportFile
@@ -47,6 +55,8 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
         convert.command_template(values['command_batch'])     # built now, not in the loop
         self.realtime_priority = values['realtime_priority']
         self.step = ControlStep(config.controller_from_values(values), self.model)
+        self.answered = AnswerSummary(RunSummary(self.step.config.gptsmc.T_c,
+                                                 values['settle_tol']))
         self.last_answer = None     # (state bytes, torque bytes), for a re-sent state
         self.last_state = None
         self.rejected = Counter()     # refused states and commands by reason
@@ -59,6 +69,7 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
         self.diagnostic_pubs = {name: topics.create_publisher(self, name)
                                 for name in ('x1', 'x2', 's', 'error_norm')}
         self.active_pub = topics.create_publisher(self, 'active_controller')
+        self.summary_pub = self.create_publisher(String, SUMMARY_TOPIC, qos.LATCHED)
         self.active_kind = self.step.config.kind.value
         self.active_pub.publish(String(data=self.active_kind))
         topics.create_subscription(self, 'state', self.on_state,
@@ -107,12 +118,13 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
             throttle_duration_sec=1.0)
 
     def final_report(self) -> dict:
-        """Return the final report: refusals by reason, dropped, lost, peak torque, laws."""
+        """Return the final report: refusals, dropped, lost, peak torque, laws, summary."""
         step = self.step
         return {'rejected': {**self.rejected, 'not finite output': step.nonfinite},
                 'lost_commands': step.lost_commands, 'dropped_states': step.dropped_states,
                 'dropped_commands': step.dropped_commands, 'waiting_states': len(step.states),
-                'max_torque': self.max_torque, 'laws': self.laws}
+                'max_torque': self.max_torque, 'laws': self.laws,
+                'summary': self.answered.report()}
 
     def publish(self, answers) -> None:
         """Publish each answer's torque and diagnostics; say what changed."""
@@ -129,7 +141,9 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
             pubs = self.diagnostic_pubs
             pubs['x1'].publish(convert.vector_bytes(ns, out.x1))
             pubs['s'].publish(convert.vector_bytes(ns, out.s))
+            self.answered.add(ns, out.x1, out.s, out.u)
             if params.plot_step(ns, self.dt_ns, self.plot_period):
+                self.summary_pub.publish(String(data=json.dumps(self.answered.report())))
                 pubs['x2'].publish(convert.vector_bytes(ns, out.x2))
                 pubs['error_norm'].publish(convert.vector_bytes(
                     ns, (norm(out.x1), norm(out.x2), norm(out.s))))

@@ -1,55 +1,72 @@
 """
-The run monitor: the launcher's in-process node that summarizes a run from what travels.
+The run monitor: the launcher's in-process node that follows a run without reading its loop.
 
-It joins x1, s and the torque by stamp into the streaming run summary (constant memory,
-however long the run), follows the newest torque stamp for the progress line and the law names
-on `active_controller`. With `keep_samples` it also keeps every sample of the `WATCHED` topics
-keyed by stamp, which the tests and the benchmark compare with the offline simulator.
+The run summary is the controller's (`core.summary.AnswerSummary`, kept by the node that has
+x1, s and u of every step): the monitor holds the newest one the controller sent on the hidden
+latched `_run_summary` (every plot_period steps), whose newest stamp is the progress line's;
+the complete one comes in the controller's final report. It also follows the law names on
+`active_controller`. So it reads no per-step topic: nine deliveries a step became six.
 
-The per-step topics are not dispatched message by message: the launcher calls `take`, which
-empties their readers in one go (as the recorder does), between its turns of the executor, and
-reports how far it has taken them (the lockstep plant waits for it: core.flow).
+With `keep_samples` (the tests and the benchmark, which compare every sample with the offline
+simulator) it also keeps every sample of the `WATCHED` topics keyed by stamp. Those readers
+are not dispatched message by message: the launcher calls `take`, which empties them in one
+go (as the recorder does), between its turns of the executor, and reports how far it has
+taken them (the lockstep plant then waits for it as for a recorder: core.flow).
 """
 
-from typing import Dict, List
+import json
+from typing import Dict, List, Optional
 
-from pendulum3d_ros.core.summary import RunSummary, StampJoin
-from pendulum3d_ros.core.topics import PER_STEP
+from pendulum3d_ros.core.topics import PER_STEP, SUMMARY_TOPIC
 from pendulum3d_ros.ros import convert, qos, topics
 from pendulum3d_ros.ros.node_main import PolledReaders, take_waiting
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from std_msgs.msg import String
 
-# What keep_samples keeps; x1, s and torque are always read (the summary needs them).
+# What keep_samples keeps.
 WATCHED = ('state', 'torque', 'x1', 's', 'attitude_mrp', 'disturbance', 'applied_torque')
-_SUMMARIZED = {'x1': 'x1', 's': 's', 'torque': 'u'}
 
 
 class Monitor(PolledReaders, Node):
-    """Summarizes x1, s and the torque as they come; optionally keeps every sample."""
+    """Holds the controller's newest run summary and the laws; optionally every sample."""
 
-    def __init__(self, context, summary: RunSummary, keep_samples: bool = False):
-        self.summary = summary
-        self.join = StampJoin(summary)
+    def __init__(self, context, keep_samples: bool = False):
         self.keep_samples = keep_samples
         self.samples: Dict[str, Dict[int, tuple]] = {name: {} for name in WATCHED}
         self.active: List[str] = []
-        self.latest_ns = -1
-        self.torque_wall = [None, None]     # when the first and the latest torque came [s]
+        self.answered: Optional[dict] = None    # the controller's newest AnswerSummary.report
         self.bad_messages = 0
-        self.polled = {}                     # the per-step readers (PolledReaders)
+        self.polled = {}                         # the per-step readers (PolledReaders)
         super().__init__('monitor', context=context,
                          parameter_overrides=[Parameter('use_sim_time', value=False)])
-        for name in WATCHED if keep_samples else tuple(_SUMMARIZED):
-            self.polled[name] = topics.create_subscription(
-                self, name, lambda msg, info, name=name: self.on_message(
-                    name, msg, info['received_timestamp']), qos.LISTENER, raw=True)
-        self.init_progress(PER_STEP)
+        if keep_samples:
+            for name in WATCHED:
+                self.polled[name] = topics.create_subscription(
+                    self, name, lambda msg, info, name=name: self.on_message(name, msg),
+                    qos.LISTENER, raw=True)
+            self.init_progress(PER_STEP)
+        self.create_subscription(String, SUMMARY_TOPIC, self.on_summary, qos.LATCHED)
         topics.create_subscription(self, 'active_controller',
                                    lambda msg: self.active.append(msg.data))
 
+    @property
+    def latest_ns(self) -> int:
+        """Return the stamp of the newest step the controller has summarized (-1: none)."""
+        return -1 if self.answered is None else self.answered['newest_ns']
+
+    def on_summary(self, msg) -> None:
+        try:
+            report = json.loads(msg.data)
+            newest = report['newest_ns']
+        except (ValueError, TypeError, KeyError):   # not the controller's: the run goes on
+            self.bad_messages += 1
+            return
+        if newest > self.latest_ns:
+            self.answered = report
+
     def take(self) -> None:
-        """Take every message waiting in the per-step readers."""
+        """Take every message waiting in the per-step readers (keep_samples)."""
         for name, subscription in self.polled.items():
             msg = None
             for msg, info in take_waiting(subscription):
@@ -58,23 +75,16 @@ class Monitor(PolledReaders, Node):
                 self.took(name, msg)
         self.report_progress()
 
-    def on_message(self, name: str, msg, received_ns: int) -> None:
+    def on_message(self, name: str, msg) -> None:
         try:
             if name == 'state':
                 ns, p, w = convert.state_from_bytes(msg)
                 value = (p, w)
             elif name == 'torque':
                 ns, value = convert.torque_from_bytes(msg)
-                self.latest_ns = max(self.latest_ns, ns)
-                now = received_ns * 1e-9
-                self.torque_wall = [self.torque_wall[0] or now, now]
             else:
                 ns, value = convert.vector_from_bytes(msg)
         except ValueError:                   # the nodes refuse it too; the run goes on
             self.bad_messages += 1
             return
-        part = _SUMMARIZED.get(name)
-        if part is not None:
-            self.join.add(part, ns, value)
-        if self.keep_samples:
-            self.samples[name][ns] = value
+        self.samples[name][ns] = value
