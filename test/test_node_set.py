@@ -83,10 +83,10 @@ def test_a_monitor_keeping_samples_is_waited_for_as_a_recorder():
     sections = NodeSet.load('upright', monitor=True, monitor_samples=True).overrides()
     assert (sections['plant']['wait_for_recorders'], sections['plant']['wait_for_monitors']) == (
         1, 0)
-    # The run monitor alone reads no per-step topic (the controller keeps the summary).
+    # The run monitor alone reads no per-step topic: waited for on the controller's summary.
     sections = NodeSet.load('upright', monitor=True, settle_tol=0.01).overrides()
     assert (sections['plant']['wait_for_recorders'], sections['plant']['wait_for_monitors']) == (
-        0, 0)
+        0, 1)
     assert sections['controller']['settle_tol'] == 0.01
 
 
@@ -236,3 +236,9 @@ def test_the_rate_and_the_live_view_reach_the_plant_and_the_viz():
         NodeSet.load('upright', mode='realtime', rate=1.0)
     with pytest.raises(ParameterError, match='finite number'):
         NodeSet.load('upright', rate=float('inf'))
+
+
+def test_the_reference_is_told_the_plants_clock_period():
+    assert NodeSet.load('upright').overrides()['reference'] == {'clock_period': 10}
+    sections = NodeSet.load('upright', plant_parameters={'clock_period': 25}).overrides()
+    assert sections['plant']['clock_period'] == sections['reference']['clock_period'] == 25

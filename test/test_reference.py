@@ -3,7 +3,7 @@
 import numpy as np
 from pendulum3d_ros.core.attitude import mrp_rate
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.reference import ConstantReference, next_batch, SinusoidReference
+from pendulum3d_ros.core.reference import batches_due, ConstantReference, SinusoidReference
 import pytest
 
 H = 1e-5
@@ -49,24 +49,27 @@ def test_bad_reference_refused():
         SinusoidReference(frequency=(1e308, 0.5, 0.5))
 
 
-def test_batches_cover_every_step_one_ahead_and_send_each_stamp_once():
-    dt, batch = 7, 10
+@pytest.mark.parametrize('period, batch', [(10, 10), (1, 10), (25, 10), (10, 1), (100, 7)])
+def test_batches_keep_the_commands_ahead_of_each_clock_and_send_each_stamp_once(period, batch):
+    dt = 7
+    lead = (period + 2 * batch) * dt
     sent, covered = None, []
-    for k in list(range(45)) + [44, 44]:             # in order, then the last one re-sent
-        start = next_batch(sent, k * dt, dt)
-        if start is not None:
+    clocks = list(range(0, 300, period))
+    for c in clocks[:1] + clocks + clocks[-1:]:      # the first and the last re-sent
+        for start in batches_due(sent, c * dt, lead, dt, batch):
             sent = (start, start + (batch - 1) * dt)
             covered += range(start, sent[1] + 1, dt)
-        assert k * dt in covered and (k + 1) * dt in covered    # the next command is out
-    assert covered == list(range(0, 50 * dt, dt))            # each stamp once, none skipped
+        # Every state until the next clock has its command, with two batches to spare.
+        assert covered[-1] >= (c + period + 2 * batch) * dt
+    assert covered == list(range(0, covered[-1] + dt, dt))   # each stamp once, none skipped
+    assert covered[-1] < (clocks[-1] + period + 3 * batch) * dt   # no further ahead than that
 
 
-def test_a_state_outside_the_last_batch_starts_one_at_its_stamp():
-    sent = (100, 190)                                # ten steps of 10 ns
-    assert next_batch(sent, 100, 10) is None         # a duplicate of the batch's first
-    assert next_batch(sent, 180, 10) is None
-    assert next_batch(sent, 190, 10) == 200          # the batch's last: the next batch
-    assert next_batch(sent, 50, 10) == 50            # stale
-    assert next_batch(sent, 0, 10) == 0              # a new run
-    assert next_batch(sent, 500, 10) == 500          # a jump ahead
-    assert next_batch(None, 30, 10) == 30            # the first state
+def test_a_clock_outside_what_was_sent_starts_the_batches_at_its_stamp():
+    sent, lead = (100, 190), 300                     # ten steps of 10 ns, 30 steps ahead
+    assert batches_due(sent, 100, lead, 10, 10) == [200, 300, 400]    # up to 100 + 300
+    assert batches_due(sent, 0, 100, 10, 10) == []                    # within the lead before
+    assert batches_due(sent, 190, 0, 10, 10) == []                    # out through 190 already
+    assert batches_due(sent, 500, 0, 10, 10) == [500]                 # fallen behind: a jump
+    assert batches_due(sent, 0, 50, 10, 10) == [0]                    # a new run
+    assert batches_due(None, 30, 0, 10, 10) == [30]                   # the first clock

@@ -60,6 +60,16 @@ class Scheduling:
 
 
 @dataclass(frozen=True)
+class Clock:
+    """How often the plant publishes /clock, which the reference sends its commands by."""
+
+    # /clock drives the nodes' sim-time clocks (logs, the recorder's log time) and the
+    # reference: every step would cost one delivery to every node (the README's Speed section).
+    clock_period: int = described(10, 'publish /clock every this many steps (the reference: '
+                                  'the plant\'s value)', 1, 1000000, True)
+
+
+@dataclass(frozen=True)
 class PlantLoop:
     """The plant node's loop: timing mode, pacing, waits and limits (ros/nodes/plant.py)."""
 
@@ -72,16 +82,14 @@ class PlantLoop:
                                       'applying zero', 1e-3, 3600.0)
     wait_for_recorders: int = described(0, 'start once this many recorders read every plant '
                                         'topic', 0, 100)
-    wait_for_monitors: int = described(0, 'start once this many monitors (besides recorders) '
-                                       'read the torque', 0, 100)
+    wait_for_monitors: int = described(0, 'start once this many run monitors (besides '
+                                       'recorders) read the controller\'s _run_summary', 0,
+                                       100)
     # The upper bound is the writers' history, which the ROS layer knows (plant node).
     listener_window: int = described(500, 'lockstep: steps the loop may run ahead of its '
                                      'slowest listener (recorder, monitor), within the history '
                                      'the writers keep; 0 never waits (a starved listener may '
                                      'then lose messages)', 0, 1000000, True)
-    # /clock drives only the nodes' sim-time clocks (logs, the recorder's log time): every
-    # step would cost one delivery to every node (measured in the README's Speed section).
-    clock_period: int = described(10, 'publish /clock every this many steps', 1, 1000000, True)
     report_period: float = described(2.0, 'wall seconds between statistics reports', 0.1,
                                      3600.0)
     torque_max_age: float = described(0.05, 'real time: a newest torque older than this [s of '
@@ -145,11 +153,12 @@ def reference_params() -> List[Param]:
 #: Each node's parameters.
 NODE_PARAMS: Dict[str, Tuple[Param, ...]] = {
     'plant': tuple(model_params() + fields_of(Disturbance, 'disturbance.') + fields_of(Timing)
-                   + fields_of(Run) + fields_of(PlantLoop) + fields_of(Scheduling)),
+                   + fields_of(Run) + fields_of(PlantLoop) + fields_of(Clock)
+                   + fields_of(Scheduling)),
     'controller': tuple(model_params() + fields_of(Timing) + law_params()
                         + fields_of(ControllerLoop) + fields_of(Summary)
                         + fields_of(Scheduling)),
-    'reference': tuple(fields_of(Timing) + reference_params()),
+    'reference': tuple(fields_of(Timing) + fields_of(Clock) + reference_params()),
     'viz': tuple(model_params() + fields_of(Viz)),
 }
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import enum
 import math
-from typing import Optional, Tuple
+from typing import List, Optional, Tuple
 
 from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import sigma, skew
@@ -108,14 +108,22 @@ def command_from_mrp(p: Vec, p_dot: Vec, p_ddot: Vec) -> Command:
 Reference = ConstantReference | SinusoidReference
 
 
-def next_batch(sent: Optional[Tuple[int, int]], ns: int, dt_ns: int) -> Optional[int]:
+def batches_due(sent: Optional[Tuple[int, int]], ns: int, lead_ns: int, dt_ns: int,
+                batch: int) -> List[int]:
     """
-    Return the first stamp of the commands to send on the state stamped `ns`, or None.
+    Return the first stamps of the batches of `batch` commands to send at sim time `ns`.
 
-    `sent` is (first, last) stamp of the last batch sent. The commands for ns and ns + dt must
-    be out: within the last batch, the next batch starts after it once ns + dt is past it; a
-    state outside it (the first, a stale one, a new run) starts a batch at its own stamp.
+    `sent` is (first, last) stamp of the last batch sent. The commands must be out through
+    ns + `lead_ns`: the batches after the last one, until they are. A time outside what was
+    sent (past its last stamp: fallen behind; before its first by more than the lead: a new
+    run) starts them at `ns` itself; None (nothing sent yet) too.
     """
-    if sent is not None and sent[0] <= ns <= sent[1]:
-        return None if ns + dt_ns <= sent[1] else sent[1] + dt_ns
-    return ns
+    if sent is None or ns > sent[1] or ns < sent[0] - lead_ns:
+        start = ns
+    else:
+        start = sent[1] + dt_ns
+    starts = []
+    while start <= ns + lead_ns:
+        starts.append(start)
+        start += batch * dt_ns
+    return starts

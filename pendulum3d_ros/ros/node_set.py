@@ -83,8 +83,9 @@ class NodeSet:
     realtime_priority: int = 0           # SCHED_FIFO of plant and controller, 0: normal
     rate: float = 0.0                    # lockstep paced to at most rate x wall time; 0: free
     live_view: bool = False              # a Foxglove bridge listens (ros/foxglove.py)
-    # `pendulum3d run`'s run monitor: it reads no per-step topic (the controller keeps the
-    # summary); keeping every sample it reads every plant topic and is waited for as a recorder.
+    # `pendulum3d run`'s run monitor, which the plant waits for: it reads no per-step topic (the
+    # controller keeps the summary); keeping every sample it reads every plant topic and is
+    # waited for as a recorder.
     monitor: bool = False
     monitor_samples: bool = False
     parameters: Mapping = field(default_factory=dict)        # controller's, as given
@@ -140,7 +141,7 @@ class NodeSet:
         recorders = int(self.record is not None) + int(self.monitor and self.monitor_samples)
         plant = {'duration': s.duration, 'integrator': s.integrator.value,
                  'mode': self.mode, 'rate': float(self.rate), 'wait_for_recorders': recorders,
-                 'wait_for_monitors': 0,
+                 'wait_for_monitors': int(self.monitor and not self.monitor_samples),
                  'realtime_priority': self.realtime_priority}
         if self.live_view and self.mode == 'lockstep':
             # The live view is a listener too (ros/foxglove.py): the loop stays this close to it.
@@ -154,6 +155,9 @@ class NodeSet:
                            'settle_tol': float(self.settle_tol),
                            **({'state_queue_depth': 1} if self.mode == 'realtime' else {})},
         }
+        # The reference sends its commands ahead of the plant's /clock (nodes/reference.py).
+        sections['reference'] = {'clock_period': sections['plant'].get(
+            'clock_period', s.values['plant']['clock_period'])}
         if self.live_view and self.rate and self.viz:
             sections['viz'] = {'background': False}     # the 3D view keeps up (nodes/viz.py)
         if self.record is not None:

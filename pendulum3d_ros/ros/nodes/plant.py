@@ -5,7 +5,7 @@ Its loop (lockstep, paced lockstep, real time; timeouts, the zero-torque fallbac
 torques, back-pressure from the listeners) is `core.plant_loop.PlantLoop`; the node wires it:
 the torque and `_progress` subscriptions and the watchdog timer call the loop, and the loop
 publishes through the node (`LoopIO`). Until its subscribers have matched the plant waits:
-controller and reference, and the recorders and monitors it is told to wait for. Counts are
+the controller, and the recorders and monitors it is told to wait for. Counts are
 logged every `report_period` and, at the end, in the node's final report (`ros/final_report.py`),
 which `pendulum3d run` reads, with the scheduling the process got (`realtime_priority` > 0
 asks for SCHED_FIFO: node_main).
@@ -17,7 +17,7 @@ from pendulum3d_ros.core import config
 from pendulum3d_ros.core.controllers import parse_enum
 from pendulum3d_ros.core.plant_loop import LoopIO, Mode, PlantLoop
 from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
-from pendulum3d_ros.core.topics import PROGRESS_TOPIC, WORLD_FRAME
+from pendulum3d_ros.core.topics import PROGRESS_TOPIC, SUMMARY_TOPIC, WORLD_FRAME
 from pendulum3d_ros.ros import convert, params, qos, topics
 from pendulum3d_ros.ros.final_report import FinalReportFile
 from pendulum3d_ros.ros.node_main import run, scheduling, SetNode, stop_if_asked
@@ -92,22 +92,23 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
         """
         Return True once the controller and every listener have matched.
 
-        Controller and reference read the state; a recorder reads every plant topic (it
-        subscribes to a topic once it has seen its publisher); a monitor reads the torque,
-        as the plant itself does, and x1 and s (the run summary's series). Each listener has
-        reported its progress once. When the controller runs in this process (composed)
-        nothing else orders this before the first step.
+        The controller reads the state (the reference follows /clock, sent with the first
+        state, which the loop re-sends until the first torque); a recorder reads every plant
+        topic (it subscribes to a topic once it has seen its publisher) and has reported its
+        progress once; a run monitor reads the controller's `_run_summary`. When the
+        controller runs in this process (composed) nothing else orders this before the first
+        step.
         """
         recorders = self.get_parameter('wait_for_recorders').value
         monitors = self.get_parameter('wait_for_monitors').value
-        return (len(self.loop.window.listeners) >= recorders + monitors
-                and self.state_pub.get_subscription_count() >= 2 + recorders
+        return (len(self.loop.window.listeners) >= recorders
+                and self.count_subscribers(SUMMARY_TOPIC) >= monitors
+                and self.state_pub.get_subscription_count() >= 1 + recorders
                 and self.mrp_pub.get_subscription_count() >= recorders
                 and self.disturbance_pub.get_subscription_count() >= recorders
                 and self.applied_pub.get_subscription_count() >= recorders
-                and self.count_subscribers('torque') >= 1 + recorders + monitors
-                and all(self.count_subscribers(name) >= recorders + monitors
-                        for name in ('x1', 's'))
+                and self.count_subscribers('torque') >= 1 + recorders
+                and all(self.count_subscribers(name) >= recorders for name in ('x1', 's'))
                 and self.count_publishers('torque') >= 1)
 
     def listeners_on_graph(self):

@@ -1,23 +1,21 @@
 """
 The `reference` node: streams the attitude command with its commanded rate and acceleration.
 
-On each state stamped t_k it makes sure the commands for t_k and t_k + dt are out, so the
-controller already holds the command when the state for t_k + dt reaches it (the reference is
-off the critical path of the lockstep loop; only the first step waits for it). It sends them
-`command_batch` steps at a time, one trajectory whose points are a step apart: when the state
-of the batch's last step comes, the next batch goes. It reads the state's stamp (a state it
-cannot read, not finite, not a rotation or stamped far after its sim time is refused and
-counted); a duplicate state sends nothing, a state outside the last batch (stale, or a new
-run) starts a batch at its own stamp. The shape (constant or eq. 44) and its values are
-parameters; a change is validated and applies from the next batch (at most `command_batch`
-steps later).
+A command depends on time alone, so the reference reads no state: it follows the plant's
+`/clock` (every clock_period steps, the plant's value) and keeps the commands out
+clock_period + 2 command_batch steps ahead of it, so the controller already holds the command
+of every state that comes before the next /clock, with two batches to spare (the reference is
+off the critical path of the loop). It sends them `command_batch` steps at a time, one
+trajectory whose points are a step apart. The first /clock goes with the first state, which
+the plant re-sends until the first torque: only the first step waits for the reference. A
+/clock outside what was sent (fallen behind, or a new run) starts the batches at its own
+stamp. The shape (constant or eq. 44) and its values are parameters; a change is validated
+and applies from the next batch sent (at most clock_period + 3 command_batch steps later).
 """
-
-from collections import Counter
 
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.reference import next_batch
+from pendulum3d_ros.core.reference import batches_due
 from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.topics import WORLD_FRAME
 from pendulum3d_ros.ros import convert, params, topics
@@ -43,13 +41,14 @@ class Reference(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
         self.dt_ns = dt_nanoseconds(config.time_step(values))
         self.plot_period = values['plot_period']
         self.batch = values['command_batch']
-        convert.command_template(self.batch)       # built now, not at the first state
+        self.lead_ns = (values['clock_period'] + 2 * self.batch) * self.dt_ns
+        convert.command_template(self.batch)       # built now, not in the loop
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.command_pub = topics.create_publisher(self, 'command')
         self.mrp_pub = topics.create_publisher(self, 'command_mrp')
-        topics.create_subscription(self, 'state', self.on_state, raw=True)
         self.sent = None                         # (first, last) stamp of the last batch
-        self.rejected = Counter()
+        self.batches = 0                         # sent so far
+        topics.create_subscription(self, '/clock', self.on_clock)
 
     def on_set_parameters(self, changed) -> SetParametersResult:
         names = {s.name for s in SPECS}
@@ -63,28 +62,24 @@ class Reference(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
 
-    def on_state(self, data: bytes) -> None:
-        try:
-            ns = convert.state_from_bytes(data)[0]
-            params.check_lead(self, ns, 'state')
-        except ValueError as error:
-            self.rejected[convert.reason(error)] += 1
-            self.get_logger().warning(f'ignoring state: {error}', throttle_duration_sec=1.0)
-            return
-        start = next_batch(self.sent, ns, self.dt_ns)
-        if start is None:
-            return                               # its commands are out
-        stamps = [start + j * self.dt_ns for j in range(self.batch)]
-        commands = [self.reference.at(stamp * 1e-9) for stamp in stamps]
-        self.command_pub.publish(convert.command_bytes(start, commands, self.dt_ns))
-        for stamp, command in zip(stamps, commands):
-            if params.plot_step(stamp, self.dt_ns, self.plot_period):
-                self.mrp_pub.publish(convert.vector_bytes(stamp, command.p, WORLD_FRAME))
-        self.sent = (start, stamps[-1])
+    def on_clock(self, msg) -> None:
+        self.send_due(convert.stamp_to_ns(msg.clock))
+
+    def send_due(self, ns: int) -> None:
+        """Send the batches due at sim time `ns` (core.reference.batches_due)."""
+        for start in batches_due(self.sent, ns, self.lead_ns, self.dt_ns, self.batch):
+            stamps = [start + j * self.dt_ns for j in range(self.batch)]
+            commands = [self.reference.at(stamp * 1e-9) for stamp in stamps]
+            self.command_pub.publish(convert.command_bytes(start, commands, self.dt_ns))
+            for stamp, command in zip(stamps, commands):
+                if params.plot_step(stamp, self.dt_ns, self.plot_period):
+                    self.mrp_pub.publish(convert.vector_bytes(stamp, command.p, WORLD_FRAME))
+            self.sent = (start, stamps[-1])
+            self.batches += 1
 
     def final_report(self) -> dict:
-        """Return the final report: the states refused, by reason."""
-        return {'rejected': dict(self.rejected)}
+        """Return the final report: the batches sent."""
+        return {'batches': self.batches}
 
 
 def main(args=None) -> int:
