@@ -18,7 +18,7 @@ import time
 from helpers import finish, node_pid, pendulum3d, wait_for_log
 from pendulum3d_ros import bag
 from pendulum3d_ros.cli.main import build_parser
-from pendulum3d_ros.cli.run import LIVE_RATE, timing
+from pendulum3d_ros.cli.run import composed, LIVE_RATE, timing
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.ros.environment import executable, ros_environment
 from pendulum3d_ros.ros.launch import run_closed_loop
@@ -199,6 +199,25 @@ def test_the_timing_a_run_gets(given, expected):
     assert timing(build_parser().parse_args(['run', *given])) == expected
 
 
+@pytest.mark.parametrize('given, expected', [
+    ([], False),
+    (['--mode', 'realtime'], True),                  # real time: one process by default
+    (['--mode', 'realtime', '--separate'], False),
+    (['--composed'], True),
+    (['--separate'], False),
+])
+def test_real_time_runs_composed_unless_told_separate(given, expected):
+    args = build_parser().parse_args(['run', *given])
+    assert composed(args, timing(args)[0]) is expected
+
+
+def test_composed_and_separate_exclude_each_other(capsys):
+    with pytest.raises(SystemExit) as exit_code:
+        build_parser().parse_args(['run', '--composed', '--separate'])
+    assert exit_code.value.code == 2
+    assert 'not allowed with argument --composed' in capsys.readouterr().err
+
+
 def test_rate_with_real_time_is_refused_before_anything_starts(tmp_path, domain_id):
     with pytest.raises(ParameterError, match='--rate 2 paces lockstep'):
         timing(build_parser().parse_args(['run', '--mode', 'realtime', '--rate', '2']))
@@ -219,6 +238,8 @@ def test_real_time_says_it_degrades_under_load(tmp_path, domain_id):
     assert code == 0, err
     assert 'pendulum3d run: note: real time degrades under load' in err
     assert '--rate 1 paces lockstep instead' in err
+    # Composed by default: one process runs plant, controller and reference.
+    assert sorted(p.name for p in (tmp_path / 'logs').glob('*.log')) == ['composed.log']
 
 
 # Log formats without the `[node]: ` a reader of log lines would look for.

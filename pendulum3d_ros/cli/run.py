@@ -42,6 +42,18 @@ def timing(args):
     return mode, LIVE_RATE if args.foxglove and args.mode is None else 0.0
 
 
+def composed(args, mode: str) -> bool:
+    """
+    Return True to run controller, reference and plant as one process (`nodes/composed.py`).
+
+    --composed or --separate says so; else real time is composed (no transport between
+    processes on the critical path: what holds time on a small machine) and lockstep is not.
+    """
+    if args.composed or args.separate:
+        return args.composed
+    return mode == 'realtime'
+
+
 def run_command(args) -> int:
     from pendulum3d_ros.ros.launch import run_closed_loop
     mode, rate = timing(args)
@@ -51,7 +63,8 @@ def run_command(args) -> int:
         args.scenario, controller=args.controller, mode=mode, rate=rate, duration=args.duration,
         integrator=args.integrator, dt=args.dt, parameters=parse_assignments(args.parameters),
         record=args.record, domain_id=args.domain_id, log_dir=args.logs,
-        settle_tol=args.settle_tol, compression=args.compression, composed=args.composed,
+        settle_tol=args.settle_tol, compression=args.compression,
+        composed=composed(args, mode),
         max_bag_size=args.max_bag_size, max_bag_duration=args.max_bag_duration,
         viz=not args.no_viz, foxglove_port=args.foxglove_port if args.foxglove else None,
         realtime_priority=args.realtime_priority)
@@ -159,8 +172,13 @@ def register(subparsers) -> None:
     parser.add_argument('--record', metavar='DIR', help='record every topic to this bag')
     parser.add_argument('--compression', choices=('none', 'zstd'), default='none',
                         help='chunk compression of the --record bag (default none)')
-    parser.add_argument('--composed', action='store_true',
-                        help='controller, reference and plant in one process (see Speed)')
+    processes = parser.add_mutually_exclusive_group()
+    processes.add_argument('--composed', action='store_true',
+                           help='controller, reference and plant as three nodes in one '
+                           'process (the default in real time; see Speed)')
+    processes.add_argument('--separate', action='store_true',
+                           help='controller, reference and plant as three processes (the '
+                           'default in lockstep)')
     parser.add_argument('--max-bag-size', type=non_negative(int, '0: no split'), default=0,
                         metavar='BYTES',
                         help='split the recording into files of this size, as ros2 bag '
