@@ -142,7 +142,7 @@ def exact_reason(topic: str, kind: str):
 
 PACE = 0.05             # [s] wall between two attacks
 # Who reads each topic and counts its refusals.
-READERS = {'state': ('controller', 'reference'), 'command': ('controller',),
+READERS = {'state': ('controller',), 'command': ('controller',),
            'torque': ('plant',)}
 
 

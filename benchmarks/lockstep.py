@@ -21,8 +21,9 @@ noisy: every round measures everything back to back, and the ratios are taken wi
     two runs back to back in each round);
 (e) real time at 1 kHz with the recorder on for `--realtime-seconds`: the fraction of steps
     whose torque was on time, late and missing counts, the state -> torque latency p99; as
-    `pendulum3d run --mode realtime` runs it, composed, and with plant and controller under
-    SCHED_FIFO (`--realtime-priority 10`: what the priority buys);
+    three processes (`run --mode realtime --separate`), composed (`run --mode realtime`, its
+    default), and three processes with plant and controller under SCHED_FIFO
+    (`--realtime-priority 10`: what the priority buys);
 (f) the offline simulator (`simulate`, same scenario) for scale.
 
 A run only counts if it did what it is for: its summary equals the offline simulator's
@@ -315,7 +316,8 @@ def main(argv=None) -> int:
           f' s in all')
     print(f'(e) real time at {1 / dt:.0f} Hz, recorder on, {args.realtime_seconds:g} s '
           f'(lockstep settles at {offline["settling_time_s"]} s):')
-    for label, run in (('three processes', realtime_run), ('composed', composed_realtime),
+    for label, run in (('three processes (--separate)', realtime_run),
+                       ('composed (the default of run --mode realtime)', composed_realtime),
                        ('three processes, SCHED_FIFO', fifo_realtime)):
         print(f'    {label}: {realtime_line(run)}')
     print(f'(f) offline simulator: {spread(column("offline_steps_per_s"))} steps/s')

@@ -66,7 +66,7 @@ class Clock:
     # /clock drives the nodes' sim-time clocks (logs, the recorder's log time) and the
     # reference: every step would cost one delivery to every node (the README's Speed section).
     clock_period: int = described(10, 'publish /clock every this many steps (the reference: '
-                                  'the plant\'s value)', 1, 1000000, True)
+                                  "the plant's value)", 1, 1000000, True)
 
 
 @dataclass(frozen=True)
@@ -83,7 +83,7 @@ class PlantLoop:
     wait_for_recorders: int = described(0, 'start once this many recorders read every plant '
                                         'topic', 0, 100)
     wait_for_monitors: int = described(0, 'start once this many run monitors (besides '
-                                       'recorders) read the controller\'s _run_summary', 0,
+                                       "recorders) read the controller's _run_summary", 0,
                                        100)
     # The upper bound is the writers' history, which the ROS layer knows (plant node).
     listener_window: int = described(500, 'lockstep: steps the loop may run ahead of its '
