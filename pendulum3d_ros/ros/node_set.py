@@ -84,15 +84,16 @@ class NodeSet:
     record: Optional[str] = None         # the bag folder; None: no recorder
     viz: bool = False
     composed: bool = False               # controller, reference and plant in one process
-    settle_tol: float = 1e-3             # for the bag's readers (custom_data)
+    settle_tol: float = 1e-3             # the controller's run summary, the bag's readers
     compression: str = 'none'
     max_bag_size: int = 0                # [bytes] 0: one file
     max_bag_duration: float = 0.0        # [s] of log time, 0: one file
     realtime_priority: int = 0           # SCHED_FIFO of plant and controller, 0: normal
     rate: float = 0.0                    # lockstep paced to at most rate x wall time; 0: free
     live_view: bool = False              # a Foxglove bridge listens (ros/foxglove.py)
-    # `pendulum3d run`'s run monitor, a listener the plant waits for; keeping every sample it
-    # reads every plant topic, as a recorder does.
+    # `pendulum3d run`'s run monitor, which the plant waits for: it reads no per-step topic (the
+    # controller keeps the summary); keeping every sample it reads every plant topic and is
+    # waited for as a recorder.
     monitor: bool = False
     monitor_samples: bool = False
     parameters: Mapping = field(default_factory=dict)        # controller's, as given
@@ -160,8 +161,12 @@ class NodeSet:
             # Real time: answer the newest state (see qos.newest).
             'controller': {**controller_values(s, self.parameters),
                            'realtime_priority': self.realtime_priority,
+                           'settle_tol': float(self.settle_tol),
                            **({'state_queue_depth': 1} if self.mode == 'realtime' else {})},
         }
+        # The reference sends its commands ahead of the plant's /clock (nodes/reference.py).
+        sections['reference'] = {'clock_period': sections['plant'].get(
+            'clock_period', s.values['plant']['clock_period'])}
         if self.live_view and self.rate and self.viz:
             sections['viz'] = {'background': False}     # the 3D view keeps up (nodes/viz.py)
         if self.record is not None:
