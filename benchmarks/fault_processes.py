@@ -192,7 +192,8 @@ def soak(family: Family, args, domains, tmp: Path) -> None:
         return
     _, end, end_shm = samples[-1]
     growth = {n: (end.get(n, 0) - v) / 1024 for n, v in early[0].items()}
-    rates = step_rates(logs / 'plant.log', 60.0 if seconds > 300 else 10.0)
+    # Real time runs plant, controller and reference composed by default: one log.
+    rates = step_rates(logs / 'composed.log', 60.0 if seconds > 300 else 10.0)
     plant = final_reports(logs).get('plant', {})
     states = topic_count(bag, '/state')
     recorder = final_reports(logs).get('recorder', {})

@@ -52,7 +52,7 @@ def on_time_windows(read: bool, seconds: float, domain: int, tmp: Path) -> list:
     try:
         for _ in range(int(seconds // 10)):
             time.sleep(10.0)
-            plant_log = logs / 'plant.log'
+            plant_log = logs / 'composed.log'     # real time runs composed by default
             reports = REPORT.findall(plant_log.read_text()) if plant_log.exists() else []
             if reports:
                 steps, on_time = map(int, reports[-1])

@@ -39,11 +39,10 @@ def test_quick_campaign_has_no_crash_hang_or_silent_loss(tmp_path):
     assert 'accepted' not in parameters and 'refused, reason incomplete' not in parameters
     assert parameters['loop equals the undisturbed run'] == 1
     messages = families['messages']['outcomes']
+    # The reference reads no state (it follows /clock): the plant and the controller count.
     for node, reasons in (('plant', ('not finite', 'too large', 'wrong frame', 'undecodable')),
                           ('controller', ('not finite', 'not a rotation', 'wrong frame',
-                                          'undecodable', 'future')),
-                          ('reference', ('not finite', 'not a rotation', 'wrong frame',
-                                         'undecodable', 'future'))):
+                                          'undecodable', 'future'))):
         for reason in reasons:
             # Every one, or (a reader starved by the machine's load drops the oldest of its
             # keep-last queue) some: never none, never more.
