@@ -122,7 +122,10 @@ def main() -> int:
             played += report.messages
             result = report.figures()
             name = 'max' if math.isinf(rate) else f'{rate:g}'
-            figures['rates'][name] = {**result, 'load_before': load, 'floor': paced}
+            # A rate given twice (rounds) keeps every round: '1', '1 (2)', ...
+            rounds = sum(key.split(' ')[0] == name for key in figures['rates'])
+            key = name if not rounds else f'{name} ({rounds + 1})'
+            figures['rates'][key] = {**result, 'load_before': load, 'floor': paced}
             limit = (f'{paced["late_p50_ms"]:9.3f}  {paced["late_p99_ms"]:6.3f}' if paced
                      else f'{"-":>9}  {"-":>6}')
             print(f'{name:>6}  {result["late_p50_ms"]:11.3f}  {result["late_p99_ms"]:8.3f}  '
