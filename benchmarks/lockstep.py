@@ -19,11 +19,14 @@ noisy: every round measures everything back to back, and the ratios are taken wi
     its listeners) as the recorded loop with / without it (`listener_window` 0), and how often
     and how long it held; likewise the viz node's cost (with / without it, no recorder, the
     two runs back to back in each round);
-(e) real time at 1 kHz with the recorder on for `--realtime-seconds`: the fraction of steps
-    whose torque was on time, late and missing counts, the state -> torque latency p99; as
-    three processes (`run --mode realtime --separate`), composed (`run --mode realtime`, its
+(e) real time at 1 kHz with the recorder and viz on for `--realtime-seconds`: the fraction of
+    steps whose torque was on time, late and missing counts, the state -> torque latency p99;
+    as three processes (`run --mode realtime --separate`), composed (`run --mode realtime`, its
     default), and three processes with plant and controller under SCHED_FIFO
-    (`--realtime-priority 10`: what the priority buys);
+    (`--realtime-priority 10`: what the priority buys); next to the physical limit measured
+    just before, the bare raw ping-pong paced at 1 kHz (`pingpong.measure_paced`); and the
+    CPU each process used (its final report's `process.cpu_s`), in ms per step against the
+    cores' 1 ms each per step at 1 kHz: what the set asks of the machine;
 (f) the offline simulator (`simulate`, same scenario) for scale.
 
 A run only counts if it did what it is for: its summary equals the offline simulator's
@@ -45,6 +48,7 @@ import re
 import statistics
 import sys
 import tempfile
+import time
 from unittest import mock
 
 from pendulum3d_ros.analysis.metrics import bag_metrics
@@ -58,11 +62,12 @@ from pendulum3d_ros.ros.processes import reports
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from pingpong import measure_round_trips  # noqa: E402, I100
+from pingpong import format_paced, measure_paced, measure_round_trips  # noqa: E402, I100
 
 SCENARIO = 'upright'
 PATIENT = {'torque_timeout': 120.0}     # a stall on the shared machine must not change the run
 UNHELD = {'listener_window': 0}         # no back-pressure: the loop never waits for a listener
+START = 0.05    # [s] sim time of a short run: the CPU the processes spend starting and ending
 # Topics the recorder must hold once per step.
 PER_STEP = tuple('/' + t.name.lstrip('/') for t in TOPICS if t.rate.startswith('per step'))
 
@@ -149,6 +154,7 @@ def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool 
     with tempfile.TemporaryDirectory(prefix='lockstep-bench-') as tmp:
         logs = Path(tmp, 'logs')
         bag = Path(tmp, 'bag')
+        launcher_cpu = time.process_time()
         with mock.patch.dict(os.environ, _stock_dds(tmp) if stock_dds else {}):
             outcome = run_closed_loop(SCENARIO, duration=sim_seconds, domain_id=domain_id,
                                       progress=False, log_dir=str(logs), mode=mode,
@@ -156,19 +162,63 @@ def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool 
                                       plant_parameters={**PATIENT, **(plant_parameters or {})},
                                       viz=viz,
                                       realtime_priority=realtime_priority)
+        launcher_cpu = time.process_time() - launcher_cpu
         summary = outcome.summary
         problems = list(outcome.messages)
-        if mode == 'lockstep':
+        if mode == 'lockstep' and offline is not None:
             problems += summary_problems(summary, offline) + _timeouts(
                 logs / ('composed.log' if composed else 'plant.log'))
             if record and not problems:
                 problems += _bag_problems(bag, summary)
-        plant = reports(logs).get('plant')
+        node_reports = reports(logs)
+        plant = node_reports.get('plant')
     rate = summary['steps'] / summary['wall_time_s']
     return {'steps': summary['steps'], 'wall_time_s': summary['wall_time_s'],
+            'cpu_s': cpu_by_process(node_reports, launcher_cpu),
             'held': (plant or {}).get('held'), 'held_s': (plant or {}).get('held_s'),
             'steps_per_s': rate, 'real_time_factor': rate * summary['dt'],
             'realtime': summary.get('realtime'), 'summary': summary, 'problems': problems}
+
+
+def cpu_by_process(node_reports: dict, launcher_s: float) -> dict:
+    """
+    Return {process: CPU seconds over its life}.
+
+    Each node process's own figure (its final report; composed nodes share one) and the
+    launcher's, which holds the run monitor.
+    """
+    by_pid = {}
+    for node, report in sorted(node_reports.items()):
+        process = report.get('process')
+        if process:
+            names, _ = by_pid.get(process['pid'], ((), 0.0))
+            by_pid[process['pid']] = (names + (node,), process['cpu_s'])
+    return {**{'+'.join(names): cpu for names, cpu in by_pid.values()}, 'launcher': launcher_s}
+
+
+def cpu_per_step(run: dict, start: dict) -> dict:
+    """Return {process: ms of CPU per step} of `run` beyond a short run's (`START`)."""
+    steps = run['steps'] - start['steps']
+    return {name: (seconds - start['cpu_s'].get(name, 0.0)) / steps * 1e3
+            for name, seconds in run['cpu_s'].items()}
+
+
+def per_step_line(per_step: dict) -> str:
+    """Return `cpu_per_step`'s figures as `total = process a + ...` [ms]."""
+    parts = ' + '.join(f'{name} {ms:.3f}' for name, ms in
+                       sorted(per_step.items(), key=lambda kv: -kv[1]))
+    return f'{sum(per_step.values()):.3f} = {parts}'
+
+
+def cpu_line(run: dict, cores: int) -> str:
+    """Return how much of the cores the run's processes used, and who used it."""
+    cpu, steps = run['cpu_s'], (run['realtime'] or run)['steps']     # the plant's steps
+    total = sum(cpu.values())
+    parts = ', '.join(f'{name} {seconds / steps * 1e3:.3f}'
+                      for name, seconds in sorted(cpu.items(), key=lambda kv: -kv[1]))
+    return (f'CPU {total:.1f} s over {run["wall_time_s"]:.1f} s on {cores} cores '
+            f'({total / (run["wall_time_s"] * cores):.0%} of them, start-up included); ms '
+            f'per step: {total / steps * 1e3:.3f} = {parts}')
 
 
 def on_time_fraction(rt: dict):
@@ -232,14 +282,18 @@ def main(argv=None) -> int:
              'raw_pingpong': measure_round_trips(args.round_trips, domain, executor='nodes',
                                                  messages='raw'),
              'loop': closed_loop(args.sim_seconds, domain, offline),
+             'loop_start': closed_loop(START, domain, None),
              'loop_stock_dds': closed_loop(args.sim_seconds, domain, offline, stock_dds=True),
              'viz': closed_loop(args.sim_seconds, domain, offline, viz=True),
              'composed': closed_loop(args.sim_seconds, domain, offline, composed=True),
              'recorded': closed_loop(args.sim_seconds, domain, offline, record=True),
+             'recorded_start': closed_loop(START, domain, None, record=True),
              'recorded_unheld': closed_loop(args.sim_seconds, domain, offline, record=True,
                                             plant_parameters=UNHELD),
              'composed_recorded': closed_loop(args.sim_seconds, domain, offline, record=True,
                                               composed=True)}
+        r['loop_cpu'] = cpu_per_step(r['loop'], r['loop_start'])
+        r['recorded_cpu'] = cpu_per_step(r['recorded'], r['recorded_start'])
         sim = simulate(load_scenario(SCENARIO, duration=args.sim_seconds)).summary
         r['offline_steps_per_s'] = sim['steps'] / sim['wall_time_s']
         r['load_average'] = os.getloadavg()[0]
@@ -254,14 +308,16 @@ def main(argv=None) -> int:
               f"{r['composed_recorded']['steps_per_s']:.0f}),"
               f" offline {r['offline_steps_per_s']:.0f}, load {r['load_average']:.1f}",
               flush=True)
+    limit = measure_paced(args.realtime_seconds, 1 / dt, domain, executor='nodes',
+                          messages='raw')
     realtime_run = closed_loop(args.realtime_seconds, domain, offline, record=True,
-                               mode='realtime')
+                               mode='realtime', viz=True)
     rt = realtime_run['realtime'] or {}
     composed_realtime = closed_loop(args.realtime_seconds, domain, offline, record=True,
-                                    mode='realtime', composed=True)
+                                    mode='realtime', composed=True, viz=True)
     crt = composed_realtime['realtime'] or {}
     fifo_realtime = closed_loop(args.realtime_seconds, domain, offline, record=True,
-                                mode='realtime', realtime_priority=REALTIME_PRIORITY)
+                                mode='realtime', realtime_priority=REALTIME_PRIORITY, viz=True)
     frt = fifo_realtime['realtime'] or {}
     problems = [f'{what}: {p}' for r in rounds
                 for what in ('loop', 'loop_stock_dds', 'viz', 'composed', 'recorded',
@@ -310,16 +366,29 @@ def main(argv=None) -> int:
     print(f'(d) lockstep + recorder: {spread(recorded)} steps/s; with / without recorder '
           f'{spread(rec_over, 2)}; composed {spread(composed_recorded)} steps/s, with / without '
           f'{spread(composed_rec_over, 2)}; with / without the viz node {spread(viz_over, 3)}')
+    loop_cpu = [sum(r['loop_cpu'].values()) for r in rounds]
+    recorded_cpu = [sum(r['recorded_cpu'].values()) for r in rounds]
+    cpu_over = [a / b for a, b in zip(loop_cpu, recorded_cpu)]
+    print(f'    CPU per step beyond start-up [ms], round {len(rounds)}: lockstep '
+          f'{per_step_line(rounds[-1]["loop_cpu"])}; recorded '
+          f'{per_step_line(rounds[-1]["recorded_cpu"])}')
+    print(f'    CPU per step without / with the recorder {spread(cpu_over, 2)} (the speed ratio '
+          f'{spread(rec_over, 2)}); cores busy: lockstep '
+          f'{spread([c * v / 1e3 for c, v in zip(loop_cpu, loop)], 2)}, recorded '
+          f'{spread([c * v / 1e3 for c, v in zip(recorded_cpu, recorded)], 2)} of '
+          f'{host["nproc"]}')
     print(f'    back-pressure: recorded with / without (listener_window 0) '
           f'{spread(held_over, 2)}; the loop held for its listeners '
           f'{spread(column("recorded", "held"))} times, {spread(column("recorded", "held_s"), 3)}'
           f' s in all')
-    print(f'(e) real time at {1 / dt:.0f} Hz, recorder on, {args.realtime_seconds:g} s '
+    print(f'(e) real time at {1 / dt:.0f} Hz, recorder and viz on, {args.realtime_seconds:g} s '
           f'(lockstep settles at {offline["settling_time_s"]} s):')
+    print(f'    the physical limit, {format_paced(limit)}')
     for label, run in (('three processes (--separate)', realtime_run),
                        ('composed (the default of run --mode realtime)', composed_realtime),
                        ('three processes, SCHED_FIFO', fifo_realtime)):
         print(f'    {label}: {realtime_line(run)}')
+        print(f'      {cpu_line(run, host["nproc"])}')
     print(f'(f) offline simulator: {spread(column("offline_steps_per_s"))} steps/s')
     print(f'load average at the end {os.getloadavg()[0]:.1f}')
     for problem in problems:
@@ -355,6 +424,13 @@ def main(argv=None) -> int:
             'composed_realtime': crt,
             'fifo_realtime_on_time_fraction': on_time_fraction(frt),
             'fifo_realtime': frt,
+            'paced_raw_pingpong': limit,
+            'cpu_s': {'realtime': realtime_run['cpu_s'],
+                      'composed_realtime': composed_realtime['cpu_s'],
+                      'fifo_realtime': fifo_realtime['cpu_s']},
+            'cpu_ms_per_step': {'lockstep': [r['loop_cpu'] for r in rounds],
+                                'recorded': [r['recorded_cpu'] for r in rounds]},
+            'cpu_without_over_with_recorder': med(cpu_over),
             'offline_steps_per_s': med(column('offline_steps_per_s')),
             'load_average': med(column('load_average')),
             'machine': host, 'problems': problems,

@@ -23,8 +23,18 @@ a geometry_msgs/WrenchStamped "torque" stamped like it back, both with `ros.qos.
 `raw`: the same two messages as serialized bytes (`publish(bytes)`, `raw=True` subscriptions,
 the bytes from `ros.convert.state_bytes` / `torque_bytes`), with no message objects at all.
 
-Usage: `python benchmarks/pingpong.py --n 2000 [--executor all] [--messages loop]`. Another
-benchmark imports `measure_round_trips(n, domain_id)` and prints its numbers beside its own.
+Paced (`--rate HZ --seconds S`, `measure_paced`): the ping side sends ping k at the wall
+deadline t0 + k / rate whatever came back, as the real-time plant publishes its states, and
+waits for the next deadline as the plant does (`spin_once` with the time left as timeout).
+Ping k is *on time* when its echo came before ping k + 1 went out (the plant's on-time torque:
+there when the next step is taken), *late* when it came after, *missing* when it never came.
+Raw bytes paced at 1 kHz are the physical limit of real time on the host: a loop with no
+physics, no control and one reader per topic.
+
+Usage: `python benchmarks/pingpong.py --n 2000 [--executor all] [--messages loop]`, or
+`--rate 1000 --seconds 60 --executor nodes --messages raw`. Another benchmark imports
+`measure_round_trips(n, domain_id)` / `measure_paced(seconds, rate, domain_id)` and prints
+their numbers beside its own.
 """
 
 import argparse
@@ -276,6 +286,91 @@ def _run_ping(ping: _Ping, executor: str, context: Context, node) -> None:
         spinner.shutdown()
 
 
+class _PacedPing:
+    """The ping side paced on the wall clock: sends at deadlines, notes when each echo came."""
+
+    def __init__(self, node, kind: _Kind):
+        self.kind = kind
+        self.publisher = node.create_publisher(kind.ping_type, kind.ping_topic, kind.qos)
+        self.subscription = node.create_subscription(
+            kind.pong_type, kind.pong_topic, self.on_pong, kind.qos, raw=kind.raw)
+        self.sent_ns = []
+        self.received_ns = {}
+
+    def send(self) -> None:
+        self.sent_ns.append(time.perf_counter_ns())
+        self.publisher.publish(self.kind.ping(len(self.sent_ns) - 1))
+
+    def on_pong(self, message) -> None:
+        self.received_ns.setdefault(self.kind.number(message), time.perf_counter_ns())
+
+
+def measure_paced(seconds: float, rate: float = 1000.0, domain_id=None, warmup: float = 1.0,
+                  executor: str = 'nodes', messages: str = 'raw') -> dict:
+    """
+    Ping at `rate` on the wall clock for `seconds` in a fresh pong process; return the counts.
+
+    :param warmup: Seconds paced first and not counted.
+    :return: dict with rate, seconds, pings, on_time, late, missing, on_time_fraction,
+        latency_p50_ms, latency_p99_ms (math.inf: more than 1 % never came back).
+    """
+    if not (rate > 0 and seconds > 0 and warmup >= 0):
+        raise ValueError(f'need rate > 0, seconds > 0, warmup >= 0; got {rate}, {seconds}, '
+                         f'{warmup}')
+    kind = _Kind(messages)
+    if domain_id is None:
+        domain_id = int(os.environ.get('ROS_DOMAIN_ID') or DEFAULT_DOMAIN_ID)
+    context = _init_context(domain_id)
+    pong = None
+    period_ns = round(1e9 / rate)
+    first, total = round(warmup * rate), round((warmup + seconds) * rate)
+    try:
+        node = rclpy.create_node(f'pingpong_paced_{os.getpid()}', context=context,
+                                 enable_rosout=False, start_parameter_services=False)
+        ping = _PacedPing(node, kind)
+        pong = _start_pong(domain_id, executor, messages)
+        _wait_matched(ping.publisher, ping.subscription, STARTUP_TIMEOUT)
+        spinner = _make_executor(executor, context)
+        spinner.add_node(node)
+        deadline = time.perf_counter_ns()
+        for _ in range(total + 1):       # the last ping only closes the window of the one before
+            while (wait := deadline - time.perf_counter_ns()) > 0:
+                spinner.spin_once(timeout_sec=wait * 1e-9)
+            ping.send()
+            deadline += period_ns
+        grace = time.monotonic() + 0.5   # late echoes still count as late, not missing
+        while time.monotonic() < grace:
+            spinner.spin_once(timeout_sec=0.05)
+        spinner.shutdown()
+        node.destroy_node()
+    finally:
+        context.try_shutdown()
+        if pong is not None:
+            pong.terminate()
+            pong.wait(timeout=STARTUP_TIMEOUT)
+    sent, received = ping.sent_ns, ping.received_ns
+    latencies, counts = [], {'on_time': 0, 'late': 0, 'missing': 0}
+    for k in range(first, total):
+        came = received.get(k)
+        latencies.append(math.inf if came is None else (came - sent[k]) / 1e6)
+        counts['missing' if came is None else 'on_time' if came < sent[k + 1] else 'late'] += 1
+    latencies.sort()
+    return {'rate': rate, 'seconds': seconds, 'executor': executor, 'messages': messages,
+            'pings': total - first, **counts,
+            'on_time_fraction': counts['on_time'] / (total - first),
+            'latency_p50_ms': _percentile(latencies, 0.5),
+            'latency_p99_ms': _percentile(latencies, 0.99)}
+
+
+def format_paced(result: dict) -> str:
+    """Return one line for a `measure_paced` result."""
+    return (f"paced ping-pong [{result['executor']}, {result['messages']}] at "
+            f"{result['rate']:g} Hz, {result['seconds']:g} s: on time "
+            f"{result['on_time_fraction']:.2%} ({result['on_time']} of {result['pings']}), late "
+            f"{result['late']}, missing {result['missing']}; latency p50 "
+            f"{result['latency_p50_ms']:.3f} ms, p99 {result['latency_p99_ms']:.3f} ms")
+
+
 def _percentile(sorted_values, fraction: float):
     # Nearest rank: the smallest value with at least `fraction` of the values at or below it.
     return sorted_values[max(math.ceil(fraction * len(sorted_values)) - 1, 0)]
@@ -360,10 +455,22 @@ def main(argv=None) -> int:
     parser.add_argument('--repeat', type=int, default=1, help='runs per executor')
     parser.add_argument('--messages', choices=MESSAGES, default='vector',
                         help='what travels (default %(default)s; loop: the lockstep types)')
+    parser.add_argument('--rate', type=float, default=None, metavar='HZ',
+                        help='paced: ping on the wall clock at HZ (module docstring)')
+    parser.add_argument('--seconds', type=float, default=10.0,
+                        help='paced: seconds measured (default %(default)s)')
     parser.add_argument('--role', choices=('ping', 'pong'), default='ping', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.role == 'pong':
         run_pong(args.domain_id, args.executor, args.messages)
+        return 0
+    if args.rate is not None:
+        if args.executor in ('all', 'waitset'):
+            parser.error('paced: give --executor single, events or nodes')
+        for _ in range(args.repeat):
+            print(format_paced(measure_paced(args.seconds, args.rate, args.domain_id,
+                                             executor=args.executor, messages=args.messages)),
+                  flush=True)
         return 0
     kinds = EXECUTORS if args.executor == 'all' else (args.executor,)
     results = {kind: [] for kind in kinds}

@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 import sys
 import tempfile
+import time
 from typing import Dict, Mapping, Optional
 
 REPORTS_ENV = 'PENDULUM3D_REPORTS'
@@ -43,6 +44,11 @@ def write(node: str, figures: dict, env: Optional[Mapping] = None) -> Optional[P
     return path
 
 
+def process_figures() -> dict:
+    """Return this process's id and CPU time so far [s] (every thread): what its node cost."""
+    return {'pid': os.getpid(), 'cpu_s': time.process_time()}
+
+
 def read(where: os.PathLike) -> Dict[str, dict]:
     """Return {node: figures} of the reports in folder `where` (none if it does not exist)."""
     found = {}
@@ -68,7 +74,7 @@ class FinalReportFile:
         if not getattr(self, '_report_written', False):
             self._report_written = True
             try:
-                write(self.NODE_NAME, self.final_report())
+                write(self.NODE_NAME, {**self.final_report(), 'process': process_figures()})
             except OSError as error:
                 print(f'[{self.NODE_NAME}] error: the final report was not written: {error}',
                       file=sys.stderr)

@@ -553,7 +553,8 @@ class Recorder(PolledReaders, Node):
                          'metadata.yaml): readable up to its last complete chunk; '
                          f'`pendulum3d bag reindex {self._bag.path}` finishes it')
         figures = {'messages': self._bag.message_count, 'finished': metadata is not None,
-                   **self.counts, 'lost': dict(self.lost)}
+                   **self.counts, 'lost': dict(self.lost),
+                   'process': final_report.process_figures()}
         try:
             final_report.write(NODE_NAME, figures)
         except OSError as error:

@@ -38,6 +38,7 @@ from pendulum3d_ros.core.scene import pose, to_world, TORQUE_SCALE
 from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
 from pendulum3d_ros.core.vec3 import add, norm, scale
 from pendulum3d_ros.ros import convert, params, qos, topics
+from pendulum3d_ros.ros.final_report import FinalReportFile
 from pendulum3d_ros.ros.node_main import run, SetNode, stop_if_asked
 from pendulum3d_ros.ros.wire import Template
 from rclpy.node import Node
@@ -60,7 +61,7 @@ def _point(v) -> Point:
     return Point(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
 
-class Viz(Node, SetNode):
+class Viz(FinalReportFile, Node, SetNode):
     """Publishes `viz/markers` and `viz/body` at `rate` Hz of sim time."""
 
     NODE_NAME = 'viz'
