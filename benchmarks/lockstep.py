@@ -22,7 +22,8 @@ noisy: every round measures everything back to back, and the ratios are taken wi
 (e) real time at 1 kHz with the recorder and viz on for `--realtime-seconds`: the fraction of
     steps whose torque was on time, late and missing counts, the state -> torque latency p99;
     as three processes (`run --mode realtime --separate`), composed (`run --mode realtime`, its
-    default), and three processes with plant and controller under SCHED_FIFO
+    default), composed without the recorder (what recording costs in real time), and three
+    processes with plant and controller under SCHED_FIFO
     (`--realtime-priority 10`: what the priority buys); next to the physical limit measured
     just before, the bare raw ping-pong paced at 1 kHz (`pingpong.measure_paced`); and the
     CPU each process used (its final report's `process.cpu_s`), in ms per step against the
@@ -316,6 +317,9 @@ def main(argv=None) -> int:
     composed_realtime = closed_loop(args.realtime_seconds, domain, offline, record=True,
                                     mode='realtime', composed=True, viz=True)
     crt = composed_realtime['realtime'] or {}
+    unrecorded_realtime = closed_loop(args.realtime_seconds, domain, offline, mode='realtime',
+                                      composed=True, viz=True)
+    urt = unrecorded_realtime['realtime'] or {}
     fifo_realtime = closed_loop(args.realtime_seconds, domain, offline, record=True,
                                 mode='realtime', realtime_priority=REALTIME_PRIORITY, viz=True)
     frt = fifo_realtime['realtime'] or {}
@@ -325,6 +329,7 @@ def main(argv=None) -> int:
                 for p in r[what]['problems']]
     problems += [f'realtime: {p}' for p in realtime_run['problems']]
     problems += [f'composed realtime: {p}' for p in composed_realtime['problems']]
+    problems += [f'unrecorded realtime: {p}' for p in unrecorded_realtime['problems']]
     problems += [f'SCHED_FIFO realtime: {p}' for p in fifo_realtime['problems']]
     if not rt:
         problems.append('realtime: the plant wrote no final report')
@@ -386,6 +391,7 @@ def main(argv=None) -> int:
     print(f'    the physical limit, {format_paced(limit)}')
     for label, run in (('three processes (--separate)', realtime_run),
                        ('composed (the default of run --mode realtime)', composed_realtime),
+                       ('composed, no recorder (what recording costs)', unrecorded_realtime),
                        ('three processes, SCHED_FIFO', fifo_realtime)):
         print(f'    {label}: {realtime_line(run)}')
         print(f'      {cpu_line(run, host["nproc"])}')
@@ -422,11 +428,14 @@ def main(argv=None) -> int:
             'composed_recorded_over_composed': med(composed_rec_over),
             'composed_realtime_on_time_fraction': on_time_fraction(crt),
             'composed_realtime': crt,
+            'unrecorded_realtime_on_time_fraction': on_time_fraction(urt),
+            'unrecorded_realtime': urt,
             'fifo_realtime_on_time_fraction': on_time_fraction(frt),
             'fifo_realtime': frt,
             'paced_raw_pingpong': limit,
             'cpu_s': {'realtime': realtime_run['cpu_s'],
                       'composed_realtime': composed_realtime['cpu_s'],
+                      'unrecorded_realtime': unrecorded_realtime['cpu_s'],
                       'fifo_realtime': fifo_realtime['cpu_s']},
             'cpu_ms_per_step': {'lockstep': [r['loop_cpu'] for r in rounds],
                                 'recorded': [r['recorded_cpu'] for r in rounds]},
