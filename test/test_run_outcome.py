@@ -1,7 +1,9 @@
 """The nodes' report files and the verdict a run draws from them, without DDS."""
 
 import json
+import os
 import signal
+import time
 
 from pendulum3d_ros.ros import final_report
 from pendulum3d_ros.ros.run_outcome import judge_exits, laws
@@ -55,7 +57,11 @@ def test_a_node_writes_its_report_once_and_closes_as_before(tmp_path, monkeypatc
     node = _Node()
     node.close()
     node.close()
-    assert final_report.read(tmp_path) == {'controller': {'laws': [[0, 'gptsmc']]}}
+    report = final_report.read(tmp_path)['controller']
+    # With what the process cost: its id and CPU time so far (the benchmark's accounting).
+    process = report.pop('process')
+    assert process['pid'] == os.getpid() and 0 < process['cpu_s'] <= time.process_time()
+    assert report == {'laws': [[0, 'gptsmc']]}
     assert node.closed == 2
 
 
