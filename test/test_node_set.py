@@ -35,6 +35,9 @@ def test_the_launch_arguments_reach_each_nodes_own_section(tmp_path, monkeypatch
     assert 'state_queue_depth' not in sections['controller']          # lockstep
     assert sections['plant']['wait_for_recorders'] == 1
     assert sections['plant']['wait_for_monitors'] == 0               # no run monitor here
+    assert sections['plant']['wait_for_viewers'] == 1                # viz:=true by default
+    assert from_launch_arguments({**ISSUE, 'viz': 'false'}).overrides()['plant'][
+        'wait_for_viewers'] == 0
     assert sections['recorder']['output'] == str(tmp_path / 'B')
     custom = dict(item.split('=', 1) for item in sections['recorder']['custom_data'])
     assert custom == {'scenario': 'tracking', 'controller': 'gsmc', 'integrator': 'euler',

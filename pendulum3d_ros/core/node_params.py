@@ -87,6 +87,8 @@ class PlantLoop:
     wait_for_monitors: int = described(0, 'start once this many run monitors (besides '
                                        "recorders) read the controller's _run_summary", 0,
                                        100)
+    wait_for_viewers: int = described(0, 'start once this many viz nodes read the attitude and '
+                                      "torque, and the recorders the viz's topics", 0, 100)
     # The upper bound is the writers' history, which the ROS layer knows (plant node).
     listener_window: int = described(500, 'lockstep: steps the loop may run ahead of its '
                                      'slowest listener (recorder, monitor), within the history '

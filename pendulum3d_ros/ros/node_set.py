@@ -150,6 +150,7 @@ class NodeSet:
         plant = {'duration': s.duration, 'integrator': s.integrator.value,
                  'mode': self.mode, 'rate': float(self.rate), 'wait_for_recorders': recorders,
                  'wait_for_monitors': int(self.monitor and not self.monitor_samples),
+                 'wait_for_viewers': int(self.viz),
                  'realtime_priority': self.realtime_priority}
         if self.live_view and self.mode == 'lockstep':
             # The live view is a listener too (ros/foxglove.py): the loop stays this close to it.

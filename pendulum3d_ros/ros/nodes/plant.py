@@ -71,8 +71,9 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
         self.get_logger().info(
             f'{loop.mode.value} plant, dt = {dt_ns * 1e-9:g} s, {loop.integrator.value}, '
             f'{loop.steps or "unlimited"} steps; waiting for '
-            f'controller, reference, {values["wait_for_recorders"]} recorder(s) and '
-            f'{values["wait_for_monitors"]} monitor(s)')
+            f'controller, reference, {values["wait_for_recorders"]} recorder(s), '
+            f'{values["wait_for_monitors"]} monitor(s) and {values["wait_for_viewers"]} '
+            'viz node(s)')
 
     # --- what the loop asks of the node (LoopIO) ---------------------------------------------
 
@@ -97,18 +98,22 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
         The controller reads the state (the reference follows /clock, sent with the first
         state, which the loop re-sends until the first torque); a recorder reads every plant
         topic (it subscribes to a topic once it has seen its publisher) and has reported its
-        progress once; a run monitor reads the controller's `_run_summary`. When the
-        controller runs in this process (composed) nothing else orders this before the first
-        step.
+        progress once; a run monitor reads the controller's `_run_summary`; a viz node reads
+        the attitude and the applied torque, and each recorder its `viz/*` topics (else a
+        short run's bag may hold no frame of the view). When the controller runs in this
+        process (composed) nothing else orders this before the first step.
         """
         recorders = self.get_parameter('wait_for_recorders').value
         monitors = self.get_parameter('wait_for_monitors').value
+        viewers = self.get_parameter('wait_for_viewers').value
         return (len(self.loop.window.listeners) >= recorders
                 and self.count_subscribers(SUMMARY_TOPIC) >= monitors
                 and self.state_pub.get_subscription_count() >= 1 + recorders
-                and self.mrp_pub.get_subscription_count() >= recorders
+                and self.mrp_pub.get_subscription_count() >= recorders + viewers
                 and self.disturbance_pub.get_subscription_count() >= recorders
-                and self.applied_pub.get_subscription_count() >= recorders
+                and self.applied_pub.get_subscription_count() >= recorders + viewers
+                and (not viewers or all(self.count_subscribers(name) >= recorders
+                                        for name in ('viz/markers', 'viz/body')))
                 and self.count_subscribers('torque') >= 1 + recorders
                 and all(self.count_subscribers(name) >= recorders for name in ('x1', 's'))
                 and self.count_publishers('torque') >= 1)
