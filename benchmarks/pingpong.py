@@ -38,6 +38,7 @@ their numbers beside its own.
 """
 
 import argparse
+import contextlib
 import math
 import os
 from pathlib import Path
@@ -286,6 +287,35 @@ def _run_ping(ping: _Ping, executor: str, context: Context, node) -> None:
         spinner.shutdown()
 
 
+@contextlib.contextmanager
+def _session(domain_id, executor: str, messages: str, make_ping, name: str):
+    """
+    Yield (ping, context, node, domain_id): our side, and a pong process matched both ways.
+
+    `make_ping(node, kind)` builds our side. Pong says `ready` once its writer sees our reader
+    and its reader our writer; with ours matched as well, no ping or echo can be sent before
+    its reader is known. Context and pong are ended however the block ends.
+    """
+    kind = _Kind(messages)
+    if domain_id is None:
+        domain_id = int(os.environ.get('ROS_DOMAIN_ID') or DEFAULT_DOMAIN_ID)
+    context = _init_context(domain_id)
+    pong = None
+    try:
+        node = rclpy.create_node(f'{name}_{os.getpid()}', context=context,
+                                 enable_rosout=False, start_parameter_services=False)
+        ping = make_ping(node, kind)
+        pong = _start_pong(domain_id, executor, messages)
+        _wait_matched(ping.publisher, ping.subscription, STARTUP_TIMEOUT)
+        yield ping, context, node, domain_id
+        node.destroy_node()
+    finally:
+        context.try_shutdown()
+        if pong is not None:
+            pong.terminate()
+            pong.wait(timeout=STARTUP_TIMEOUT)
+
+
 class _PacedPing:
     """The ping side paced on the wall clock: sends at deadlines, notes when each echo came."""
 
@@ -317,19 +347,10 @@ def measure_paced(seconds: float, rate: float = 1000.0, domain_id=None, warmup: 
     if not (rate > 0 and seconds > 0 and warmup >= 0):
         raise ValueError(f'need rate > 0, seconds > 0, warmup >= 0; got {rate}, {seconds}, '
                          f'{warmup}')
-    kind = _Kind(messages)
-    if domain_id is None:
-        domain_id = int(os.environ.get('ROS_DOMAIN_ID') or DEFAULT_DOMAIN_ID)
-    context = _init_context(domain_id)
-    pong = None
     period_ns = round(1e9 / rate)
     first, total = round(warmup * rate), round((warmup + seconds) * rate)
-    try:
-        node = rclpy.create_node(f'pingpong_paced_{os.getpid()}', context=context,
-                                 enable_rosout=False, start_parameter_services=False)
-        ping = _PacedPing(node, kind)
-        pong = _start_pong(domain_id, executor, messages)
-        _wait_matched(ping.publisher, ping.subscription, STARTUP_TIMEOUT)
+    with _session(domain_id, executor, messages, _PacedPing, 'pingpong_paced') as (
+            ping, context, node, _):
         spinner = _make_executor(executor, context)
         spinner.add_node(node)
         deadline = time.perf_counter_ns()
@@ -342,12 +363,6 @@ def measure_paced(seconds: float, rate: float = 1000.0, domain_id=None, warmup: 
         while time.monotonic() < grace:
             spinner.spin_once(timeout_sec=0.05)
         spinner.shutdown()
-        node.destroy_node()
-    finally:
-        context.try_shutdown()
-        if pong is not None:
-            pong.terminate()
-            pong.wait(timeout=STARTUP_TIMEOUT)
     sent, received = ping.sent_ns, ping.received_ns
     latencies, counts = [], {'on_time': 0, 'late': 0, 'missing': 0}
     for k in range(first, total):
@@ -394,30 +409,14 @@ def measure_round_trips(n: int = 2000, domain_id=None, warmup: int = 200,
         raise ValueError(f'executor must be one of {EXECUTORS}, not {executor!r}')
     if n < 1 or warmup < 0:
         raise ValueError(f'need n >= 1 and warmup >= 0, got n={n}, warmup={warmup}')
-    kind = _Kind(messages)
-    if domain_id is None:
-        domain_id = int(os.environ.get('ROS_DOMAIN_ID') or DEFAULT_DOMAIN_ID)
-    context = _init_context(domain_id)
-    pong = None
-    try:
-        node = rclpy.create_node(f'pingpong_ping_{os.getpid()}', context=context,
-                                 enable_rosout=False, start_parameter_services=False)
-        ping = _Ping(node, warmup + n, kind)
-        # Pong says `ready` once its writer sees our reader and its reader our writer; with
-        # ours matched as well, no ping or echo can be sent before its reader is known.
-        pong = _start_pong(domain_id, executor, messages)
-        _wait_matched(ping.publisher, ping.subscription, STARTUP_TIMEOUT)
+    with _session(domain_id, executor, messages,
+                  lambda node, kind: _Ping(node, warmup + n, kind), 'pingpong_ping') as (
+            ping, context, node, domain_id):
         started = time.perf_counter()
         _run_ping(ping, executor, context, node)
         # Trips are strictly sequential: the measured ones took the sum of their latencies.
         latencies_ms = sorted(t / 1e6 for t in ping.latencies_ns[warmup:])
         elapsed = time.perf_counter() - started
-        node.destroy_node()
-    finally:
-        context.try_shutdown()
-        if pong is not None:
-            pong.terminate()
-            pong.wait(timeout=STARTUP_TIMEOUT)
     measured_s = sum(latencies_ms) / 1e3
     return {
         'n': n,

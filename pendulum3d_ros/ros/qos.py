@@ -3,9 +3,11 @@ QoS of every topic of the set, chosen in one place.
 
 Lockstep needs every state and every torque delivered, so the loop topics are reliable with a
 deep queue; the attitude command is also transient_local, so a controller that matches late
-still gets the commands published before it arrived; the active law's name is latched.
+still gets the commands published before it arrived; the active law's name is latched. And
+what a recorder subscribes with to the publishers it finds (rosbag2's rules).
 """
 
+from pendulum3d_ros.bag import qos_profile_dict
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 #: Samples a writer of the set keeps for a reader that has not received them. Lockstep waits
@@ -77,3 +79,45 @@ PROFILES = {'loop': LOOP, 'command': COMMAND, 'diagnostics': DIAGNOSTICS, 'latch
 VIEWER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                     reliability=ReliabilityPolicy.BEST_EFFORT,
                     durability=DurabilityPolicy.VOLATILE)
+
+
+# What a recorder subscribes with, by rosbag2's rules, and how it writes what was offered.
+
+
+def policy_name(policy) -> str:
+    """Return an rclpy QoS policy as rosbag2 writes it (the lower-case rmw name)."""
+    name = getattr(policy, 'name', None)
+    return name.lower() if name else 'unknown'
+
+
+def offered_qos_dict(profile: QoSProfile) -> dict:
+    """Return a publisher's offered QoS profile in rosbag2's metadata version 9 form."""
+    return qos_profile_dict(
+        history=policy_name(profile.history), depth=profile.depth,
+        reliability=policy_name(profile.reliability),
+        durability=policy_name(profile.durability),
+        deadline_ns=profile.deadline.nanoseconds, lifespan_ns=profile.lifespan.nanoseconds,
+        liveliness=policy_name(profile.liveliness),
+        liveliness_lease_duration_ns=profile.liveliness_lease_duration.nanoseconds,
+        avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
+
+
+def subscription_qos(offered, depth: int) -> QoSProfile:
+    """
+    Return the QoS to subscribe with to publishers offering ``offered`` (QoSProfiles).
+
+    As rosbag2's ``Rosbag2QoS::adapt_request_to_offers``: reliable only if all publishers
+    are, transient local only if all publishers are, so that every publisher matches. History:
+    keep all when ``depth`` is 0, else keep last ``depth``.
+    """
+    offered = list(offered)
+    reliable = bool(offered) and all(
+        p.reliability == ReliabilityPolicy.RELIABLE for p in offered)
+    transient_local = bool(offered) and all(
+        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_ALL if depth == 0 else HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
+                    else DurabilityPolicy.VOLATILE))

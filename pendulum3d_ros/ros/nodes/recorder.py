@@ -98,7 +98,6 @@ from pendulum3d_ros.bag import DEFAULT_FLUSH_PERIOD
 from pendulum3d_ros.bag import dump_qos_profiles
 from pendulum3d_ros.bag import has_leading_stamp
 from pendulum3d_ros.bag import leading_stamp_ns
-from pendulum3d_ros.bag import qos_profile_dict
 from pendulum3d_ros.bag.layout import write_layout
 from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
@@ -109,6 +108,7 @@ from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.node_main import (enable_stack_dumps, make_executor, PolledReaders,
                                           take_waiting)
 from pendulum3d_ros.ros.node_main import return_free_memory
+from pendulum3d_ros.ros.qos import offered_qos_dict, policy_name, subscription_qos
 from rcl_interfaces.msg import FloatingPointRange
 from rcl_interfaces.msg import IntegerRange
 from rcl_interfaces.msg import ParameterDescriptor
@@ -125,8 +125,6 @@ from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy
-from rclpy.qos import HistoryPolicy
-from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
@@ -144,45 +142,6 @@ POLL_PERIOD = 0.01
 #: [s] wall between two turns of the spin loop (each waits POLL_PERIOD at most) that is a
 #: stall.
 STALL = 0.3
-
-
-def _policy_name(policy) -> str:
-    """Return an rclpy QoS policy as rosbag2 writes it (the lower-case rmw name)."""
-    name = getattr(policy, 'name', None)
-    return name.lower() if name else 'unknown'
-
-
-def offered_qos_dict(profile: QoSProfile) -> dict:
-    """Return a publisher's offered QoS profile in rosbag2's metadata version 9 form."""
-    return qos_profile_dict(
-        history=_policy_name(profile.history), depth=profile.depth,
-        reliability=_policy_name(profile.reliability),
-        durability=_policy_name(profile.durability),
-        deadline_ns=profile.deadline.nanoseconds, lifespan_ns=profile.lifespan.nanoseconds,
-        liveliness=_policy_name(profile.liveliness),
-        liveliness_lease_duration_ns=profile.liveliness_lease_duration.nanoseconds,
-        avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
-
-
-def subscription_qos(offered, depth: int) -> QoSProfile:
-    """
-    Return the QoS to subscribe with to publishers offering ``offered`` (QoSProfiles).
-
-    As rosbag2's ``Rosbag2QoS::adapt_request_to_offers``: reliable only if all publishers
-    are, transient local only if all publishers are, so that every publisher matches. History:
-    keep all when ``depth`` is 0, else keep last ``depth``.
-    """
-    offered = list(offered)
-    reliable = bool(offered) and all(
-        p.reliability == ReliabilityPolicy.RELIABLE for p in offered)
-    transient_local = bool(offered) and all(
-        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_ALL if depth == 0 else HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
-                    else DurabilityPolicy.VOLATILE))
 
 
 def _type_hash_string(endpoints) -> str:
@@ -407,8 +366,8 @@ class Recorder(PolledReaders, Node):
                 and current.durability == DurabilityPolicy.VOLATILE):
             return
         self.get_logger().warning(
-            f'a publisher of {topic} offers {_policy_name(needed.reliability)}, '
-            f'{_policy_name(needed.durability)}: subscribing again with that QoS (what was in '
+            f'a publisher of {topic} offers {policy_name(needed.reliability)}, '
+            f'{policy_name(needed.durability)}: subscribing again with that QoS (what was in '
             'flight at that instant may be missing)')
         self.take()                # what the old reader holds
         self.count_lost()
@@ -444,7 +403,7 @@ class Recorder(PolledReaders, Node):
                 subscription.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST)
         self.get_logger().info(
             f'recording {topic} [{type_name}] '
-            f'{_policy_name(qos.reliability)}, {_policy_name(qos.durability)}')
+            f'{policy_name(qos.reliability)}, {policy_name(qos.durability)}')
 
     def _unsubscribe(self, topic: str) -> None:
         """Destroy the reader of `topic` and its message-lost status."""
