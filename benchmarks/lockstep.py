@@ -215,11 +215,10 @@ def cpu_line(run: dict, cores: int) -> str:
     """Return how much of the cores the run's processes used, and who used it."""
     cpu, steps = run['cpu_s'], (run['realtime'] or run)['steps']     # the plant's steps
     total = sum(cpu.values())
-    parts = ', '.join(f'{name} {seconds / steps * 1e3:.3f}'
-                      for name, seconds in sorted(cpu.items(), key=lambda kv: -kv[1]))
     return (f'CPU {total:.1f} s over {run["wall_time_s"]:.1f} s on {cores} cores '
             f'({total / (run["wall_time_s"] * cores):.0%} of them, start-up included); ms '
-            f'per step: {total / steps * 1e3:.3f} = {parts}')
+            'per step: ' + per_step_line({name: seconds / steps * 1e3
+                                          for name, seconds in cpu.items()}))
 
 
 def on_time_fraction(rt: dict):
