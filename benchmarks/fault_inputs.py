@@ -17,7 +17,7 @@ from pendulum3d_ros.core.error_dynamics import Command
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros import convert, topics
 from pendulum3d_ros.ros.launch import run_closed_loop
-from pendulum3d_ros.ros.param_client import ParameterClient
+from pendulum3d_ros.ros.param_client import ParameterClient, ParameterServiceError
 from pendulum3d_ros.ros.params import value_texts
 from pendulum3d_ros.ros.processes import reports as final_reports
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -28,6 +28,11 @@ from fault_runs import DT_NS, Family, missing_states, tracebacks  # noqa: E402, 
 from lockstep import summary_problems  # noqa: E402, I100
 
 # --- parameters ------------------------------------------------------------------------
+
+# The parameter family's run is paced to this real-time factor: its sets, made one after
+# another while it runs, must all reach the nodes before the run ends, also under load.
+PARAMETER_RATE = 1.0
+PARAMETER_TIMEOUT = 30.0     # [s] for a node's parameter service to appear or answer
 
 NAN, INF = float('nan'), float('inf')
 # (node, parameter, bad value): type, non-finite, huge, negative, zero where > 0 is the rule,
@@ -63,7 +68,13 @@ def names_it(reason: str, name: str, value) -> bool:
 
 
 def parameters(family: Family, args, domains, tmp: Path) -> None:
-    """Random bad sets (1-3 at once) during one lockstep run; compare it with offline."""
+    """
+    Random bad sets (1-3 at once) during one lockstep run; compare it with offline.
+
+    The run is paced (`PARAMETER_RATE`) so that it outlasts the attack on a loaded machine.
+    A node whose parameter service cannot be reached while the run goes on is a finding; sets
+    not tried because the run had ended are counted, and a problem too: the attack must fit.
+    """
     trials = 20 if args.quick else 200
     duration = 6.0 if args.quick else 20.0
     rng = args.random
@@ -73,14 +84,23 @@ def parameters(family: Family, args, domains, tmp: Path) -> None:
         pool = [(name, v) for n, name, v in BAD if n == node]
         sets.append((node, dict(rng.sample(pool, rng.randint(1, 3)))))
     domain = next(domains)
-    results, thread = [], []
+    results, unreached, thread, ended = [], [], [], threading.Event()
 
     def attack() -> None:
-        clients = {node: ParameterClient(f'/{node}', timeout=60.0, domain_id=domain)
+        clients = {node: ParameterClient(f'/{node}', timeout=PARAMETER_TIMEOUT,
+                                         domain_id=domain)
                    for node in ('controller', 'plant', 'reference')}
         try:
             for node, values in sets:
-                answers = clients[node].set_values(values, coerce=False)
+                if ended.is_set():
+                    unreached.append((node, 'the run had ended'))
+                    continue
+                try:
+                    answers = clients[node].set_values(values, coerce=False)
+                except ParameterServiceError as error:
+                    unreached.append((node, str(error) if not ended.is_set()
+                                      else 'the run had ended'))
+                    continue
                 results.extend((node, name, values[name], answers[name]) for name in values)
         finally:
             for client in clients.values():
@@ -92,8 +112,9 @@ def parameters(family: Family, args, domains, tmp: Path) -> None:
             thread[0].start()
 
     outcome = run_closed_loop('upright', duration=duration, domain_id=domain, progress=False,
-                              log_dir=str(tmp), during=start,
+                              log_dir=str(tmp), during=start, rate=PARAMETER_RATE,
                               plant_parameters={'torque_timeout': 120.0})
+    ended.set()
     if thread:
         thread[0].join()
     family.trials += len(sets)
@@ -107,9 +128,11 @@ def parameters(family: Family, args, domains, tmp: Path) -> None:
         else:
             family.outcomes['refused, reason incomplete'] += 1
             family.problem(f'{node} {name} = {value!r}: reason {answer.reason!r}')
-    if len(results) != sum(len(v) for _, v in sets):
-        family.problem(f'{len(results)} answers for {sum(len(v) for _, v in sets)} values '
-                       '(the run ended first?)')
+    for node, why in unreached:
+        family.outcomes[f'set not made: {why}'] += 1
+        family.problem(f'a set of {node} was not made: {why}')
+    if not thread:
+        family.problem('the run ended before the attack began')
     differences = summary_problems(outcome.summary, simulate(load_scenario(
         'upright', duration=duration)).summary)
     family.outcomes['loop equals the undisturbed run' if not differences
