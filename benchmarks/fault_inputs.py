@@ -14,6 +14,7 @@ import time
 from pendulum3d_ros.bag import read_messages
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.error_dynamics import Command
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros import convert, topics
 from pendulum3d_ros.ros.launch import run_closed_loop
@@ -91,9 +92,9 @@ def parameters(family: Family, args, domains, tmp: Path) -> None:
             thread.append(threading.Thread(target=attack))
             thread[0].start()
 
-    outcome = run_closed_loop('upright', duration=duration, domain_id=domain, progress=False,
-                              log_dir=str(tmp), during=start,
-                              plant_parameters={'torque_timeout': 120.0})
+    outcome = run_closed_loop(RunSpec('upright', duration=duration, domain=domain, logs=str(tmp),
+                                      parameters={'torque_timeout': 120.0},
+                                      viz=False), progress=False, during=start)
     if thread:
         thread[0].join()
     family.trials += len(sets)
@@ -231,9 +232,10 @@ def _hostile_run(family: Family, domain: int, tmp: Path, per_kind: int, burst: i
 
     duration = 8.0
     bag = tmp / 'bag'
-    outcome = run_closed_loop('upright', duration=duration, domain_id=domain, progress=False,
-                              log_dir=str(tmp / 'logs'), record=str(bag), during=attack,
-                              plant_parameters={'torque_timeout': 120.0})
+    outcome = run_closed_loop(RunSpec('upright', duration=duration, domain=domain,
+                                      logs=str(tmp / 'logs'), record=str(bag),
+                                      parameters={'torque_timeout': 120.0},
+                                      viz=False), progress=False, during=attack)
     logs = tmp / 'logs'
     family.trials += len(sent)
     family.crashes += len(tracebacks(logs)) + sum(c != 0 for c in outcome.exit_codes.values())

@@ -54,6 +54,7 @@ from unittest import mock
 
 from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.core.config import load_scenario, scenario_path
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.core.topics import TOPICS
 from pendulum3d_ros.ros import environment
@@ -157,12 +158,13 @@ def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool 
         bag = Path(tmp, 'bag')
         launcher_cpu = time.process_time()
         with mock.patch.dict(os.environ, _stock_dds(tmp) if stock_dds else {}):
-            outcome = run_closed_loop(SCENARIO, duration=sim_seconds, domain_id=domain_id,
-                                      progress=False, log_dir=str(logs), mode=mode,
-                                      record=str(bag) if record else None, composed=composed,
-                                      plant_parameters={**PATIENT, **(plant_parameters or {})},
-                                      viz=viz,
-                                      realtime_priority=realtime_priority)
+            outcome = run_closed_loop(RunSpec(SCENARIO, duration=sim_seconds, domain=domain_id,
+                                              logs=str(logs), mode=mode,
+                                              record=str(bag) if record else None,
+                                              composed=composed,
+                                              parameters={**PATIENT, **(plant_parameters or {})},
+                                              viz=viz,
+                                              realtime_priority=realtime_priority), progress=False)
         launcher_cpu = time.process_time() - launcher_cpu
         summary = outcome.summary
         problems = list(outcome.messages)

@@ -33,6 +33,7 @@ import time
 
 from pendulum3d_ros import bag
 from pendulum3d_ros.core.pace import Lateness
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.launch import run_closed_loop
@@ -90,10 +91,11 @@ def main() -> int:
     if not args.bag:
         print(f'recording {args.duration:g} s of upright/gptsmc at 1 kHz into {source}',
               file=sys.stderr)
-        outcome = run_closed_loop('upright', duration=args.duration, domain_id=domain,
-                                  record=str(source), progress=False, log_dir=str(work / 'logs'),
-                                  plant_parameters={'torque_timeout': 120.0,
-                                                    'clock_period': 1})
+        outcome = run_closed_loop(RunSpec('upright', duration=args.duration, domain=domain,
+                                          record=str(source), logs=str(work / 'logs'),
+                                          parameters={'torque_timeout': 120.0,
+                                                      'clock_period': 1}, viz=False),
+                                  progress=False)
         if outcome.messages:
             print('\n'.join(outcome.messages), file=sys.stderr)
             return 1

@@ -114,14 +114,12 @@ def exit_code(proc, log_path, timeout: float) -> int:
                              f'its log:\n{Path(log_path).read_text()[-6000:]}') from None
 
 
-def run_keeping_samples(scenario: str = 'upright', *, domain_id, log_dir, progress=False,
-                        during=None, **options):
-    """Run `scenario` over DDS with a monitor that keeps every sample (`outcome.samples`)."""
+def run_keeping_samples(scenario: str = 'upright', *, progress=False, during=None, **fields):
+    """Run RunSpec(scenario, **fields) over DDS with a monitor that keeps every sample."""
     from pendulum3d_ros.ros.launch import run_node_set
     from pendulum3d_ros.ros.node_set import NodeSet
-    nodes = NodeSet.load(scenario, monitor=True, monitor_samples=True, **options)
-    return run_node_set(nodes, domain_id=domain_id, log_dir=log_dir, progress=progress,
-                        during=during)
+    nodes = NodeSet.load(scenario, monitor=True, monitor_samples=True, **fields)
+    return run_node_set(nodes, progress=progress, during=during)
 
 
 # --- bags of the product's messages, written and read back

@@ -25,6 +25,7 @@ from helpers import merge_into_split_bag, STRING, VECTOR, WRENCH, write_rosbags_
 from mcap.reader import make_reader
 from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.cli.main import main as cli_main
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.environment import executable
@@ -113,9 +114,10 @@ def spin_until(executor, predicate, what: str, process=None, timeout=TIMEOUT) ->
 
 def test_record_play_record_gives_the_same_messages_and_metrics(domain_id, tmp_path):
     first = tmp_path / 'first'
-    outcome = run_closed_loop('upright', controller='gsmc', duration=1.0, domain_id=domain_id,
-                              record=str(first), progress=False, log_dir=str(tmp_path / 'logs'),
-                              plant_parameters={'torque_timeout': 120.0})
+    outcome = run_closed_loop(RunSpec('upright', controller='gsmc', duration=1.0, domain=domain_id,
+                                      record=str(first), logs=str(tmp_path / 'logs'),
+                                      parameters={'torque_timeout': 120.0},
+                                      viz=False), progress=False)
     assert not outcome.messages, outcome.messages
     described = yaml.safe_load((first / 'metadata.yaml').read_text())
     custom = described['rosbag2_bagfile_information']['custom_data']

@@ -14,6 +14,7 @@ from pendulum3d_ros.core.controllers import ControllerConfig
 from pendulum3d_ros.core.exceptions import ConfigError, ParameterError
 from pendulum3d_ros.core.plant import PlantParams
 from pendulum3d_ros.core.reference import ConstantReference
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.nodes import controller, plant, reference, viz
@@ -167,9 +168,10 @@ def test_a_file_without_a_block_runs_the_same_offline_and_on_the_nodes(
     path = write(tmp_path, without(MISSING[block]))
     offline = simulate(config.load_scenario(path, duration=DURATION)).summary
     full = simulate(config.load_scenario('tracking', duration=DURATION)).summary
-    outcome = run_closed_loop(path, duration=DURATION, domain_id=domain_id, composed=True,
-                              log_dir=str(tmp_path / 'logs'), progress=False,
-                              plant_parameters={'torque_timeout': 120.0})
+    outcome = run_closed_loop(RunSpec(path, duration=DURATION, domain=domain_id, composed=True,
+                                      logs=str(tmp_path / 'logs'),
+                                      parameters={'torque_timeout': 120.0},
+                                      viz=False), progress=False)
     assert outcome.exit_codes == {'composed': 0}
     assert outcome.messages == []
     compared = ('scenario', 'controller', 'dt', 'steps', 'final_attitude_error',

@@ -17,6 +17,7 @@ from helpers import busy_processes, ROSOUT_COMPLAINT
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.core.config import load_scenario
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 from pendulum3d_ros.ros.environment import executable, ros_environment
 from pendulum3d_ros.ros.launch import run_closed_loop
@@ -89,11 +90,11 @@ def test_a_stopped_recorder_holds_the_lockstep_loop_back(domain_id, tmp_path, wi
             os.kill(stop['pid'], signal.SIGCONT)
 
     record = tmp_path / 'bag'
-    outcome = run_closed_loop('upright', duration=5.0, domain_id=domain_id, progress=False,
-                              record=str(record), log_dir=str(tmp_path / 'logs'),
-                              during=stop_the_recorder,
-                              plant_parameters={'torque_timeout': 120.0,
-                                                'listener_window': window})
+    outcome = run_closed_loop(RunSpec('upright', duration=5.0, domain=domain_id,
+                                      record=str(record), logs=str(tmp_path / 'logs'),
+                                      parameters={'torque_timeout': 120.0,
+                                                  'listener_window': window}, viz=False),
+                              progress=False, during=stop_the_recorder)
     plant = reports(tmp_path / 'logs')['plant']
     lost = reports(tmp_path / 'logs')['recorder']['lost']
     assert 'resumed' in stop

@@ -23,6 +23,7 @@ from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.core.config import load_scenario, scenario_path
 from pendulum3d_ros.core.controllers import ControllerKind
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 from pendulum3d_ros.core.topics import PER_STEP
 from pendulum3d_ros.ros import environment
@@ -65,9 +66,9 @@ def param_set(domain_id, *args):
 
 
 def test_lockstep_matches_offline_simulator(domain_id, tmp_path):
-    outcome = run_keeping_samples('upright', duration=DURATION, domain_id=domain_id,
-                                  log_dir=str(tmp_path), progress=False,
-                                  plant_parameters=PATIENT)
+    outcome = run_keeping_samples('upright', duration=DURATION, domain=domain_id,
+                                  logs=str(tmp_path), progress=False,
+                                  parameters=PATIENT, viz=False)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
     assert outcome.messages == []
     offline = offline_states(load_scenario('upright', duration=DURATION))
@@ -94,9 +95,9 @@ def test_lockstep_matches_offline_simulator(domain_id, tmp_path):
 
 def test_paced_lockstep_matches_offline_simulator_at_its_rate(domain_id, tmp_path):
     rate = 1.0
-    outcome = run_keeping_samples('upright', duration=DURATION, rate=rate, domain_id=domain_id,
-                                  log_dir=str(tmp_path), progress=False,
-                                  plant_parameters=PATIENT)
+    outcome = run_keeping_samples('upright', duration=DURATION, rate=rate, domain=domain_id,
+                                  logs=str(tmp_path), progress=False,
+                                  parameters=PATIENT, viz=False)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
     assert outcome.messages == []
     offline = offline_states(load_scenario('upright', duration=DURATION))
@@ -121,10 +122,10 @@ def test_switch_mid_run_reanchors_and_keeps_converging(domain_id, tmp_path):
             results['thread'].start()
 
     # Long enough for the parameter client (a new process) to find the node while it runs.
-    outcome = run_keeping_samples('upright', duration=SWITCH_RUN, domain_id=domain_id,
+    outcome = run_keeping_samples('upright', duration=SWITCH_RUN, domain=domain_id,
                                   progress=False, record=str(tmp_path / 'bag'),
-                                  log_dir=str(tmp_path), during=switch_when_due,
-                                  plant_parameters=PATIENT)
+                                  logs=str(tmp_path), during=switch_when_due,
+                                  parameters=PATIENT, viz=False)
     results['thread'].join()
     assert results['completed'].returncode == 0, results['completed'].stderr
     assert outcome.active_controllers == ['gptsmc', 'gsmc']       # the latched topic
@@ -204,9 +205,9 @@ def test_refused_parameters_and_bad_messages_leave_the_loop_untouched(domain_id,
             publisher.publish(message)
 
     # Long enough for both parameter clients to start and find the node while it runs.
-    outcome = run_keeping_samples('upright', duration=REFUSAL_RUN, domain_id=domain_id,
-                                  progress=False, log_dir=str(tmp_path), during=refuse_and_send,
-                                  plant_parameters=PATIENT)
+    outcome = run_keeping_samples('upright', duration=REFUSAL_RUN, domain=domain_id,
+                                  progress=False, logs=str(tmp_path), during=refuse_and_send,
+                                  parameters=PATIENT, viz=False)
     for thread in results['thread']:
         thread.join()
     assert results['cli'].returncode != 0
@@ -332,9 +333,9 @@ def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
             pids = node_pids(tmp_path)
             policies.update({node: thread_policies(pid) for node, pid in pids.items()})
 
-    outcome = run_closed_loop('upright', mode='realtime', duration=3.0, domain_id=domain_id,
-                              progress=False, log_dir=str(tmp_path), during=look,
-                              realtime_priority=REALTIME_PRIORITY, viz=True)
+    outcome = run_closed_loop(RunSpec('upright', mode='realtime', duration=3.0, domain=domain_id,
+                                      logs=str(tmp_path), realtime_priority=REALTIME_PRIORITY,
+                                      viz=True), progress=False, during=look)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0, 'viz': 0}
     assert '/active_controller' in seen['read']
     assert not seen['read'] & {'/' + name for name in PER_STEP}, seen['read']
@@ -400,9 +401,9 @@ def test_refused_realtime_priority_is_said_and_reported(domain_id, tmp_path):
 
 def test_composed_set_equals_the_offline_simulator(domain_id, tmp_path):
     """Controller, reference and plant in one process: the same run, bit for bit."""
-    outcome = run_keeping_samples('upright', duration=DURATION, domain_id=domain_id, composed=True,
-                                  log_dir=str(tmp_path), progress=False,
-                                  plant_parameters=PATIENT)
+    outcome = run_keeping_samples('upright', duration=DURATION, domain=domain_id, composed=True,
+                                  logs=str(tmp_path), progress=False,
+                                  parameters=PATIENT, viz=False)
     assert outcome.exit_codes == {'composed': 0}
     assert outcome.messages == []
     offline = offline_states(load_scenario('upright', duration=DURATION))

@@ -24,10 +24,10 @@ PERTURBATION = {'perturbation.saturation': 40.0, 'perturbation.attitude_noise': 
 
 
 def test_a_perturbed_lockstep_run_equals_the_perturbed_offline_run(domain_id, tmp_path):
-    outcome = run_keeping_samples('upright', duration=DURATION, domain_id=domain_id,
-                                  log_dir=str(tmp_path), progress=False,
-                                  parameters=PERTURBATION,           # as run --set gives
-                                  plant_parameters={'torque_timeout': 120.0})
+    outcome = run_keeping_samples('upright', duration=DURATION, domain=domain_id,
+                                  logs=str(tmp_path), progress=False,
+                                  parameters={**PERTURBATION,           # as run --set gives
+                                              'torque_timeout': 120.0}, viz=False)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
     scenario = load_scenario('upright', duration=DURATION, parameters=PERTURBATION)
     series = simulate(scenario).series

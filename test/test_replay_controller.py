@@ -13,6 +13,7 @@ from pathlib import Path
 
 from pendulum3d_ros.cli.main import main as cli_main
 from pendulum3d_ros.core.config import load_scenario
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros.launch import run_closed_loop
 import pytest
@@ -33,10 +34,11 @@ def recordings(module_domain_id, tmp_path_factory):
     bags = {}
     for scenario in SCENARIOS:
         bags[scenario] = root / scenario
-        outcome = run_closed_loop(scenario, duration=1.0, domain_id=module_domain_id,
-                                  record=str(bags[scenario]), progress=False,
-                                  log_dir=str(root / f'{scenario}_logs'),
-                                  plant_parameters={'torque_timeout': 120.0})
+        outcome = run_closed_loop(RunSpec(scenario, duration=1.0, domain=module_domain_id,
+                                          record=str(bags[scenario]),
+                                          logs=str(root / f'{scenario}_logs'),
+                                          parameters={'torque_timeout': 120.0},
+                                          viz=False), progress=False)
         assert not outcome.messages, outcome.messages
     return bags
 

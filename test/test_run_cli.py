@@ -20,6 +20,7 @@ from pendulum3d_ros import bag
 from pendulum3d_ros.cli.main import build_parser
 from pendulum3d_ros.cli.run import composed, LIVE_RATE, timing
 from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.ros.environment import executable, ros_environment
 from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.progress import ProgressLine
@@ -226,7 +227,7 @@ def test_rate_with_real_time_is_refused_before_anything_starts(tmp_path, domain_
     assert code == 2 and 'error: --rate 2 paces lockstep' in err, err
     assert not (tmp_path / 'logs').exists()
     with pytest.raises(ParameterError, match='rate = 1 paces lockstep; realtime'):
-        run_closed_loop(mode='realtime', rate=1.0, domain_id=domain_id)
+        run_closed_loop(RunSpec(mode='realtime', rate=1.0, domain=domain_id, viz=False))
     code, out, err = finish(pendulum3d('run', '--rate', '0', env=ros_environment(domain_id)))
     assert code == 2 and 'not a real-time factor' in err, err
 

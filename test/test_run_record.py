@@ -6,6 +6,7 @@ import subprocess
 from helpers import run_keeping_samples
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.metrics import bag_metrics
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.ros import convert, environment
 from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.launch import LaunchError, run_closed_loop
@@ -20,9 +21,9 @@ pytestmark = pytest.mark.dds
 def test_bag_metrics_equal_the_run_summary(domain_id, tmp_path):
     record = tmp_path / 'tracking_gfntsmc'
     outcome = run_keeping_samples('tracking', controller='gfntsmc', duration=1.5,
-                                  domain_id=domain_id, record=str(record),
-                                  log_dir=str(tmp_path / 'logs'),
-                                  plant_parameters={'torque_timeout': 120.0})
+                                  domain=domain_id, record=str(record),
+                                  logs=str(tmp_path / 'logs'),
+                                  parameters={'torque_timeout': 120.0}, viz=False)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0, 'recorder': 0}
     from_bag = bag_metrics(record)
     for key, value in outcome.summary.items():
@@ -54,7 +55,8 @@ def test_bag_metrics_equal_the_run_summary(domain_id, tmp_path):
 def test_run_refuses_to_overwrite_a_recording(tmp_path):
     (tmp_path / 'exists').mkdir()
     with pytest.raises(LaunchError, match='already exists: refusing to overwrite'):
-        run_closed_loop('upright', record=str(tmp_path / 'exists'), progress=False)
+        run_closed_loop(RunSpec('upright', record=str(tmp_path / 'exists'),
+                                viz=False), progress=False)
 
 
 def test_run_cli_json_and_record(domain_id, tmp_path):
@@ -75,10 +77,10 @@ def test_run_cli_json_and_record(domain_id, tmp_path):
 
 def test_run_record_splits_by_size(domain_id, tmp_path):
     record = tmp_path / 'split'
-    outcome = run_closed_loop('upright', controller='gsmc', duration=1.0, domain_id=domain_id,
-                              record=str(record), progress=False, log_dir=str(tmp_path / 'logs'),
-                              plant_parameters={'torque_timeout': 120.0},
-                              max_bag_size=300_000)
+    outcome = run_closed_loop(RunSpec('upright', controller='gsmc', duration=1.0, domain=domain_id,
+                                      record=str(record), logs=str(tmp_path / 'logs'),
+                                      parameters={'torque_timeout': 120.0}, max_bag_size=300_000,
+                                      viz=False), progress=False)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0, 'recorder': 0}
     metadata = bag.read_metadata(record)
     names = metadata['relative_file_paths']

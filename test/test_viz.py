@@ -17,6 +17,7 @@ from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.animate import animate
 from pendulum3d_ros.bag.layout import LAYOUT_NAME, layout_text
 from pendulum3d_ros.cli.main import main
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.ros.launch import run_closed_loop
 from PIL import Image
 import pytest
@@ -32,8 +33,8 @@ PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'in
 @pytest.fixture(scope='module')
 def recorded(tmp_path_factory, module_domain_id):
     folder = tmp_path_factory.mktemp('viz') / 'run'
-    outcome = run_closed_loop('upright', duration=DURATION, record=str(folder), viz=True,
-                              domain_id=module_domain_id, progress=False)
+    outcome = run_closed_loop(RunSpec('upright', duration=DURATION, record=str(folder), viz=True,
+                                      domain=module_domain_id), progress=False)
     assert not outcome.messages, outcome.messages
     return folder
 

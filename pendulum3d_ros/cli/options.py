@@ -57,3 +57,50 @@ def non_negative(kind, what: str):
         return value
     parse.__name__ = what
     return parse
+
+
+def spec_type(param):
+    """Return an argparse type for RunSpec field `param`: its kind, within its range."""
+    from pendulum3d_ros.core.exceptions import ParameterError
+    from pendulum3d_ros.core.run_spec import from_text
+
+    def parse(text: str):
+        try:
+            value = from_text(param.name, text, 'option')
+        except ParameterError as error:
+            raise argparse.ArgumentTypeError(str(error).replace(':=', ' ')) from None
+        if param.low is not None and value is not None and not (
+                param.low <= value <= param.high):
+            raise argparse.ArgumentTypeError(f'{text} is outside [{param.low:g}, '
+                                             f'{param.high:g}] ({param.name})')
+        return value
+    parse.__name__ = param.name
+    return parse
+
+
+def option_help(name: str) -> str:
+    """Return the help of RunSpec field `name`."""
+    from pendulum3d_ros.core.run_spec import spec_params
+    return {p.name: p.description for p in spec_params()}[name]
+
+
+def spec_option(parser, name: str, flag: str = '', **extra):
+    """
+    Add the option of RunSpec field `name` (``--name-with-dashes``) from its one declaration.
+
+    Its type, range, default, choices and help are the field's; `extra` are argparse's
+    keywords for what differs (metavar, an action).
+    """
+    from pendulum3d_ros.core.run_spec import CHOICES, spec_params, to_text
+    param = {p.name: p for p in spec_params()}[name]
+    default = param.default if param.default != () else []
+    help_text = param.description.replace('%', '%%')
+    if param.default not in (None, (), False, True) and 'default' not in help_text:
+        help_text += f' (default {to_text(param.default)})'
+    keywords = {'dest': name, 'default': default, 'help': help_text}
+    if name in CHOICES:
+        keywords['choices'] = CHOICES[name]
+    elif not isinstance(param.default, (bool, tuple)) and 'action' not in extra:
+        keywords['type'] = spec_type(param)
+    keywords.update(extra)
+    return parser.add_argument(flag or '--' + name.replace('_', '-'), **keywords)

@@ -5,69 +5,43 @@ The launcher (rclpy) and the figures (matplotlib) are imported when a command ru
 build the parser.
 """
 
-import argparse
 from pathlib import Path
 import sys
 import time
 
-from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, INTERRUPTED, leaf, non_negative
+from pendulum3d_ros.cli.options import BAD_INPUT, INTERRUPTED, leaf, option_help, spec_option
 from pendulum3d_ros.cli.simulate import (add_scenario_arguments, format_summary, format_table,
-                                         parse_assignments, write_json)
+                                         write_json)
+from pendulum3d_ros.core import run_spec
 from pendulum3d_ros.core.config import SCENARIOS
 from pendulum3d_ros.core.controllers import ControllerKind
-from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.plant_loop import Mode
+from pendulum3d_ros.core.run_spec import FOXGLOVE_PORT, LIVE_RATE, RunSpec, spec_params
 from pendulum3d_ros.ros.environment import REALTIME_PRIORITY
 
 DEMO_ROOT = Path('runs/demo')
 RACE_CLIP = 'upright_race.gif'      # the three laws on upright, side by side (README)
 
 
-#: The rate of `run --foxglove` when neither --mode nor --rate is given: a person watching the
-#: run live sees the closed loop the offline simulator gives, at the pace of the wall clock.
-LIVE_RATE = 1.0
-MAX_RATE = 1e6          # the plant's bound on `rate`
 REALTIME_NOTE = ('real time degrades under load: on a busy machine (a browser drawing the live '
                  'view is enough) torques come late and the loop is not the offline one; '
                  f'--rate {LIVE_RATE:g} paces lockstep instead')
 
 
-def timing(args):
-    """Return (mode, rate) from --mode, --rate and --foxglove; refuse --rate in real time."""
-    if args.rate is not None and args.mode == 'realtime':
-        raise ParameterError(f'--rate {args.rate:g} paces lockstep; --mode realtime runs at '
-                             'the wall clock by itself (leave one of them out)')
-    mode = args.mode or 'lockstep'
-    if args.rate is not None:
-        return mode, args.rate
-    return mode, LIVE_RATE if args.foxglove and args.mode is None else 0.0
-
-
-def composed(args, mode: str) -> bool:
-    """
-    Return True to run controller, reference and plant as one process (`nodes/composed.py`).
-
-    --composed or --separate says so; else real time is composed (no transport between
-    processes on the critical path: what holds time on a small machine) and lockstep is not.
-    """
-    if args.composed or args.separate:
-        return args.composed
-    return mode == 'realtime'
+def spec_from_args(args) -> RunSpec:
+    """Return the RunSpec of `run`'s options (each one a RunSpec field, `register`)."""
+    given = {p.name: getattr(args, p.name) for p in spec_params() if hasattr(args, p.name)}
+    given['parameters'] = run_spec.parse_assignments(args.parameters)
+    given['foxglove_port'] = args.foxglove_port if args.foxglove else None
+    return RunSpec(**given)
 
 
 def run_command(args) -> int:
     from pendulum3d_ros.ros.launch import run_closed_loop
-    mode, rate = timing(args)
-    if mode == 'realtime':
+    spec = spec_from_args(args)
+    if spec.mode is Mode.REALTIME:
         print(f'pendulum3d run: note: {REALTIME_NOTE}', file=sys.stderr)
-    outcome = run_closed_loop(
-        args.scenario, controller=args.controller, mode=mode, rate=rate, duration=args.duration,
-        integrator=args.integrator, dt=args.dt, parameters=parse_assignments(args.parameters),
-        record=args.record, domain_id=args.domain_id, log_dir=args.logs,
-        settle_tol=args.settle_tol, compression=args.compression,
-        composed=composed(args, mode),
-        max_bag_size=args.max_bag_size, max_bag_duration=args.max_bag_duration,
-        viz=not args.no_viz, foxglove_port=args.foxglove_port if args.foxglove else None,
-        realtime_priority=args.realtime_priority)
+    outcome = run_closed_loop(spec)
     print(format_summary(outcome.summary))
     for message in outcome.messages + outcome.notes:
         print(f'pendulum3d run: {message}', file=sys.stderr)
@@ -76,7 +50,7 @@ def run_command(args) -> int:
         print('pendulum3d run: interrupted; the summary is of what ran', file=sys.stderr)
     if args.json:
         write_json(args.json, outcome.summary)
-    if args.record:
+    if spec.record:
         recorder = outcome.reports.get('recorder')      # none: the recorder was killed
         count = f'{recorder["messages"]} messages ' if recorder else ''
         print(f'recorded {count}in {args.record}', file=sys.stderr)
@@ -105,9 +79,10 @@ def demo_command(args) -> int:
             name = f'{scenario}_{kind.value}'
             print(f'== {scenario} / {kind.value} (lockstep over DDS, recorded to '
                   f'{out / "bags" / name})', file=sys.stderr)
-            outcome = run_closed_loop(scenario, controller=kind.value, duration=args.duration,
-                                      record=str(out / 'bags' / name),
-                                      log_dir=str(out / 'logs' / name), viz=True)
+            outcome = run_closed_loop(RunSpec(scenario, controller=kind.value,
+                                              duration=args.duration,
+                                              record=str(out / 'bags' / name),
+                                              logs=str(out / 'logs' / name)))
             summaries.append(outcome.summary)
             bags.setdefault(scenario, []).append(out / 'bags' / name)
             failures += bool(outcome.messages)
@@ -135,16 +110,6 @@ def demo_command(args) -> int:
     return 1 if failures else 0
 
 
-def _positive_rate(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not 0.0 < value <= MAX_RATE:
-        raise argparse.ArgumentTypeError(f'{text} is not a real-time factor in (0, {MAX_RATE:g}]')
-    return value
-
-
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         'run', help='run a scenario through the nodes over DDS',
@@ -155,48 +120,30 @@ def register(subparsers) -> None:
                ('1', 'a node exited early or the recorder lost messages (named, with its log)'),
                BAD_INPUT, INTERRUPTED))
     add_scenario_arguments(parser)
-    parser.add_argument('--mode', choices=('lockstep', 'realtime'),
-                        help='lockstep (default): the plant waits for every torque, the '
-                        'offline result; realtime: steps on the wall clock with the newest '
-                        'torque (late and missing ones counted; degrades under load)')
-    parser.add_argument('--rate', type=_positive_rate, metavar='R',
-                        help='paced lockstep: sim time runs at most R x wall time (the '
-                        'real-time factor; the result stays the offline one, a busy machine '
-                        'only slows it down). Default: as fast as possible; with --foxglove '
-                        f'{LIVE_RATE:g} unless --mode is given')
-    parser.add_argument('--realtime-priority', type=bounded_int(0, 99, 'SCHED_FIFO priority'),
-                        metavar='0-99',
-                        default=0, help='run plant and controller under SCHED_FIFO at this '
-                        'priority, on one CPU (default 0: normal scheduling; Speed in the '
-                        f'README measures {REALTIME_PRIORITY})')
-    parser.add_argument('--record', metavar='DIR', help='record every topic to this bag')
-    parser.add_argument('--compression', choices=('none', 'zstd'), default='none',
-                        help='chunk compression of the --record bag (default none)')
+    spec_option(parser, 'mode')
+    spec_option(parser, 'rate', metavar='R')
+    spec_option(parser, 'realtime_priority', metavar='0-99',
+                help=f'{option_help("realtime_priority")} (Speed in the README measures '
+                f'{REALTIME_PRIORITY})')
+    spec_option(parser, 'record', metavar='DIR')
+    spec_option(parser, 'compression')
     processes = parser.add_mutually_exclusive_group()
-    processes.add_argument('--composed', action='store_true',
-                           help='controller, reference and plant as three nodes in one '
-                           'process (the default in real time; see Speed)')
-    processes.add_argument('--separate', action='store_true',
-                           help='controller, reference and plant as three processes (the '
-                           'default in lockstep)')
-    parser.add_argument('--max-bag-size', type=non_negative(int, '0: no split'), default=0,
-                        metavar='BYTES',
-                        help='split the recording into files of this size, as ros2 bag '
-                             'record --max-bag-size (default 0: one file)')
-    parser.add_argument('--max-bag-duration', type=non_negative(float, '0: no split'),
-                        default=0.0, metavar='S', help='split the recording every S seconds of '
-                        'log time, as ros2 bag record --max-bag-duration (default 0: one file)')
-    parser.add_argument('--no-viz', action='store_true',
-                        help='do not start the viz node (markers and transform for a 3D view)')
+    spec_option(processes, 'composed', action='store_const', const=True)
+    spec_option(processes, 'composed', '--separate', action='store_const', const=False,
+                help='controller, reference and plant as three processes (the default in '
+                'lockstep)')
+    spec_option(parser, 'max_bag_size', metavar='BYTES')
+    spec_option(parser, 'max_bag_duration', metavar='S')
+    spec_option(parser, 'viz', '--no-viz', action='store_false',
+                help='do not start the viz node (markers and transform for a 3D view)')
     parser.add_argument('--foxglove', action='store_true',
                         help='serve the topics live to Foxglove (WebSocket on 127.0.0.1); '
                         f'runs paced lockstep at --rate {LIVE_RATE:g} unless --mode or --rate '
                         'is given')
-    parser.add_argument('--foxglove-port', type=int, default=8765, metavar='P',
-                        help='port of --foxglove (default %(default)s; 0: a free one)')
-    parser.add_argument('--domain-id', type=int,
-                        help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else 0, as ros2 does)')
-    parser.add_argument('--logs', metavar='DIR', help='node logs (default: a temp folder)')
+    spec_option(parser, 'foxglove_port', default=FOXGLOVE_PORT, metavar='P',
+                help=f'port of --foxglove (default {FOXGLOVE_PORT}; 0: a free one)')
+    spec_option(parser, 'domain', '--domain-id', metavar='N')
+    spec_option(parser, 'logs', metavar='DIR')
     parser.set_defaults(func=run_command)
     parser = subparsers.add_parser(
         'demo', help='both scenarios x three controllers over DDS: bags, table, figures',

@@ -7,13 +7,11 @@ the scenario, law and integrator names.
 
 import sys
 
-from pendulum3d_ros.cli.options import BAD_INPUT, leaf
+from pendulum3d_ros.cli.options import BAD_INPUT, leaf, spec_option
+from pendulum3d_ros.core import run_spec
 from pendulum3d_ros.core.config import load_scenario, SCENARIOS
 from pendulum3d_ros.core.controllers import ControllerKind
-from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.jsonfile import write as write_json
-from pendulum3d_ros.core.plant import Integrator
-import yaml
 
 TABLE_COLUMNS = (('scenario', 'scenario', '{}'), ('controller', 'controller', '{}'),
                  ('settling_time_s', 'settle [s]', '{:.3f}'),
@@ -33,33 +31,20 @@ def add_scenario_arguments(parser, default_duration=None, every=False) -> None:
         parser.add_argument('--controller', choices=[k.value for k in ControllerKind],
                             help='one law (default: all three)')
     else:
-        parser.add_argument('--scenario', default='upright',
-                            help=f'{" | ".join(SCENARIOS)} or a params file (default upright)')
-        parser.add_argument('--controller', choices=[k.value for k in ControllerKind],
-                            help='override the params file (default: its controller)')
-    parser.add_argument('--integrator', choices=[i.value for i in Integrator],
-                        help='euler (explicit Euler) | rk4 (classic Runge-Kutta), the torque held '
-                        'over each step (default: the params file, euler)')
-    parser.add_argument('--dt', type=float, help='step [s] (default: the params file, 0.001)')
-    parser.add_argument('--duration', type=float, default=default_duration,
-                        help='sim time [s] (default: the params file)')
-    parser.add_argument('--set', dest='parameters', action='append', default=[],
-                        metavar='NAME=VALUE',
-                        help='controller parameter, e.g. gptsmc.variant=printed (repeatable)')
-    parser.add_argument('--settle-tol', type=float, default=1e-3,
-                        help='|x1| below which the run counts as settled (default 1e-3)')
+        spec_option(parser, 'scenario')
+        spec_option(parser, 'controller')
+    spec_option(parser, 'integrator')
+    spec_option(parser, 'dt')
+    spec_option(parser, 'duration', **({} if default_duration is None
+                                       else {'default': default_duration}))
+    spec_option(parser, 'parameters', '--set', action='append', metavar='NAME=VALUE')
+    spec_option(parser, 'settle_tol')
     parser.add_argument('--json', metavar='FILE', help='write the summary as JSON')
 
 
 def parse_assignments(items) -> dict:
     """Return {'gptsmc.variant': 'printed', ...} from NAME=VALUE strings (values as YAML)."""
-    values = {}
-    for item in items:
-        name, sep, text = item.partition('=')
-        if not sep or not name:
-            raise ParameterError(f'--set expects NAME=VALUE, got {item!r}')
-        values[name] = yaml.safe_load(text)
-    return values
+    return dict(run_spec.parse_assignments(items))
 
 
 def scenario_from_args(args):

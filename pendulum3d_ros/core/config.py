@@ -20,14 +20,14 @@ import difflib
 import math
 import os
 from pathlib import Path
-from typing import Dict
+from typing import Dict, Mapping
 
 from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import euler123_to_mrp
 from pendulum3d_ros.core.controllers import ControllerConfig, parse_enum
 from pendulum3d_ros.core.exceptions import ConfigError, ParameterError
-from pendulum3d_ros.core.node_params import by_name, defaults, NODE_PARAMS
-from pendulum3d_ros.core.param import range_error, type_error
+from pendulum3d_ros.core.node_params import BUILT_IN, by_name, defaults, NODE_PARAMS
+from pendulum3d_ros.core.param import kind, range_error, type_error
 from pendulum3d_ros.core.perturbation import Perturbation
 from pendulum3d_ros.core.plant import Disturbance, Integrator, PlantParams, State
 from pendulum3d_ros.core.reference import (ConstantReference, Reference, ReferenceKind,
@@ -215,16 +215,82 @@ class Scenario:
     values: Dict[str, Values] = field(default_factory=dict, compare=False, repr=False)
 
 
+#: Parameters the run itself gives the nodes, and the option that says them.
+RUN_OPTIONS = {'dt': '--dt', 'duration': '--duration', 'integrator': '--integrator',
+               'controller': '--controller', 'mode': '--mode', 'rate': '--rate',
+               'settle_tol': '--settle-tol', 'realtime_priority': '--realtime-priority',
+               'wait_for_recorders': 'set by the run', 'wait_for_monitors': 'set by the run',
+               'wait_for_viewers': 'set by the run'}
+
+
+def _coerced(param, value):
+    """Return `value` as `param`'s type takes it: an integer or a number's text for a double."""
+    wanted = kind(param.default)
+    if wanted == 'double' and type(value) is int:
+        return float(value)                 # --set model.mass=40 means 40.0
+    if wanted == 'double' and isinstance(value, str):
+        try:
+            return float(value)             # YAML 1.1 reads 1e-6 as a text
+        except ValueError:
+            return value
+    if wanted == 'double array' and isinstance(value, list):
+        return [float(v) if type(v) is int else v for v in value]
+    return value
+
+
+def route_assignments(assignments: Mapping[str, object]) -> Dict[str, Values]:
+    """
+    Return {node: {parameter: value}} of the `--set` assignments, each checked and typed.
+
+    A name is a parameter of the set's nodes (``gptsmc.kappa``, ``model.mass``,
+    ``perturbation.saturation``, ``torque_timeout``, ...), given to every node that declares
+    it; ``NODE.NAME`` gives it to that node only; ``plant.NAME`` is also the model constant
+    ``model.NAME``. Any other name is refused with the close matches (ParameterError), and so
+    is a value of another type than the parameter's.
+    """
+    every = sorted({p.name for params in NODE_PARAMS.values() for p in params}
+                   | {f'{n}.{p.name}' for n, params in NODE_PARAMS.items() for p in params})
+    routed: Dict[str, Values] = {}
+    for name, value in assignments.items():
+        node, _, rest = name.partition('.')
+        key, targets = name, [n for n in NODE_PARAMS if name in by_name(n)]
+        if node in NODE_PARAMS and rest:
+            own = by_name(node)
+            key = rest if rest in own else f'model.{rest}' if node == 'plant' else rest
+            targets = [node] if key in own else []
+        if key.startswith('model.'):
+            # One model: the plant's constants are the controller's and the viz's too (a
+            # plant unlike the controller's model is perturbation.*).
+            targets = [n for n in NODE_PARAMS if key in by_name(n)]
+        if not targets or key in BUILT_IN:
+            near = difflib.get_close_matches(name, every, n=3)
+            raise ParameterError(f'--set {name}: no node of the set has this parameter'
+                                 + (f' (did you mean {", ".join(near)}?)' if near else ''))
+        if key in RUN_OPTIONS:
+            raise ParameterError(f"--set {name}: {key} is the run's ({RUN_OPTIONS[key]})")
+        for target in targets:
+            param = by_name(target)[key]
+            typed = _coerced(param, value)
+            wrong = type_error(param, typed)
+            if wrong:
+                raise ParameterError(f'--set {name}: {key} {wrong}')
+            routed.setdefault(target, {})[key] = typed
+    return routed
+
+
 def load_scenario(scenario: str = 'upright', **overrides) -> Scenario:
     """
     Return the scenario of a name or params file; `overrides` replace plant-level settings.
 
-    Recognised overrides: controller (name), integrator, dt, duration, and `parameters`, a
-    dict of controller parameters such as {'gptsmc.variant': 'printed'}; its
-    ``perturbation.*`` entries are the plant's (``perturbation.saturation: 30.0``).
+    Recognised overrides: controller (name), integrator, dt, duration, and `parameters`, the
+    `--set` assignments {name: value} (`route_assignments`: ``gptsmc.variant``,
+    ``model.mass``, ``perturbation.saturation``, ...), applied to the nodes that declare them.
     """
     path = scenario_path(scenario)
     values = read_params_file(path)
+    routed = route_assignments(overrides.get('parameters') or {})
+    values = {node: {**node_values, **routed.get(node, {})}
+              for node, node_values in values.items()}
     plant_values = dict(values['plant'])
     controller_values = dict(values['controller'])
     for key in ('integrator', 'dt', 'duration'):
@@ -232,15 +298,6 @@ def load_scenario(scenario: str = 'upright', **overrides) -> Scenario:
             plant_values[key] = overrides[key]
     if overrides.get('controller') is not None:
         controller_values['controller'] = overrides['controller']
-    for key, value in (overrides.get('parameters') or {}).items():
-        if key.startswith('perturbation.'):
-            known = by_name('plant').get(key)
-            if known and isinstance(known.default, float) and type(value) is int:
-                value = float(value)            # --set perturbation.saturation=40 means 40.0
-            _check_block('--set', 'plant', {key: value})
-            plant_values[key] = value
-        else:
-            controller_values[key] = value
     values = {**values, 'plant': plant_values, 'controller': controller_values}
     loaded = Scenario(
         name=path.stem,

@@ -20,6 +20,7 @@ from pendulum3d_ros.core.controllers import (ControllerConfig, GfntsmcGains, Gpt
 from pendulum3d_ros.core.param import described, fields_of, Param
 from pendulum3d_ros.core.perturbation import Perturbation
 from pendulum3d_ros.core.plant import Disturbance, PlantParams
+from pendulum3d_ros.core.plant_loop import Mode
 from pendulum3d_ros.core.reference import ConstantReference, SinusoidReference
 from pendulum3d_ros.core.vec3 import Vec, ZERO
 
@@ -75,7 +76,7 @@ class Clock:
 class PlantLoop:
     """The plant node's loop: timing mode, pacing, waits and limits (ros/nodes/plant.py)."""
 
-    mode: str = described('lockstep', 'lockstep | realtime', read_only=True)
+    mode: Mode = described(Mode.LOCKSTEP, ' | '.join(m.value for m in Mode), read_only=True)
     rate: float = described(0.0, 'lockstep: real-time factor, sim time paced to at most rate x '
                             'wall time (deterministic, as without it); 0 runs as fast as '
                             'possible', 0.0, 1e6, True)
@@ -115,7 +116,7 @@ class Summary:
     """What the controller's run summary counts as settled (core/summary.py)."""
 
     settle_tol: float = described(1e-3, '|x1| below which the run summary counts the run as '
-                                  'settled', 0.0, 1e6, True)
+                                  'settled', 1e-12, 1e6, True)
 
 
 @dataclass(frozen=True)

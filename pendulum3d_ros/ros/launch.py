@@ -26,6 +26,7 @@ import time
 from typing import List, Optional
 
 from pendulum3d_ros.core.exceptions import Interrupted, Pendulum3dError
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
 from pendulum3d_ros.core.topics import published_by
 from pendulum3d_ros.ros import environment
@@ -58,44 +59,15 @@ class LaunchError(Pendulum3dError, RuntimeError):
     """The node set could not be brought up or did not end cleanly."""
 
 
-def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str] = None,
-                    mode: str = 'lockstep', duration: Optional[float] = None,
-                    integrator: Optional[str] = None, dt: Optional[float] = None,
-                    parameters: Optional[dict] = None, record: Optional[str] = None,
-                    domain_id: Optional[int] = None, log_dir: Optional[str] = None,
-                    settle_tol: float = 1e-3, progress: bool = True,
-                    compression: str = 'none', plant_parameters: Optional[dict] = None,
-                    composed: bool = False, during=None, max_bag_size: int = 0,
-                    max_bag_duration: float = 0.0, viz: bool = False,
-                    foxglove_port: Optional[int] = None,
-                    realtime_priority: int = 0, rate: float = 0.0) -> RunOutcome:
+def run_closed_loop(spec: RunSpec, *, progress: bool = True, during=None) -> RunOutcome:
     """
-    Run one scenario through the real nodes over DDS and return its summary.
+    Run `spec` through the real nodes over DDS and return its summary.
 
-    The set is `NodeSet.load` of the scenario and these options (`ros/node_set.py`, which the
-    launch file builds its nodes from too); `run_node_set` runs it. `duration` 0 runs until
-    Ctrl-C (KeyboardInterrupt), then summarizes what ran. `plant_parameters` are extra plant
-    parameters (e.g. {'torque_timeout': 30.0}). `composed` runs controller, reference and plant
-    as one process (`nodes/composed.py`). `max_bag_size` (bytes) and `max_bag_duration` (s)
-    split the recording as ``ros2 bag record`` does (0: never). `viz` starts the viz node
-    (markers and transform for a 3D view, recorded like the rest). `realtime_priority` > 0
-    runs plant and controller under SCHED_FIFO at that priority
-    (node_main.run_at_realtime_priority; 0: normal scheduling). `rate` > 0 paces lockstep to
-    at most `rate` x wall time (the plant's `rate`, `core.pacing`; 0: as fast as possible);
-    real time refuses it. With `foxglove_port` the loop stays in lockstep within
-    `node_set.LIVE_WINDOW_S` of the live view. The other arguments are `run_node_set`'s; a
-    monitor that keeps every sample is `NodeSet(monitor_samples=True)` given to it.
+    The set is `NodeSet.of(spec)` (`ros/node_set.py`, which the launch file builds its nodes
+    from too) with this process's run monitor; `run_node_set` runs it. A duration of 0 runs
+    until Ctrl-C (KeyboardInterrupt), then summarizes what ran.
     """
-    nodes = NodeSet.load(scenario_name, controller=controller, integrator=integrator, dt=dt,
-                         duration=duration, parameters=parameters, mode=mode, record=record,
-                         viz=viz, composed=composed, settle_tol=settle_tol,
-                         compression=compression, max_bag_size=max_bag_size,
-                         max_bag_duration=max_bag_duration,
-                         realtime_priority=realtime_priority, rate=rate,
-                         live_view=foxglove_port is not None, monitor=True,
-                         plant_parameters=dict(plant_parameters or {}))
-    return run_node_set(nodes, domain_id=domain_id, log_dir=log_dir, progress=progress,
-                        during=during, foxglove_port=foxglove_port)
+    return run_node_set(NodeSet.of(spec, monitor=True), progress=progress, during=during)
 
 
 class _Watch:
@@ -247,23 +219,21 @@ def _settle(nodes: NodeSet, watch: _Watch) -> None:
         watch.turn()
 
 
-def run_node_set(nodes: NodeSet, *, domain_id: Optional[int] = None,
-                 log_dir: Optional[str] = None, progress: bool = True, during=None,
-                 foxglove_port: Optional[int] = None) -> RunOutcome:
+def run_node_set(nodes: NodeSet, *, progress: bool = True, during=None) -> RunOutcome:
     """
     Bring `nodes` up as processes, watch the run with the monitor, end the set; summarize.
 
     `nodes` must have its `monitor` set: the plant waits for this process's monitor.
     `during(monitor, elapsed_wall)` is called about 20 times a second while the plant runs
-    (tests use it to switch the law mid-run). `foxglove_port` serves the set's topics live to
-    Foxglove on 127.0.0.1 (`ros/foxglove.py`, 0: a free port). `log_dir` holds the node logs,
-    the run's overrides and the nodes' final reports (default: a new temporary folder).
+    (tests use it to switch the law mid-run). The spec's `foxglove_port` serves the set's
+    topics live to Foxglove on 127.0.0.1 (`ros/foxglove.py`, 0: a free port); its `logs` hold
+    the node logs, the run's overrides and the nodes' final reports (default: a new temporary
+    folder).
     """
-    domain = environment.apply_to_this_process(domain_id)     # the monitor's, too
-    logs = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='pendulum3d-run-'))
+    spec = nodes.spec
+    domain = environment.apply_to_this_process(spec.domain)     # the monitor's, too
+    logs = Path(spec.logs) if spec.logs else Path(tempfile.mkdtemp(prefix='pendulum3d-run-'))
     logs.mkdir(parents=True, exist_ok=True)
-    if nodes.record is not None and os.path.exists(nodes.record):
-        raise LaunchError(f'recording {nodes.record} already exists: refusing to overwrite it')
     processes = Processes(logs, dict(os.environ), nodes.params_files(nodes.write_overrides(logs)),
                           nodes.driver)
     stale = environment.remove_stale_shared_memory()      # left by killed nodes
@@ -276,7 +246,7 @@ def run_node_set(nodes: NodeSet, *, domain_id: Optional[int] = None,
     line = None                    # the progress line, while the plant runs
     wall_start = wall_end = time.monotonic()
     with _interruptible():
-        watch = _Watch(nodes, domain, foxglove_port)
+        watch = _Watch(nodes, domain, spec.foxglove_port)
         try:
             _bring_up(nodes, processes, watch, domain)
             wall_start = time.monotonic()

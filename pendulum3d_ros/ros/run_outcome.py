@@ -12,6 +12,7 @@ from pathlib import Path
 import signal
 from typing import Dict, List, Optional
 
+from pendulum3d_ros.core.plant_loop import Mode
 from pendulum3d_ros.core.simulation import describe, dt_nanoseconds
 from pendulum3d_ros.core.summary import law_list, summary_of, unjoined_steps
 from pendulum3d_ros.ros.node_set import NodeSet, STOP_TIMEOUT
@@ -60,7 +61,7 @@ def summarize(nodes: NodeSet, answered: dict, monitor, reports: Dict[str, dict],
                         laws=laws(reports.get('controller'), monitor.active),
                         unjoined=unjoined_steps(states, {'no answer': unanswered}
                                                 if unanswered > 0 else {}))
-    if nodes.mode == 'realtime':
+    if nodes.mode is Mode.REALTIME:
         result['realtime'] = plant and {key: plant[key] for key in REALTIME_KEYS}
     if nodes.rate and plant and plant.get('paced'):
         result['paced'] = plant['paced']

@@ -1,0 +1,252 @@
+"""
+One closed-loop run over DDS as one frozen record: `RunSpec`, every option declared once.
+
+Each field is a `param.described` field (type, default, range, help): `pendulum3d run`'s
+options (cli/run.py), the launch file's arguments (ros/node_set.py), the overrides the nodes
+read and the bag's custom_data are derived from `spec_params()` and read back with
+`from_texts`. Every rule between the options is checked once, in `__post_init__`: a rate only
+in lockstep, the compressions a bag has, a recording that would overwrite nothing. A `None`
+field takes the value its help names (the scenario file's, the mode's), resolved at
+construction where the run decides it (mode, rate, composition).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+import difflib
+import enum
+import math
+import os
+from typing import Dict, List, Mapping, Optional, Tuple
+
+from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.node_params import Scheduling, Summary
+from pendulum3d_ros.core.param import described, fields_of, Param
+from pendulum3d_ros.core.plant_loop import Mode
+import yaml
+
+#: The chunk compressions of a bag (bag/writer.py writes them).
+COMPRESSIONS = ('none', 'zstd')
+#: The bound of the plant's real-time factor (`rate`).
+MAX_RATE = 1e6
+#: The real-time factor of a run with a live server and neither mode nor rate given: a person
+#: watching it sees the offline result at the pace of the wall clock.
+LIVE_RATE = 1.0
+#: The live server's port when the command line names none.
+FOXGLOVE_PORT = 8765
+
+#: Each field's choices (the texts a launch argument or custom_data may hold).
+CHOICES = {'mode': tuple(m.value for m in Mode), 'compression': COMPRESSIONS,
+           'controller': ('gptsmc', 'gsmc', 'gfntsmc'), 'integrator': ('euler', 'rk4')}
+
+Assignments = Tuple[Tuple[str, object], ...]
+
+
+def _param_of(cls, name: str) -> Param:
+    return {p.name: p for p in fields_of(cls)}[name]
+
+
+_SETTLE_TOL = _param_of(Summary, 'settle_tol')
+_PRIORITY = _param_of(Scheduling, 'realtime_priority')
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What one run is: the scenario and its overrides, timing, recording, view, processes."""
+
+    scenario: str = described('upright', 'upright | tracking, or a params file of the same '
+                              'layout')
+    controller: Optional[str] = described(None, 'gptsmc | gsmc | gfntsmc (default: the '
+                                          "scenario file's)")
+    mode: Optional[Mode] = described(None, 'lockstep (default): the plant waits for every '
+                                     'torque, the offline result; realtime: steps on the wall '
+                                     'clock with the newest torque (late and missing ones '
+                                     'counted; degrades under load)')
+    rate: Optional[float] = described(None, 'paced lockstep: sim time runs at most R x wall '
+                                      'time (the real-time factor; the result stays the '
+                                      'offline one). Default: as fast as possible; with a live '
+                                      f'server {LIVE_RATE:g} unless the mode is given',
+                                      0.0, MAX_RATE)
+    duration: Optional[float] = described(None, 'sim time [s], 0: until Ctrl-C (default: the '
+                                          "scenario file's)", 0.0, 1e7)
+    integrator: Optional[str] = described(None, "euler | rk4 (default: the scenario file's)")
+    dt: Optional[float] = described(None, "step [s] (default: the scenario file's)", 1e-6, 1.0)
+    record: Optional[str] = described(None, 'a new bag folder to record every topic to '
+                                      '(default: no recording)')
+    compression: str = described('none', 'chunk compression of the recording: none | zstd')
+    max_bag_size: int = described(0, 'split the recording into files of this many bytes, as '
+                                  'ros2 bag record --max-bag-size (0: one file)', 0, 2 ** 62)
+    max_bag_duration: float = described(0.0, 'split the recording every this many seconds of '
+                                        'log time, as ros2 bag record --max-bag-duration (0: '
+                                        'one file)', 0.0, 1e9)
+    viz: bool = described(True, 'start the viz node (markers and transform for a 3D view)')
+    composed: Optional[bool] = described(None, 'controller, reference and plant as three nodes '
+                                         'in one process (default: in real time; lockstep '
+                                         'runs them as three processes)')
+    foxglove_port: Optional[int] = described(None, 'serve the topics live to Foxglove on this '
+                                             'port of 127.0.0.1 (0: a free one; default: no '
+                                             'live server)', 0, 65535)
+    settle_tol: float = described(_SETTLE_TOL.default, _SETTLE_TOL.description,
+                                  _SETTLE_TOL.low, _SETTLE_TOL.high)
+    domain: Optional[int] = described(None, 'ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else 0, '
+                                      'as ros2 does)', 0, 232)
+    logs: Optional[str] = described(None, 'folder of the node logs (default: a temp folder)')
+    realtime_priority: int = described(_PRIORITY.default, 'run plant and controller under '
+                                       'SCHED_FIFO at this priority, on one CPU (0: normal '
+                                       'scheduling)', _PRIORITY.low, _PRIORITY.high)
+    parameters: Assignments = described((), "NAME=VALUE: a parameter of the nodes (a law's "
+                                        'gain, model.*, perturbation.*, ...), repeatable')
+
+    def __post_init__(self):
+        mode = self.mode
+        if isinstance(mode, str):
+            mode = _enum(Mode, 'mode', mode)
+        if self.rate is not None and mode is Mode.REALTIME and self.rate:
+            raise ParameterError(f'rate {self.rate:g} paces lockstep; realtime runs at the '
+                                 'wall clock by itself (leave one of them out)')
+        rate = self.rate
+        if rate is None:
+            live = self.foxglove_port is not None and mode is None
+            rate = LIVE_RATE if live else 0.0
+        mode = mode or Mode.LOCKSTEP
+        composed = self.composed if self.composed is not None else mode is Mode.REALTIME
+        set_ = object.__setattr__
+        set_(self, 'mode', mode)
+        set_(self, 'rate', float(rate))
+        set_(self, 'composed', bool(composed))
+        set_(self, 'parameters', tuple((str(n), v) for n, v in dict(self.parameters).items()))
+        for p in spec_params():
+            value = getattr(self, p.name)
+            if p.low is not None and value is not None:
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                        math.isfinite(value) and p.low <= value <= p.high):
+                    raise ParameterError(f'{p.name} must lie in [{p.low:g}, {p.high:g}], got '
+                                         f'{value!r}')
+        for name, choices in CHOICES.items():
+            value = getattr(self, name)
+            value = value.value if isinstance(value, enum.Enum) else value
+            if value is not None and value not in choices:
+                raise ParameterError(f'{name} {value!r} is none of {" | ".join(choices)}')
+        if self.record is not None:
+            # The nodes may run in another folder than the one that describes them.
+            set_(self, 'record', os.path.abspath(self.record))
+            if os.path.exists(self.record):
+                raise ParameterError(f'recording {self.record} already exists: refusing to '
+                                     'overwrite it')
+
+    @property
+    def lockstep(self) -> bool:
+        """Return True if the plant waits for every torque."""
+        return self.mode is Mode.LOCKSTEP
+
+    def assignments(self) -> Dict[str, object]:
+        """Return the `--set` assignments as {name: value}."""
+        return dict(self.parameters)
+
+    def texts(self) -> Dict[str, str]:
+        """Return every field as the text `from_texts` reads back (None: empty)."""
+        return {p.name: to_text(getattr(self, p.name)) for p in spec_params()}
+
+
+def spec_params() -> List[Param]:
+    """Return the fields of RunSpec as Params: name, default, help, range."""
+    return fields_of(RunSpec)
+
+
+def field_types() -> Dict[str, object]:
+    """Return {field: the type its texts are read as}: str, int, float, bool or Mode."""
+    kinds = {}
+    for f in fields(RunSpec):
+        hint = str(f.type)
+        kinds[f.name] = (Mode if 'Mode' in hint else bool if 'bool' in hint
+                         else int if 'int' in hint else float if 'float' in hint
+                         else tuple if 'Assignments' in hint else str)
+    return kinds
+
+
+def to_text(value) -> str:
+    """Return a field's value as text: empty for None, true | false, repr of a float."""
+    if value is None:
+        return ''
+    if isinstance(value, tuple):
+        return ' '.join(f'{name}={to_text(v) if not isinstance(v, str) else v}'
+                        for name, v in value)
+    if isinstance(value, enum.Enum):
+        return value.value
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def _enum(cls, name: str, text: str):
+    try:
+        return cls(text)
+    except ValueError:
+        raise ParameterError(f'{name} {text!r} is none of '
+                             f'{" | ".join(m.value for m in cls)}') from None
+
+
+def from_text(name: str, text: str, where: str = 'run option'):
+    """Return the value of field `name` that `text` spells (empty: None)."""
+    kind = field_types()[name]
+    text = text.strip()
+    if not text:
+        return None
+    if kind is bool:
+        word = text.lower()
+        if word not in ('true', 'false', '1', '0'):
+            raise ParameterError(f'{where} {name}:={text!r} is none of true | false')
+        return word in ('true', '1')
+    if kind is Mode:
+        return _enum(Mode, name, text)
+    if kind is tuple:
+        return parse_assignments(text.split())
+    if kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            raise ParameterError(f'{where} {name}:={text!r} is not '
+                                 f'{"an integer" if kind is int else "a number"}') from None
+    return text
+
+
+def from_texts(texts: Mapping[str, str], where: str = 'run option', **values) -> RunSpec:
+    """Return the spec `texts` (field: text, as `RunSpec.texts`) and `values` describe."""
+    names = {p.name for p in spec_params()}
+    for name in texts:
+        if name not in names:
+            near = difflib.get_close_matches(name, names, n=3)
+            raise ParameterError(f'unknown {where} {name!r}'
+                                 + (f' (did you mean {", ".join(near)}?)' if near else ''))
+    read = {name: from_text(name, text, where) for name, text in texts.items()}
+    # An empty text is the field's default, as its help says.
+    given = {name: value for name, value in read.items()
+             if value is not None or name not in _REQUIRED}
+    return RunSpec(**{**given, **values})
+
+
+#: Fields whose empty text is not None but the default (they have no None).
+_REQUIRED = {p.name for p in fields_of(RunSpec) if p.default is not None}
+
+
+def parse_assignments(items) -> Assignments:
+    """Return the (name, value) pairs of NAME=VALUE strings (values read as YAML)."""
+    values = {}
+    for item in items:
+        name, sep, text = item.partition('=')
+        if not sep or not name:
+            raise ParameterError(f'--set expects NAME=VALUE, got {item!r}')
+        values[name] = yaml.safe_load(text)
+    return tuple(values.items())
+
+
+#: The fields the bag's custom_data holds (with T_c), what `bag metrics` reads back.
+RECORDED = ('scenario', 'controller', 'integrator', 'dt', 'duration', 'mode', 'rate',
+            'settle_tol', 'composed', 'realtime_priority', 'parameters')
+
+
+def with_scenario(spec: RunSpec, scenario) -> RunSpec:
+    """Return `spec` with the scenario's resolved controller, integrator, dt and duration."""
+    return replace(spec, controller=scenario.controller.kind.value,
+                   integrator=scenario.integrator.value, dt=scenario.dt,
+                   duration=scenario.duration, record=None)
