@@ -42,7 +42,8 @@ def test_the_launch_arguments_reach_each_nodes_own_section(tmp_path, monkeypatch
     custom = dict(item.split('=', 1) for item in sections['recorder']['custom_data'])
     assert custom == {'scenario': 'tracking', 'controller': 'gsmc', 'integrator': 'euler',
                       'dt': '0.001', 'duration': '20.0', 'mode': 'lockstep', 'rate': '0.0',
-                      'T_c': '4.0', 'settle_tol': '0.001'}
+                      'T_c': '4.0', 'settle_tol': '0.001', 'composed': 'false',
+                      'realtime_priority': '0', 'parameters': ''}
     assert nodes.executables() == ('controller', 'reference', 'viz', 'recorder', 'plant')
     assert nodes.params_files('o.yaml') == [str(scenario_path('tracking')), 'o.yaml']
 
@@ -67,7 +68,7 @@ def test_typed_launch_arguments():
     assert (nodes.scenario.duration, nodes.scenario.dt, nodes.scenario.integrator.value) == (
         2.5, 0.002, 'rk4')
     assert nodes.executables() == ('composed',) and nodes.driver == 'composed'
-    assert nodes.max_bag_size == 5
+    assert nodes.spec.max_bag_size == 5
 
 
 @pytest.mark.parametrize('arguments, refusal', [
@@ -108,7 +109,7 @@ def test_the_launcher_writes_the_shared_description():
     """
     source = Path(launcher.__file__).read_text()
     assert '_write_overrides' not in source and 'custom_data' not in source
-    assert 'nodes.write_overrides(' in source and 'NodeSet.load(' in source
+    assert 'nodes.write_overrides(' in source and 'NodeSet.of(' in source
     assert processes.OVERRIDES == node_set.OVERRIDES
 
 
@@ -228,20 +229,20 @@ def test_rcl_gives_each_node_its_override_over_the_scenario_file(
 
 
 def test_the_rate_and_the_live_view_reach_the_plant_and_the_viz():
-    live = NodeSet.load('upright', rate=1.0, live_view=True, viz=True).overrides()
+    live = NodeSet.load('upright', rate=1.0, foxglove_port=0, viz=True).overrides()
     assert live['plant']['rate'] == 1.0
     assert live['plant']['listener_window'] == 100          # 0.1 s of the live view at 1 ms
     assert live['viz'] == {'background': False}
-    free = NodeSet.load('upright').overrides()
+    free = NodeSet.load('upright', viz=False).overrides()
     assert free['plant']['rate'] == 0.0 and 'listener_window' not in free['plant']
     assert 'viz' not in free
     with pytest.raises(ParameterError, match='paces lockstep'):
         NodeSet.load('upright', mode='realtime', rate=1.0)
-    with pytest.raises(ParameterError, match='finite number'):
+    with pytest.raises(ParameterError, match=r'rate must lie in \[0, 1e\+06\]'):
         NodeSet.load('upright', rate=float('inf'))
 
 
 def test_the_reference_is_told_the_plants_clock_period():
     assert NodeSet.load('upright').overrides()['reference'] == {'clock_period': 10}
-    sections = NodeSet.load('upright', plant_parameters={'clock_period': 25}).overrides()
+    sections = NodeSet.load('upright', parameters={'plant.clock_period': 25}).overrides()
     assert sections['plant']['clock_period'] == sections['reference']['clock_period'] == 25

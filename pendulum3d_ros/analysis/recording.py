@@ -18,7 +18,7 @@ recorded in a namespace reads too):
 
 - controller: the first ``/active_controller`` message (None when there is none);
 - dt: the median difference of the ``/x1`` stamps; duration: steps * dt;
-- T_c: 4.0 s (the paper's), with a note; settle_tol: 1e-3;
+- T_c: the GPTSMC's default (4.0 s, the paper's), with a note; settle_tol: a run's default;
 - scenario, integrator: None (the figures then go to ``run_fig2..5``);
 - wall_time_s: the bag's duration from metadata.yaml, i.e. the span of the log (receive)
   times of its messages. With ``use_sim_time`` that is sim time, not the wall time the run
@@ -38,15 +38,17 @@ import sys
 import numpy as np
 from pendulum3d_ros import bag
 from pendulum3d_ros.core.cdr import stamped_vector3
+from pendulum3d_ros.core.controllers import GptsmcGains
 from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.messages import stamp_to_ns
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.summary import law_list
 from pendulum3d_ros.core.topics import topic
 
-#: T_c [s] assumed when a bag's custom_data has none (the paper's value).
-DEFAULT_T_C = 4.0
-#: |x1| below which a run counts as settled, when neither asked nor in custom_data.
-DEFAULT_SETTLE_TOL = 1e-3
+#: T_c [s] assumed when a bag's custom_data has none (the GPTSMC's default, the paper's value).
+DEFAULT_T_C = GptsmcGains().T_c
+#: |x1| below which a run counts as settled, when neither asked nor in custom_data: a run's.
+DEFAULT_SETTLE_TOL = RunSpec().settle_tol
 #: Scenario name of bags whose custom_data does not tell it.
 UNKNOWN_SCENARIO = 'run'
 #: Series longer than this are decimated (min and max per bucket) before plotting.

@@ -38,7 +38,8 @@ import textwrap
 
 from pendulum3d_ros.analysis.figure_style import FORMATS
 from pendulum3d_ros.bag.writer import COMPRESSIONS
-from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, exit_codes, leaf, non_negative
+from pendulum3d_ros.cli.options import (BAD_INPUT, bounded_int, exit_codes, leaf, non_negative,
+                                        spec_option)
 from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.cli.simulate import write_json
 from pendulum3d_ros.core.exceptions import BagError, ParameterError
@@ -89,9 +90,9 @@ def register(subparsers) -> argparse.ArgumentParser:
         **leaf(('0', 'summary printed'), BAD_INPUT))
     metrics.add_argument('bag', metavar='DIR', help='the bag folder (or its .mcap file)')
     metrics.add_argument('--json', metavar='FILE', help='write the summary as JSON')
-    metrics.add_argument('--settle-tol', type=float, metavar='X',
-                         help='|x1| below which the run counts as settled (default: '
-                              'custom_data settle_tol, else 1e-3)')
+    spec_option(metrics, 'settle_tol', default=None, metavar='X',
+                help="|x1| below which the run counts as settled (default: the bag's "
+                     'custom_data settle_tol, else the run default)')
     metrics.set_defaults(func=run_metrics)
 
     plot = commands.add_parser(
@@ -160,9 +161,7 @@ def _register_replay(commands) -> None:
     replay.add_argument('--scenario', metavar='NAME',
                         help="upright | tracking | a params file (default: the bag's "
                              'custom_data scenario)')
-    replay.add_argument('--set', dest='parameters', action='append', default=[],
-                        metavar='NAME=VALUE',
-                        help='controller parameter, e.g. gsmc.c=2.0 (repeatable)')
+    spec_option(replay, 'parameters', '--set', action='append', metavar='NAME=VALUE')
     replay.add_argument('--dds', action='store_true',
                         help='through a controller node over DDS instead of offline')
     replay.add_argument('--domain-id', type=int, metavar='N',

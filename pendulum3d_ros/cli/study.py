@@ -17,7 +17,7 @@ Runs go to a process pool (one worker per core) unless ``--workers 1`` or
 from pathlib import Path
 import sys
 
-from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, leaf
+from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, leaf, spec_option
 from pendulum3d_ros.cli.simulate import parse_assignments
 from pendulum3d_ros.core import jsonfile
 from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
@@ -131,17 +131,14 @@ def robustness_command(args) -> int:
 def _common(parser, runs=True) -> None:
     parser.add_argument('--duration', type=float, default=10.0,
                         help='sim time per run [s] (default 10)')
-    parser.add_argument('--settle-tol', type=float, default=1e-3,
-                        help='|x1| below which a run counts as settled (default 1e-3)')
+    spec_option(parser, 'settle_tol')
     if runs:
         parser.add_argument('--n', type=positive_int, default=1000,
                             help='runs (initial conditions) per law or value (default 1000)')
         parser.add_argument('--seed', type=int, default=0, help='seed of the initial conditions')
         parser.add_argument('--omega-max', type=float, default=1.0,
                             help='initial body rates uniform in [-W, W]^3 rad/s (default 1)')
-        parser.add_argument('--set', dest='parameters', action='append', default=[],
-                            metavar='NAME=VALUE',
-                            help='controller parameter, e.g. gptsmc.delta=0 (repeatable)')
+        spec_option(parser, 'parameters', '--set', action='append', metavar='NAME=VALUE')
         parser.add_argument('--lift-limit', type=float, default=DEFAULT_LIFT_LIMIT,
                             help='|x1| up to which x1 stays continuous through 180 degrees '
                                  f'(default {DEFAULT_LIFT_LIMIT:g})')
