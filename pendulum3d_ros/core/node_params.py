@@ -46,7 +46,8 @@ class Run:
     """How the plant integrates, for how long, from where."""
 
     integrator: str = described('euler', 'euler | rk4', read_only=True)
-    duration: float = described(20.0, 'sim time to run [s]; 0 runs until shut down', 0.0, 1e7)
+    duration: float = described(20.0, 'sim time to run [s]; 0 runs until shut down', 0.0, 1e7,
+                                True)
     euler123_deg: Vec = described(ZERO, 'initial Euler 1-2-3 angles [deg]', read_only=True,
                                   name='initial.euler123_deg')
     rate: Vec = described(ZERO, 'initial body rate [rad/s]', read_only=True,
@@ -82,21 +83,21 @@ class PlantLoop:
                             'possible', 0.0, 1e6, True)
     # Long enough that a loaded machine's late torque is waited for, not replaced by zero.
     torque_timeout: float = described(5.0, 'lockstep: wall seconds to wait for a torque before '
-                                      'applying zero', 1e-3, 3600.0)
+                                      'applying zero', 1e-3, 3600.0, True)
     wait_for_recorders: int = described(0, 'start once this many recorders read every plant '
-                                        'topic', 0, 100)
+                                        'topic', 0, 100, True)
     wait_for_monitors: int = described(0, 'start once this many run monitors (besides '
                                        "recorders) read the controller's _run_summary", 0,
-                                       100)
+                                       100, True)
     wait_for_viewers: int = described(0, 'start once this many viz nodes read the attitude and '
-                                      "torque, and the recorders the viz's topics", 0, 100)
+                                      "torque, and the recorders the viz's topics", 0, 100, True)
     # The upper bound is the writers' history, which the ROS layer knows (plant node).
     listener_window: int = described(500, 'lockstep: steps the loop may run ahead of its '
                                      'slowest listener (recorder, monitor), within the history '
                                      'the writers keep; 0 never waits (a starved listener may '
                                      'then lose messages)', 0, 1000000, True)
     report_period: float = described(2.0, 'wall seconds between statistics reports', 0.1,
-                                     3600.0)
+                                     3600.0, True)
     torque_max_age: float = described(0.05, 'real time: a newest torque older than this [s of '
                                       'sim time] is not applied', 1e-6, 3600.0, True)
     torque_limit: float = described(1e5, 'a torque larger than this in norm [N m] is refused '
@@ -131,8 +132,8 @@ class Viz:
     """The viz node's rates and scheduling."""
 
     rate: float = described(50.0, 'markers and transform per second of sim time [Hz]', 0.01,
-                            1e4)
-    poll_rate: float = described(100.0, 'readers polled per wall second [Hz]', 0.1, 1e4)
+                            1e4, True)
+    poll_rate: float = described(100.0, 'readers polled per wall second [Hz]', 0.1, 1e4, True)
     background: bool = described(True, 'run under SCHED_IDLE, on CPU time the loop leaves; '
                                  'false: normal scheduling (a live view of a paced lockstep '
                                  'loop on a busy machine)', read_only=True)

@@ -6,13 +6,13 @@ gives a node's, `declare` declares them all (rclpy enforces the ranges), `values
 back as a flat dict for the core's `*_from_values`. A node's own extra parameters (recorder,
 monitor) are `Spec`s too.
 `ExplainedRefusals` makes rclpy's own refusals name the parameter and the value too;
-`numbers_from_text` lets `ros2 param load` set a small double.
+`numbers_from_text` lets `ros2 param load` set a small double, and an integer set a double.
 """
 
 import re
 from typing import List, Optional, Sequence
 
-from pendulum3d_ros.core.exceptions import BadMessage
+from pendulum3d_ros.core.exceptions import BadMessage, ParameterError
 from pendulum3d_ros.core.node_params import NODE_PARAMS
 from pendulum3d_ros.core.param import Param as Spec
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -79,9 +79,59 @@ def check_lead(node, ns: int, what: str) -> None:
 
 
 def declare(node, specs: Sequence[Spec]) -> None:
-    """Declare every spec on `node` (values from a params file override the defaults)."""
+    """
+    Declare every spec on `node` (values from a params file override the defaults).
+
+    A value given at start as ROS users write it is taken as its parameter's type (an integer
+    for a double, ``-p plant:duration:=300``); one of another kind is refused naming the node,
+    the parameter, the type and the value (ParameterError: one line, exit 2).
+    """
+    # rclpy 7.1 has no public view of the start-up values (params files, -p) before a
+    # declaration checks their type against the default's; they are kept here.
+    overrides = node._parameter_overrides
+    for s in specs:
+        if s.name in overrides:
+            overrides[s.name] = _typed_at_start(node, s, overrides[s.name])
     node.declare_parameters('', [(s.name, _default(s.default), descriptor(s)) for s in specs])
     node.add_pre_set_parameters_callback(lambda changed: numbers_from_text(node, changed))
+
+
+_TYPES = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
+          float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
+
+
+def _declared_type(spec: Spec):
+    if isinstance(spec.default, (tuple, list)):
+        return Parameter.Type.DOUBLE_ARRAY
+    return _TYPES[type(spec.default)]
+
+
+def _typed_at_start(node, spec: Spec, given: Parameter) -> Parameter:
+    """Return the start-up value `given` as `spec`'s type, or raise ParameterError."""
+    wanted = _declared_type(spec)
+    value = _spelled(wanted, given)
+    if value is None:
+        value = _widened(wanted, given)
+    if value is not None:
+        return Parameter(spec.name, wanted, value)
+    if given.type_ == wanted:
+        return given
+    raise ParameterError(f'node {node.get_name()}: parameter {spec.name} must be a '
+                         f'{_kind_name(wanted)}, got {given.value!r} '
+                         f'({_kind_name(given.type_)})')
+
+
+def _kind_name(kind) -> str:
+    return kind.name.lower().replace('_', ' ')
+
+
+def _widened(declared, parameter: Parameter):
+    """Return an integer (array) as the double (array) `declared` wants, else None."""
+    if declared == Parameter.Type.DOUBLE and parameter.type_ == Parameter.Type.INTEGER:
+        return float(parameter.value)
+    if declared == Parameter.Type.DOUBLE_ARRAY and parameter.type_ == Parameter.Type.INTEGER_ARRAY:
+        return [float(v) for v in parameter.value]
+    return None
 
 
 # A decimal number as YAML 1.1 and 1.2 and Python's str() of a float write it.
@@ -109,6 +159,8 @@ def numbers_from_text(node, changed: List[Parameter]) -> List[Parameter]:
         declared = (node.get_parameter(parameter.name).type_
                     if node.has_parameter(parameter.name) else None)
         value = _spelled(declared, parameter)
+        if value is None:
+            value = _widened(declared, parameter)       # ros2 param set /controller k 1
         fixed.append(parameter if value is None else Parameter(parameter.name, declared, value))
     return fixed
 
