@@ -7,6 +7,7 @@ and the launch file make the same decisions (processes, overrides) for every mod
 """
 
 import argparse
+import json
 import math
 
 from pendulum3d_ros.cli import run as run_cli
@@ -170,6 +171,22 @@ def test_set_refuses_a_name_no_node_has_on_every_command(command, name, near, ca
 
 def test_set_refuses_a_value_of_another_kind_and_what_the_run_sets(capsys):
     assert main(['simulate', '--set', 'gptsmc.kappa=abc']) == 2
-    assert "gptsmc.kappa must be a double" in capsys.readouterr().err
+    assert 'gptsmc.kappa must be a double' in capsys.readouterr().err
     assert main(['simulate', '--set', 'duration=3']) == 2
     assert "duration is the run's (--duration)" in capsys.readouterr().err
+
+
+def _refuse(word):
+    raise ValueError(f'{word} is not JSON')
+
+
+def test_a_final_report_with_an_unbounded_latency_is_strict_json(tmp_path):
+    """A real-time run whose torques went missing has latency_p99_ms = inf: written null."""
+    from pendulum3d_ros.ros import final_report
+    env = {final_report.REPORTS_ENV: str(tmp_path)}
+    final_report.write('plant', {'missing': 3, 'latency_p99_ms': math.inf,
+                                 'latency_p50_ms': math.nan}, env)
+    text = (tmp_path / 'plant.json').read_text()
+    assert json.loads(text, parse_constant=_refuse) == {
+        'missing': 3, 'latency_p99_ms': None, 'latency_p50_ms': None}
+    assert final_report.read(tmp_path)['plant']['latency_p99_ms'] is None

@@ -77,9 +77,14 @@ def format_summary(summary: dict) -> str:
         steps = max(realtime['steps'], 1)
         lines.append(f'  real time        {realtime["steps_per_s_wall"]:.0f} steps/s wall; on '
                      f'time {realtime["on_time"] / steps:.2%}, late {realtime["late"]}, missing '
-                     f'{realtime["missing"]}; latency p50 {realtime["latency_p50_ms"]:.3f} ms, '
-                     f'p99 {realtime["latency_p99_ms"]:.3f} ms; {realtime["scheduling"]}')
+                     f'{realtime["missing"]}; latency p50 {_ms(realtime["latency_p50_ms"])}, '
+                     f'p99 {_ms(realtime["latency_p99_ms"])}; {realtime["scheduling"]}')
     return '\n'.join(lines)
+
+
+def _ms(value) -> str:
+    # None: past the histogram's last bin (the report's JSON holds no infinity).
+    return 'beyond the histogram' if value is None else f'{value:.3f} ms'
 
 
 def format_table(summaries) -> str:

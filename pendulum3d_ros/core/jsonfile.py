@@ -26,6 +26,11 @@ def finite_or_null(value):
     return value
 
 
+def compact(document) -> str:
+    """Return `document` as one line of JSON, non-finite numbers as null (logs, reports)."""
+    return json.dumps(finite_or_null(document), allow_nan=False)
+
+
 def dumps(document) -> str:
     """Return `document` as indented JSON text, non-finite numbers as null, with a newline."""
     return json.dumps(finite_or_null(document), indent=2, allow_nan=False) + '\n'

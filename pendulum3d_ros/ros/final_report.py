@@ -17,6 +17,8 @@ import tempfile
 import time
 from typing import Dict, Mapping, Optional
 
+from pendulum3d_ros.core import jsonfile
+
 REPORTS_ENV = 'PENDULUM3D_REPORTS'
 SUFFIX = '.json'
 
@@ -36,7 +38,7 @@ def write(node: str, figures: dict, env: Optional[Mapping] = None) -> Optional[P
     handle, temporary = tempfile.mkstemp(prefix=f'.{node}-', suffix='.tmp', dir=where)
     try:
         with os.fdopen(handle, 'w') as out:
-            json.dump(figures, out)
+            out.write(jsonfile.compact(figures))
         os.replace(temporary, path)
     except BaseException:
         os.unlink(temporary)
@@ -53,7 +55,7 @@ def read(where: os.PathLike) -> Dict[str, dict]:
     """Return {node: figures} of the reports in folder `where` (none if it does not exist)."""
     found = {}
     for path in sorted(Path(where).glob(f'*{SUFFIX}')):
-        found[path.name[:-len(SUFFIX)]] = json.loads(path.read_text())
+        found[path.name[:-len(SUFFIX)]] = json.loads(path.read_text(), parse_constant=_strict)
     return found
 
 
@@ -64,6 +66,10 @@ def clear(where: os.PathLike) -> Path:
     for path in where.glob(f'*{SUFFIX}'):
         path.unlink()
     return where
+
+
+def _strict(word: str):
+    raise ValueError(f'a final report holds {word}, which is not JSON')
 
 
 class FinalReportFile:

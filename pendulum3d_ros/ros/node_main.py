@@ -3,7 +3,6 @@
 import ctypes
 import faulthandler
 import gc
-import json
 import os
 import signal
 import sys
@@ -11,6 +10,7 @@ import threading
 import time
 
 from pendulum3d_ros.bag.schema import leading_stamp_ns
+from pendulum3d_ros.core import jsonfile
 from pendulum3d_ros.core.exceptions import BagError, Pendulum3dError
 from pendulum3d_ros.core.flow import newest_common_ns
 from pendulum3d_ros.core.topics import PROGRESS_TOPIC
@@ -343,4 +343,4 @@ class SetNode:
         """Log the final report once (`final report: {JSON}`, read by `pendulum3d run`)."""
         if not getattr(self, '_reported', False):
             self._reported = True
-            self.get_logger().info('final report: ' + json.dumps(self.final_report()))
+            self.get_logger().info('final report: ' + jsonfile.compact(self.final_report()))

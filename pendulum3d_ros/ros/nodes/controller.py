@@ -19,9 +19,8 @@ so no other process needs to read a per-step topic to summarize the run.
 """
 
 from collections import Counter
-import json
 
-from pendulum3d_ros.core import config, node_params
+from pendulum3d_ros.core import config, jsonfile, node_params
 from pendulum3d_ros.core.control_step import ControlStep
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.simulation import dt_nanoseconds
@@ -143,7 +142,7 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
             pubs['s'].publish(convert.vector_bytes(ns, out.s))
             self.answered.add(ns, out.x1, out.s, out.u)
             if params.plot_step(ns, self.dt_ns, self.plot_period):
-                self.summary_pub.publish(String(data=json.dumps(self.answered.report())))
+                self.summary_pub.publish(String(data=jsonfile.compact(self.answered.report())))
                 pubs['x2'].publish(convert.vector_bytes(ns, out.x2))
                 pubs['error_norm'].publish(convert.vector_bytes(
                     ns, (norm(out.x1), norm(out.x2), norm(out.s))))

@@ -83,7 +83,6 @@ counted. At the end the recorder writes its final report (`ros/final_report.py`)
 """
 
 from collections import Counter
-import json
 from operator import itemgetter
 import os
 import re
@@ -99,6 +98,7 @@ from pendulum3d_ros.bag import dump_qos_profiles
 from pendulum3d_ros.bag import has_leading_stamp
 from pendulum3d_ros.bag import leading_stamp_ns
 from pendulum3d_ros.bag.layout import write_layout
+from pendulum3d_ros.core import jsonfile
 from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.exceptions import Pendulum3dError
@@ -518,7 +518,7 @@ class Recorder(PolledReaders, Node):
             final_report.write(NODE_NAME, figures)
         except OSError as error:
             logger.error(f'the final report was not written: {error}')
-        logger.info('final report: ' + json.dumps(figures))
+        logger.info('final report: ' + jsonfile.compact(figures))
 
 
 def main(args=None) -> int:
