@@ -80,8 +80,8 @@ def test_every_double_in_the_params_files_is_a_float_to_pyyaml(path):
 def test_the_launchers_overrides_are_typed_for_pyyaml(tmp_path):
     # From the command line (`--set`, read as YAML 1.1): an integer and a text for doubles.
     given = {'gptsmc.kappa': 1, 'gptsmc.delta': '1e-6', 'gptsmc.variant': 'printed'}
-    nodes = NodeSet.load('upright', parameters=given, record=str(tmp_path / 'x'), monitor=True,
-                         plant_parameters={'torque_timeout': 5.0})
+    nodes = NodeSet.load('upright', parameters={**given, 'torque_timeout': 5.0},
+                         record=str(tmp_path / 'x'), monitor=True)
     data = yaml.safe_load(nodes.write_overrides(tmp_path).read_text(encoding='utf-8'))
     problems = [p for section, block in data.items() if section in SPECS or section == '/**'
                 for p in _type_problems(section, block['ros__parameters'])]

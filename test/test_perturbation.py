@@ -20,7 +20,7 @@ from pendulum3d_ros.core.attitude import via_quaternion
 from pendulum3d_ros.core.batch import simulate_batch
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.control_step import ControlStep
-from pendulum3d_ros.core.exceptions import ConfigError, ParameterError
+from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.perturbation import (Perturbation, rotation_matrix, saturate, Sensor,
                                               true_plant, with_value)
 from pendulum3d_ros.core.plant import step
@@ -243,12 +243,12 @@ def test_a_params_file_block_and_set_carry_the_perturbation(tmp_path):
 
 
 @pytest.mark.parametrize('values, error, match', [
-    ({'perturbation.saturaton': 1.0}, ConfigError, r"no parameter 'perturbation.saturaton'.*"
-     r'perturbation.saturation'),
+    ({'perturbation.saturaton': 1.0}, ParameterError, r'--set perturbation.saturaton: no node '
+     r'of the set has this parameter.*perturbation.saturation'),
     ({'perturbation.saturation': -1.0}, ParameterError, r'perturbation.saturation'),
     ({'perturbation.attitude_noise': 5.0}, ParameterError,
      r'perturbation.attitude_noise must lie in \[0, 1\]'),
-    ({'perturbation.delay_steps': 1.5}, ConfigError, r'delay_steps must be a integer'),
+    ({'perturbation.delay_steps': 1.5}, ParameterError, r'delay_steps must be a integer'),
     ({'perturbation.mass_scale': 0.0}, ParameterError, r'perturbation.mass_scale'),
 ])
 def test_bad_perturbations_are_refused_by_name(values, error, match):

@@ -6,10 +6,11 @@ import subprocess
 from helpers import run_keeping_samples
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.metrics import bag_metrics
+from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.ros import convert, environment
 from pendulum3d_ros.ros.environment import executable
-from pendulum3d_ros.ros.launch import LaunchError, run_closed_loop
+from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.node_set import NodeSet, OVERRIDES
 import pytest
 from rclpy.serialization import deserialize_message
@@ -47,14 +48,14 @@ def test_bag_metrics_equal_the_run_summary(domain_id, tmp_path):
     # What every node was told is the shared description's (the launch file's too).
     described = NodeSet.load('tracking', controller='gfntsmc', duration=1.5, record=str(record),
                              monitor=True, monitor_samples=True,
-                             plant_parameters={'torque_timeout': 120.0})
+                             parameters={'torque_timeout': 120.0}, viz=False)
     assert (tmp_path / 'logs' / OVERRIDES).read_text() == described.overrides_text()
     assert metadata['custom_data'] == described.custom_data()
 
 
 def test_run_refuses_to_overwrite_a_recording(tmp_path):
     (tmp_path / 'exists').mkdir()
-    with pytest.raises(LaunchError, match='already exists: refusing to overwrite'):
+    with pytest.raises(ParameterError, match='already exists: refusing to overwrite'):
         run_closed_loop(RunSpec('upright', record=str(tmp_path / 'exists'),
                                 viz=False), progress=False)
 

@@ -124,7 +124,7 @@ def test_each_rule_is_checked_once_by_the_spec(fields, refusal):
 
 def test_a_recording_is_never_overwritten(tmp_path):
     with pytest.raises(ParameterError, match='refusing to overwrite'):
-        RunSpec(record=str(tmp_path))
+        RunSpec(record=str(tmp_path)).check_new_recording()
 
 
 def test_set_model_mass_runs_a_40_kg_plant_as_a_params_file_does(tmp_path):

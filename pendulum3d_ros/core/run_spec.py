@@ -5,8 +5,8 @@ Each field is a `param.described` field (type, default, range, help): `pendulum3
 options (cli/run.py), the launch file's arguments (ros/node_set.py), the overrides the nodes
 read and the bag's custom_data are derived from `spec_params()` and read back with
 `from_texts`. Every rule between the options is checked once, in `__post_init__`: a rate only
-in lockstep, the compressions a bag has, a recording that would overwrite nothing. A `None`
-field takes the value its help names (the scenario file's, the mode's), resolved at
+in lockstep, the compressions a bag has; `check_new_recording` that no bag is overwritten.
+A `None` field takes the value its help names (the scenario file's, the mode's), resolved at
 construction where the run decides it (mode, rate, composition).
 """
 
@@ -130,9 +130,12 @@ class RunSpec:
         if self.record is not None:
             # The nodes may run in another folder than the one that describes them.
             set_(self, 'record', os.path.abspath(self.record))
-            if os.path.exists(self.record):
-                raise ParameterError(f'recording {self.record} already exists: refusing to '
-                                     'overwrite it')
+
+    def check_new_recording(self) -> None:
+        """Refuse (ParameterError) a recording folder that exists: a bag is never overwritten."""
+        if self.record is not None and os.path.exists(self.record):
+            raise ParameterError(f'recording {self.record} already exists: refusing to '
+                                 'overwrite it')
 
     @property
     def lockstep(self) -> bool:

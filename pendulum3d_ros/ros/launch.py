@@ -231,6 +231,7 @@ def run_node_set(nodes: NodeSet, *, progress: bool = True, during=None) -> RunOu
     folder).
     """
     spec = nodes.spec
+    spec.check_new_recording()
     domain = environment.apply_to_this_process(spec.domain)     # the monitor's, too
     logs = Path(spec.logs) if spec.logs else Path(tempfile.mkdtemp(prefix='pendulum3d-run-'))
     logs.mkdir(parents=True, exist_ok=True)
