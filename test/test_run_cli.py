@@ -18,9 +18,9 @@ import time
 from helpers import finish, node_pid, pendulum3d, wait_for_log
 from pendulum3d_ros import bag
 from pendulum3d_ros.cli.main import build_parser
-from pendulum3d_ros.cli.run import composed, LIVE_RATE, timing
+from pendulum3d_ros.cli.run import spec_from_args
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.run_spec import RunSpec
+from pendulum3d_ros.core.run_spec import LIVE_RATE, RunSpec
 from pendulum3d_ros.ros.environment import executable, ros_environment
 from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.progress import ProgressLine
@@ -197,7 +197,8 @@ def test_a_progress_line_stuck_in_a_full_pipe_holds_nothing_up():
     (['--foxglove', '--mode', 'realtime'], ('realtime', 0.0)),
 ])
 def test_the_timing_a_run_gets(given, expected):
-    assert timing(build_parser().parse_args(['run', *given])) == expected
+    spec = spec_from_args(build_parser().parse_args(['run', *given]))
+    assert (spec.mode.value, spec.rate) == expected
 
 
 @pytest.mark.parametrize('given, expected', [
@@ -208,8 +209,7 @@ def test_the_timing_a_run_gets(given, expected):
     (['--separate'], False),
 ])
 def test_real_time_runs_composed_unless_told_separate(given, expected):
-    args = build_parser().parse_args(['run', *given])
-    assert composed(args, timing(args)[0]) is expected
+    assert spec_from_args(build_parser().parse_args(['run', *given])).composed is expected
 
 
 def test_composed_and_separate_exclude_each_other(capsys):
@@ -220,16 +220,16 @@ def test_composed_and_separate_exclude_each_other(capsys):
 
 
 def test_rate_with_real_time_is_refused_before_anything_starts(tmp_path, domain_id):
-    with pytest.raises(ParameterError, match='--rate 2 paces lockstep'):
-        timing(build_parser().parse_args(['run', '--mode', 'realtime', '--rate', '2']))
+    with pytest.raises(ParameterError, match='rate 2 paces lockstep'):
+        spec_from_args(build_parser().parse_args(['run', '--mode', 'realtime', '--rate', '2']))
     code, out, err = finish(pendulum3d('run', '--mode', 'realtime', '--rate', '2', '--logs',
                                        str(tmp_path / 'logs'), env=ros_environment(domain_id)))
-    assert code == 2 and 'error: --rate 2 paces lockstep' in err, err
+    assert code == 2 and 'error: rate 2 paces lockstep' in err, err
     assert not (tmp_path / 'logs').exists()
-    with pytest.raises(ParameterError, match='rate = 1 paces lockstep; realtime'):
+    with pytest.raises(ParameterError, match='rate 1 paces lockstep; realtime'):
         run_closed_loop(RunSpec(mode='realtime', rate=1.0, domain=domain_id, viz=False))
-    code, out, err = finish(pendulum3d('run', '--rate', '0', env=ros_environment(domain_id)))
-    assert code == 2 and 'not a real-time factor' in err, err
+    code, out, err = finish(pendulum3d('run', '--rate', '-1', env=ros_environment(domain_id)))
+    assert code == 2 and '-1 is outside [0, 1e+06] (rate)' in err, err
 
 
 def test_real_time_says_it_degrades_under_load(tmp_path, domain_id):

@@ -56,7 +56,7 @@ def bag_metrics(bag_dir, settle_tol=None, note=stderr_note) -> dict:
     The rest comes from custom_data, with the fallbacks of the module docstring.
 
     :param settle_tol: |x1| below which the run counts as settled; default custom_data's
-        ``settle_tol``, else 1e-3.
+        ``settle_tol``, else every run's default (`core.summary.SETTLE_TOL`).
     :param note: called with a sentence for each fallback worth telling (default: stderr).
     :raises BagError: when the bag is missing, damaged, lacks a series, or has no step with
         all three.

@@ -41,14 +41,13 @@ from pendulum3d_ros.core.cdr import stamped_vector3
 from pendulum3d_ros.core.controllers import GptsmcGains
 from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.messages import stamp_to_ns
-from pendulum3d_ros.core.run_spec import RunSpec
-from pendulum3d_ros.core.summary import law_list
+from pendulum3d_ros.core.summary import law_list, SETTLE_TOL
 from pendulum3d_ros.core.topics import topic
 
 #: T_c [s] assumed when a bag's custom_data has none (the GPTSMC's default, the paper's value).
 DEFAULT_T_C = GptsmcGains().T_c
 #: |x1| below which a run counts as settled, when neither asked nor in custom_data: a run's.
-DEFAULT_SETTLE_TOL = RunSpec().settle_tol
+DEFAULT_SETTLE_TOL = SETTLE_TOL
 #: Scenario name of bags whose custom_data does not tell it.
 UNKNOWN_SCENARIO = 'run'
 #: Series longer than this are decimated (min and max per bucket) before plotting.

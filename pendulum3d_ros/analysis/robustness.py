@@ -27,6 +27,7 @@ from pendulum3d_ros.analysis.study import (design_bound_sup, initial_conditions,
                                            settling_summary, SLIDING_LOST, study_scenario)
 from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
 from pendulum3d_ros.core.perturbation import Perturbation, with_value
+from pendulum3d_ros.core.summary import SETTLE_TOL
 
 
 def kappa_bound(scenario) -> dict:
@@ -80,7 +81,7 @@ def robustness_row(controller: str, value, outcome: dict, T_c: float, bound_sup:
 
 def robustness(controllers: Sequence[str], perturb: str, values: Sequence, n: int, seed: int,
                runner: Runner, omega_max: float = 1.0, duration: float = 10.0,
-               parameters: Optional[dict] = None, settle_tol: float = 1e-3,
+               parameters: Optional[dict] = None, settle_tol: float = SETTLE_TOL,
                lift_limit: Optional[float] = DEFAULT_LIFT_LIMIT) -> dict:
     """
     Return {'perturb', 'rows': [...], ...}: each law under each value of `perturb`.

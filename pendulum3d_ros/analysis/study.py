@@ -37,6 +37,7 @@ from pendulum3d_ros.core.controllers import ControllerConfig, ControllerKind, pa
 from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.simulation import simulate
+from pendulum3d_ros.core.summary import SETTLE_TOL
 
 # A run whose |s| ever exceeds this has lost the sliding mode: ten times the largest |s| the
 # boundary layer (epsilon = 1e-3) leaves under the paper's disturbance in any run we made.
@@ -167,7 +168,7 @@ def chunk_sizes(n: int, parallelism: int, chunk_max: int = DEFAULT_CHUNK_MAX) ->
     return [base + (1 if i < extra else 0) for i in range(pieces)]
 
 
-def run_batch(scenario: Scenario, p0, w0, runner: Runner, settle_tol: float = 1e-3,
+def run_batch(scenario: Scenario, p0, w0, runner: Runner, settle_tol: float = SETTLE_TOL,
               lift_limit: Optional[float] = DEFAULT_LIFT_LIMIT,
               mark_time: Optional[float] = None, desc: str = '') -> dict:
     """Run all initial conditions in chunks; return the joined metrics, wall time, rate."""
@@ -252,7 +253,7 @@ def study_scenario(controller: str, duration: float = 10.0, parameters: Optional
 
 def montecarlo(controllers: Sequence[str], n: int, seed: int, runner: Runner,
                omega_max: float = 1.0, duration: float = 10.0,
-               parameters: Optional[dict] = None, settle_tol: float = 1e-3,
+               parameters: Optional[dict] = None, settle_tol: float = SETTLE_TOL,
                lift_limit: Optional[float] = DEFAULT_LIFT_LIMIT) -> dict:
     """Return {'controllers': {name: summary}, ...} and the raw settling times per law."""
     p0, w0 = initial_conditions(n, seed, omega_max)
@@ -300,7 +301,7 @@ def parse_values(text: str) -> List[float]:
 
 def sweep(param: str, values: Sequence[float], n: int, seed: int, runner: Runner,
           omega_max: float = 1.0, duration: float = 10.0,
-          parameters: Optional[dict] = None, settle_tol: float = 1e-3,
+          parameters: Optional[dict] = None, settle_tol: float = SETTLE_TOL,
           lift_limit: Optional[float] = DEFAULT_LIFT_LIMIT) -> dict:
     """
     Return {'param', 'rows': [...]}: the law of `param`'s group run with each value.
@@ -443,7 +444,8 @@ COMPARE_KEYS = ('settling_time_s', 'final_attitude_error', 'energy_u2', 'torque_
 
 
 def compare(runner: Runner, scenarios: Sequence[str] = ('upright', 'tracking'),
-            duration: float = 10.0, settle_tol: float = 1e-3, pareto_points: int = 7) -> dict:
+            duration: float = 10.0, settle_tol: float = SETTLE_TOL,
+            pareto_points: int = 7) -> dict:
     """
     Return the equal-peak-torque comparison and the Pareto data (settling vs peak |u|).
 

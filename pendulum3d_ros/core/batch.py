@@ -40,7 +40,7 @@ from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.perturbation import Actuator, sensor_for, true_plant
 from pendulum3d_ros.core.plant import STEPPERS
 from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
-from pendulum3d_ros.core.summary import RunSummary
+from pendulum3d_ros.core.summary import RunSummary, SETTLE_TOL
 from pendulum3d_ros.core.vec3 import add, cross, dot, matmul, matvec, scale, sub, transpose
 
 BVec = Tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -413,7 +413,7 @@ def _check_initial(name: str, a) -> np.ndarray:
     return a
 
 
-def simulate_batch(scenario: Scenario, p0, w0, settle_tol: float = 1e-3,
+def simulate_batch(scenario: Scenario, p0, w0, settle_tol: float = SETTLE_TOL,
                    lift_limit: Optional[float] = None, record: bool = False,
                    progress: Optional[Callable[[int], None]] = None,
                    mark_time: Optional[float] = None,

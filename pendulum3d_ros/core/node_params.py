@@ -22,6 +22,7 @@ from pendulum3d_ros.core.perturbation import Perturbation
 from pendulum3d_ros.core.plant import Disturbance, PlantParams
 from pendulum3d_ros.core.plant_loop import Mode
 from pendulum3d_ros.core.reference import ConstantReference, SinusoidReference
+from pendulum3d_ros.core.summary import SETTLE_TOL
 from pendulum3d_ros.core.vec3 import Vec, ZERO
 
 
@@ -116,7 +117,7 @@ class ControllerLoop:
 class Summary:
     """What the controller's run summary counts as settled (core/summary.py)."""
 
-    settle_tol: float = described(1e-3, '|x1| below which the run summary counts the run as '
+    settle_tol: float = described(SETTLE_TOL, '|x1| below which the run summary counts the run as '
                                   'settled', 1e-12, 1e6, True)
 
 

@@ -23,7 +23,7 @@ from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.perturbation import Actuator, sensor_for, true_plant
 from pendulum3d_ros.core.plant import step
-from pendulum3d_ros.core.summary import law_list, RunSummary, unjoined_steps
+from pendulum3d_ros.core.summary import law_list, RunSummary, SETTLE_TOL, unjoined_steps
 from pendulum3d_ros.core.vec3 import Vec
 
 
@@ -71,7 +71,7 @@ def describe(scenario: Scenario) -> dict:
             'duration': scenario.duration}
 
 
-def simulate(scenario: Scenario, settle_tol: float = 1e-3,
+def simulate(scenario: Scenario, settle_tol: float = SETTLE_TOL,
              progress: Optional[Callable[[float], None]] = None,
              switches: Optional[Dict[int, ControllerConfig]] = None,
              lift_limit: Optional[float] = DEFAULT_LIFT_LIMIT) -> RunResult:

@@ -20,6 +20,10 @@ from typing import Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
 from pendulum3d_ros.core.vec3 import dot, FloatMath, sub, Vec, ZERO
 
+#: |x1| below which a run counts as settled, unless told otherwise: every run's default (the
+#: controller's `settle_tol` parameter, RunSpec, the offline commands, the studies).
+SETTLE_TOL = 1e-3
+
 #: The keys `RunSummary.metrics` returns, in the order of `simulate --json`.
 METRIC_KEYS = ('settling_time_s', 'attitude_error_at_tc', 'final_attitude_error',
                'max_sliding_norm', 'peak_torque_norm', 'overshoot_pct',
@@ -63,7 +67,7 @@ class RunSummary:
     entries are this one code.
     """
 
-    def __init__(self, T_c: float, settle_tol: float = 1e-3, xp=FloatMath):
+    def __init__(self, T_c: float, settle_tol: float = SETTLE_TOL, xp=FloatMath):
         self.T_c, self.settle_tol, self.xp = T_c, settle_tol, xp
         self.steps = 0
         self._t_end = 0.0
@@ -241,7 +245,7 @@ def explain_unjoined(unjoined: dict, steps: int) -> List[str]:
 
 
 def summarize_series(t: Sequence[float], x1: Sequence, s: Sequence, u: Sequence, T_c: float,
-                     settle_tol: float = 1e-3) -> dict:
+                     settle_tol: float = SETTLE_TOL) -> dict:
     """Return the `METRIC_KEYS` of whole series (a `RunSummary` fed every sample)."""
     summary = RunSummary(T_c, settle_tol)
     for sample in zip(t, x1, s, u):

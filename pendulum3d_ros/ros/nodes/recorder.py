@@ -283,10 +283,7 @@ class Recorder(PolledReaders, Node):
         settings['custom_data'] = parse_custom_data(self._value('custom_data', []) or [])
         if not settings['output']:
             raise ParameterError('parameter output (the bag folder) is required')
-        if settings['compression'] not in COMPRESSIONS:
-            raise ParameterError(
-                f'parameter compression must be one of {", ".join(COMPRESSIONS)}, '
-                f'not {settings["compression"]!r}')
+        # The compression is BagWriter's to check (its BagError ends the node, exit 2).
         pattern = settings['topic_pattern'] or ''
         try:
             settings['topic_pattern'] = re.compile(pattern) if pattern else None
