@@ -66,7 +66,7 @@ def test_a_wrong_kind_at_start_is_one_line_and_exit_2(node):
     assert proc.returncode == 2, err
     assert 'Traceback' not in err
     line = [text for text in err.splitlines() if 'error' in text]
-    assert line == ["[plant] error: node plant: parameter duration must be a double, got "
+    assert line == ['[plant] error: node plant: parameter duration must be a double, got '
                     "'long' (string)"], err
 
 

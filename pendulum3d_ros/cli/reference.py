@@ -92,13 +92,13 @@ def _description(descriptor) -> str:
 
 def parameter_table(node: str) -> str:
     """Return the Markdown table of `node`'s parameters."""
-    lines = ['| name | type | default | range | read-only | description |',
+    lines = ['| name | type | default | range | changes at run time | description |',
              '|---|---|---|---|---|---|']
     for name, value, descriptor in declarations(node):
         kind, default = _type_and_default(value)
         default = default.replace('|', '\\|')
         lines.append(f'| `{name}` | {kind} | {default} | '
-                     f'{_range(descriptor)} | {"yes" if descriptor.read_only else "no"} | '
+                     f'{_range(descriptor)} | {"no" if descriptor.read_only else "yes"} | '
                      f'{_description(descriptor)} |')
     return '\n'.join(lines)
 
@@ -110,10 +110,31 @@ def parameters_page() -> str:
              'enforces; the cross-parameter rules are checked when a value is set, and a '
              'refusal names the parameter, the value and the rule). The values of a run come '
              'from `config/<scenario>.yaml`, whose `/**` section holds what every node '
-             'shares.\n']
+             'shares. A double takes an integer as that double (`duration:=300`, `ros2 param '
+             'set /controller gptsmc.kappa 1`); a value of another kind is refused naming the '
+             'node, the parameter, the type and the value. A parameter that does not change at '
+             'run time is read-only: `ros2 param set` is refused with the reason.\n',
+             '## A run\n\nThe options of one run (`core/run_spec.py` `RunSpec`): `pendulum3d '
+             "run`'s `--name-with-dashes` options and the launch file's `name:=` arguments are "
+             'these; an empty default is the one the description names.\n\n'
+             + run_table() + '\n']
     for node in NODES:
         parts.append(f'## {node}\n\n{parameter_table(node)}\n')
     return '\n'.join(parts)
+
+
+def run_table() -> str:
+    """Return the Markdown table of RunSpec's fields."""
+    from pendulum3d_ros.core.run_spec import spec_params, to_text
+    from pendulum3d_ros.ros.node_set import NOT_LAUNCHED
+    lines = ['| name | default | range | launch argument | description |',
+             '|---|---|---|---|---|']
+    for p in spec_params():
+        bounds = f'[{p.low:g}, {p.high:g}]' if p.low is not None else ''
+        text = p.description.replace('|', '\\|')
+        lines.append(f'| `{p.name}` | {to_text(p.default)} | {bounds} | '
+                     f'{"no" if p.name in NOT_LAUNCHED else "yes"} | {text} |')
+    return '\n'.join(lines)
 
 
 def topics_page() -> str:

@@ -88,7 +88,7 @@ def declare(node, specs: Sequence[Spec]) -> None:
     """
     # rclpy 7.1 has no public view of the start-up values (params files, -p) before a
     # declaration checks their type against the default's; they are kept here.
-    overrides = node._parameter_overrides
+    overrides = getattr(node, '_parameter_overrides', {})
     for s in specs:
         if s.name in overrides:
             overrides[s.name] = _typed_at_start(node, s, overrides[s.name])
