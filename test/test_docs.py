@@ -53,9 +53,13 @@ def test_parameter_tables_hold_every_declared_parameter_with_its_flags():
         assert f'| `{spec.name}` |' in page, spec.name
     rows = reference.parameter_table('plant').splitlines()
     dt = next(r for r in rows if r.startswith('| `dt` |'))
-    assert dt.split(' | ')[1:5] == ['double', '0.001', '[1e-06, 1]', 'yes'], dt
+    # Changes at run time: no (read-only while the set runs), as for every plant parameter.
+    assert dt.split(' | ')[1:5] == ['double', '0.001', '[1e-06, 1]', 'no'], dt
     duration = next(r for r in rows if r.startswith('| `duration` |'))
     assert duration.split(' | ')[4] == 'no', duration
+    kappa = next(r for r in reference.parameter_table('controller').splitlines()
+                 if r.startswith('| `gptsmc.kappa` |'))
+    assert kappa.split(' | ')[4] == 'yes', kappa
     recorder = reference.parameter_table('recorder')
     assert '| `output` | string | (unset) |' in recorder
     assert '| `max_bag_size` | integer | 0 |' in recorder
@@ -92,7 +96,7 @@ def test_no_help_lists_a_long_run_of_choices():
 
 
 @pytest.mark.parametrize('argv, expected', [
-    (['run', '--realtime-priority', '100'], '100 is outside [0, 99] (SCHED_FIFO priority)'),
+    (['run', '--realtime-priority', '100'], '100 is outside [0, 99] (realtime_priority)'),
     (['study', 'montecarlo', '--n', '0'], '0 is outside [1, '),
     (['study', 'montecarlo', '--n', 'many'], "'many' is not a whole number"),
 ])

@@ -27,7 +27,7 @@ from pendulum3d_ros.core import config
 from pendulum3d_ros.ros import convert, environment, final_report, qos, topics
 from pendulum3d_ros.ros.launch import LaunchError, READY_TIMEOUT
 from pendulum3d_ros.ros.node_main import make_executor
-from pendulum3d_ros.ros.node_set import controller_values, STOP_TIMEOUT
+from pendulum3d_ros.ros.node_set import STOP_TIMEOUT
 from pendulum3d_ros.ros.processes import node_command, REPORTS, tail
 import rclpy
 from rclpy.signals import SignalHandlerOptions
@@ -51,7 +51,9 @@ class DdsAnswers:
 
 
 def _overrides(path: Path, scenario: config.Scenario, parameters: dict) -> None:
-    values = {**controller_values(scenario, parameters), 'use_sim_time': False}
+    # The controller's `--set` values as the run gives them (config.route_assignments).
+    values = {**config.route_assignments(parameters).get('controller', {}),
+              'controller': scenario.controller.kind.value, 'use_sim_time': False}
     path.write_text(yaml.safe_dump({
         'controller': {'ros__parameters': values},
         '/**': {'ros__parameters': {'dt': scenario.dt}}}))
