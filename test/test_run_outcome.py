@@ -12,13 +12,14 @@ import pytest
 
 def test_a_report_is_written_whole_and_read_back(tmp_path):
     env = {final_report.REPORTS_ENV: str(tmp_path)}
+    # A node without a report schema (final_report.SCHEMAS): the file's mechanics alone.
     figures = {'messages': 12, 'lost': {'/x1': 3}}
-    path = final_report.write('recorder', figures, env)
-    assert path == tmp_path / 'recorder.json'
+    path = final_report.write('probe', figures, env)
+    assert path == tmp_path / 'probe.json'
     assert json.loads(path.read_text()) == figures
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['recorder.json']   # no temp file
-    final_report.write('recorder', {'messages': 13}, env)      # replaced, not appended
-    assert final_report.read(tmp_path) == {'recorder': {'messages': 13}}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['probe.json']   # no temp file
+    final_report.write('probe', {'messages': 13}, env)      # replaced, not appended
+    assert final_report.read(tmp_path) == {'probe': {'messages': 13}}
 
 
 def test_without_a_folder_nothing_is_written(tmp_path):
@@ -46,7 +47,7 @@ class _Closing:
 
 
 class _Node(final_report.FinalReportFile, _Closing):
-    NODE_NAME = 'controller'
+    NODE_NAME = 'probe'
 
     def final_report(self):
         return {'laws': [[0, 'gptsmc']]}
@@ -57,7 +58,7 @@ def test_a_node_writes_its_report_once_and_closes_as_before(tmp_path, monkeypatc
     node = _Node()
     node.close()
     node.close()
-    report = final_report.read(tmp_path)['controller']
+    report = final_report.read(tmp_path)['probe']
     # With what the process cost: its id and CPU time so far (the benchmark's accounting).
     process = report.pop('process')
     assert process['pid'] == os.getpid() and 0 < process['cpu_s'] <= time.process_time()
@@ -70,7 +71,7 @@ def test_an_unwritable_folder_is_said_and_the_node_still_closes(tmp_path, monkey
     node = _Node()
     node.close()
     assert node.closed == 1
-    assert '[controller] error: the final report was not written' in capsys.readouterr().err
+    assert '[probe] error: the final report was not written' in capsys.readouterr().err
 
 
 def test_what_the_recorder_lost_fails_the_run(tmp_path):

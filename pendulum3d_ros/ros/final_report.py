@@ -9,6 +9,9 @@ none, never a part (a node killed mid-write leaves no report). Nothing here depe
 format (``RCUTILS_CONSOLE_OUTPUT_FORMAT``): the log line `final report: {JSON}` is for people.
 """
 
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
 import json
 import os
 from pathlib import Path
@@ -18,9 +21,118 @@ import time
 from typing import Dict, Mapping, Optional
 
 from pendulum3d_ros.core import jsonfile
+from pendulum3d_ros.core.exceptions import Pendulum3dError
 
 REPORTS_ENV = 'PENDULUM3D_REPORTS'
 SUFFIX = '.json'
+
+
+class ReportError(Pendulum3dError, ValueError):
+    """A final report that is not the node's schema (or not JSON)."""
+
+
+@dataclass(frozen=True)
+class Process:
+    """What a node's process cost: its id and CPU time [s] (every thread)."""
+
+    pid: int
+    cpu_s: float
+
+
+@dataclass(frozen=True)
+class PlantReport:
+    """The plant's final report: the loop's counts (core/plant_loop.py `figures`)."""
+
+    t: float                         # [s] sim time reached
+    steps: int
+    timeouts: int
+    stale: int
+    bad: int
+    on_time: int
+    late: int
+    missing: int
+    held: int
+    held_s: float
+    rejected: dict                   # {reason: count}
+    state_finite: bool
+    max_torque: float                # [N m]
+    last_state_ns: int               # -1: no state published
+    scheduling: str
+    process: Process
+    paced: Optional[dict] = None     # paced lockstep: rate, fell_behind, lost_s
+    # Real time; a percentile past the histogram's last bin is None (null).
+    latency_p50_ms: Optional[float] = None
+    latency_p99_ms: Optional[float] = None
+    steps_per_s_wall: Optional[float] = None
+
+
+@dataclass(frozen=True)
+class ControllerReport:
+    """The controller's final report: refusals, losses, the laws and the run summary."""
+
+    rejected: dict
+    lost_commands: int
+    dropped_states: int
+    dropped_commands: int
+    waiting_states: int
+    max_torque: float
+    laws: list                       # [[ns the law answered first, name], ...]
+    summary: Optional[dict]          # core.summary AnswerSummary.report(); None: no state
+    process: Process
+
+
+@dataclass(frozen=True)
+class ReferenceReport:
+    """The reference's final report: the command batches sent."""
+
+    batches: int
+    process: Process
+
+
+@dataclass(frozen=True)
+class RecorderReport:
+    """The recorder's final report (its other counts are kept, not typed)."""
+
+    messages: int
+    finished: bool                   # metadata.yaml written
+    lost: dict                       # {topic: messages DDS will never deliver}
+    process: Process
+
+
+#: Each node's report record; a node not named here writes any JSON object.
+SCHEMAS = {'plant': PlantReport, 'controller': ControllerReport, 'reference': ReferenceReport,
+           'recorder': RecorderReport}
+_JSON_TYPES = {'int': (int,), 'float': (int, float), 'bool': (bool,), 'str': (str,),
+               'dict': (dict,), 'list': (list,)}
+
+
+def _parse(cls, name: str, figures):
+    if not isinstance(figures, dict):
+        raise ReportError(f'{name}: not a JSON object')
+    values = {}
+    for f in fields(cls):
+        if f.name not in figures:
+            if f.default is None:
+                values[f.name] = None
+                continue
+            raise ReportError(f'{name}: no {f.name}')
+        value = figures[f.name]
+        kind = str(f.type).replace('Optional[', '').rstrip(']')
+        if kind == 'Process':
+            value = _parse(Process, f'{name}.process', value)
+        elif value is None and 'Optional' in str(f.type):
+            pass
+        elif not isinstance(value, _JSON_TYPES[kind]) or (
+                kind in ('int', 'float') and isinstance(value, bool)):
+            raise ReportError(f'{name}: {f.name} = {value!r} is not a {kind}')
+        values[f.name] = value
+    return cls(**values)
+
+
+def check(node: str, figures: dict):
+    """Return `node`'s report record of `figures`; ReportError if not of its schema."""
+    cls = SCHEMAS.get(node)
+    return figures if cls is None else _parse(cls, f'{node} report', figures)
 
 
 def folder(env: Optional[Mapping] = None) -> Optional[Path]:
@@ -55,7 +167,12 @@ def read(where: os.PathLike) -> Dict[str, dict]:
     """Return {node: figures} of the reports in folder `where` (none if it does not exist)."""
     found = {}
     for path in sorted(Path(where).glob(f'*{SUFFIX}')):
-        found[path.name[:-len(SUFFIX)]] = json.loads(path.read_text(), parse_constant=_strict)
+        node = path.name[:-len(SUFFIX)]
+        try:
+            found[node] = json.loads(path.read_text(), parse_constant=_strict)
+        except ValueError as error:
+            raise ReportError(f'{path}: {error}') from None
+        check(node, found[node])
     return found
 
 
@@ -69,7 +186,7 @@ def clear(where: os.PathLike) -> Path:
 
 
 def _strict(word: str):
-    raise ValueError(f'a final report holds {word}, which is not JSON')
+    raise ValueError(f'{word} is not JSON')
 
 
 class FinalReportFile:

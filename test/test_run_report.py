@@ -1,0 +1,36 @@
+"""
+A run's reports on the way back are strict JSON: every node's final report and `run --json`.
+
+A real-time run whose torques go missing (each is older than the plant takes) is the case
+that wrote ``"latency_p99_ms": Infinity``: its files are parsed with a parser that refuses
+NaN and infinity, and checked against the report schema (`ros/final_report.py`).
+"""
+
+import json
+
+from helpers import finish, pendulum3d
+from pendulum3d_ros.ros import final_report
+from pendulum3d_ros.ros.environment import ros_environment
+import pytest
+
+pytestmark = pytest.mark.dds
+
+
+def _refuse(word):
+    raise ValueError(f'{word} is not JSON')
+
+
+def test_a_real_time_run_with_missing_torques_reports_strict_json(domain_id, tmp_path):
+    summary, logs = tmp_path / 'run.json', tmp_path / 'logs'
+    code, out, err = finish(pendulum3d(
+        'run', '--mode', 'realtime', '--duration', '1', '--no-viz', '--json', str(summary),
+        '--logs', str(logs), '--record', str(tmp_path / 'bag'),
+        '--set', 'torque_max_age=1e-6', env=ros_environment(domain_id)), timeout=300)
+    assert code in (0, 1), err
+    document = json.loads(summary.read_text(), parse_constant=_refuse)
+    assert document['realtime']['missing'] > 0, document['realtime']
+    files = sorted((logs / 'reports').glob('*.json'))
+    assert {f.stem for f in files} >= {'plant', 'controller', 'reference', 'recorder'}, files
+    for path in files:
+        report = json.loads(path.read_text(), parse_constant=_refuse)
+        final_report.check(path.stem, report)
