@@ -267,7 +267,7 @@ def test_real_time_says_when_too_few_torques_are_on_time():
 
 
 def test_rate_in_real_time_is_refused():
-    with pytest.raises(ParameterError, match='rate = 2 paces lockstep'):
+    with pytest.raises(ParameterError, match='rate 2 paces lockstep; realtime runs'):
         make_loop(Mode.REALTIME, rate=2.0)
 
 

@@ -110,6 +110,13 @@ class Throttle:
         return True
 
 
+def check_timing(mode: Mode, rate: float) -> None:
+    """Refuse (ParameterError) a rate outside lockstep: real time runs at the wall clock."""
+    if rate and mode is not Mode.LOCKSTEP:
+        raise ParameterError(f'rate {rate:g} paces lockstep; {mode.value} runs at the wall '
+                             'clock by itself (leave one of them out)')
+
+
 class PlantLoop:
     """The plant's stepping in lockstep, paced lockstep or real time (see the module)."""
 
@@ -120,9 +127,7 @@ class PlantLoop:
                  perturbation: Perturbation = Perturbation()):
         if dt_ns <= 0:
             raise ParameterError(f'dt must be > 0, not {dt_ns} ns')
-        if rate and mode is not Mode.LOCKSTEP:
-            raise ParameterError(f'rate = {rate:g} paces lockstep; real time runs at 1 x wall '
-                                 'time by itself (rate must be 0 there)')
+        check_timing(mode, rate)
         self.x, self.params, self.integrator = x, params, integrator
         self.actual = true_plant(params, perturbation)      # the plant the torque acts on
         self.sensor = sensor_for(perturbation)

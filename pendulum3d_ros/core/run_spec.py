@@ -22,7 +22,7 @@ from typing import Dict, List, Mapping, Optional, Tuple
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.node_params import Scheduling, Summary
 from pendulum3d_ros.core.param import described, fields_of, Param
-from pendulum3d_ros.core.plant_loop import Mode
+from pendulum3d_ros.core.plant_loop import check_timing, Mode
 import yaml
 
 #: The chunk compressions of a bag (bag/writer.py writes them).
@@ -101,9 +101,8 @@ class RunSpec:
         mode = self.mode
         if isinstance(mode, str):
             mode = _enum(Mode, 'mode', mode)
-        if self.rate is not None and mode is Mode.REALTIME and self.rate:
-            raise ParameterError(f'rate {self.rate:g} paces lockstep; realtime runs at the '
-                                 'wall clock by itself (leave one of them out)')
+        if mode is not None and self.rate is not None:
+            check_timing(mode, self.rate)
         rate = self.rate
         if rate is None:
             live = self.foxglove_port is not None and mode is None
