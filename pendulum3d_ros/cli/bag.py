@@ -43,6 +43,7 @@ from pendulum3d_ros.cli.options import (BAD_INPUT, bounded_int, exit_codes, leaf
 from pendulum3d_ros.cli.simulate import format_summary
 from pendulum3d_ros.cli.simulate import write_json
 from pendulum3d_ros.core.exceptions import BagError, ParameterError
+from pendulum3d_ros.core.pace import CLOCK_HZ
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -239,8 +240,9 @@ def _register_play(commands) -> None:
                       help='leave these topics out')
     play.add_argument('-m', '--remap', nargs='+', metavar='OLD:=NEW', default=[],
                       help='publish topic OLD as NEW')
-    play.add_argument('--clock', type=_positive, nargs='?', const=40.0, metavar='HZ',
-                      help='publish /clock with the bag time at HZ (default 40) of wall time, '
+    play.add_argument('--clock', type=_positive, nargs='?', const=CLOCK_HZ, metavar='HZ',
+                      help=f'publish /clock with the bag time at HZ (default {CLOCK_HZ:g}) of '
+                           'wall time, '
                            'for nodes with use_sim_time; the recorded /clock is left out')
     play.add_argument('-d', '--delay', type=non_negative(float, 'seconds'), default=0.0,
                       metavar='S', help='wait S seconds before playing (each loop; default 0)')

@@ -14,6 +14,9 @@ from array import array
 import math
 from typing import Optional
 
+#: /clock rate [Hz] of ``bag play --clock`` without a value (rosbag2's default).
+CLOCK_HZ = 40.0
+
 
 class Pace:
     """Deadlines of a playback at `rate` times the recorded pace, started at wall `t0_ns`."""

@@ -70,8 +70,6 @@ MAX_SLEEP_NS = 50_000_000
 #: rclcpp's default is 10, and a reliable reader that falls more than that behind a burst
 #: (a bag's messages sharing a log time, a rate above what the reader takes) loses the rest.
 DEFAULT_DEPTH = 1000
-#: /clock rate [Hz] of ``--clock`` without a value (rosbag2's default).
-DEFAULT_CLOCK_HZ = 40.0
 #: [s] waited at the end for reliable subscribers to acknowledge everything.
 DEFAULT_ACK_TIMEOUT = 5.0
 _CLOCK_TOPIC = '/clock'
