@@ -335,7 +335,8 @@ def test_realtime_mode_runs_at_1khz_and_reports(domain_id, tmp_path):
 
     outcome = run_closed_loop(RunSpec('upright', mode='realtime', duration=3.0, domain=domain_id,
                                       logs=str(tmp_path), realtime_priority=REALTIME_PRIORITY,
-                                      viz=True), progress=False, during=look)
+                                      viz=True, composed=False),      # three processes
+                              progress=False, during=look)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0, 'viz': 0}
     assert '/active_controller' in seen['read']
     assert not seen['read'] & {'/' + name for name in PER_STEP}, seen['read']

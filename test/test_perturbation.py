@@ -243,7 +243,7 @@ def test_a_params_file_block_and_set_carry_the_perturbation(tmp_path):
 
 
 @pytest.mark.parametrize('values, error, match', [
-    ({'perturbation.saturaton': 1.0}, ParameterError, r'--set perturbation.saturaton: no node '
+    ({'perturbation.saturaton': 1.0}, ParameterError, r'perturbation.saturaton: no node '
      r'of the set has this parameter.*perturbation.saturation'),
     ({'perturbation.saturation': -1.0}, ParameterError, r'perturbation.saturation'),
     ({'perturbation.attitude_noise': 5.0}, ParameterError,

@@ -165,7 +165,7 @@ COMMANDS = [
 def test_set_refuses_a_name_no_node_has_on_every_command(command, name, near, capsys):
     assert main([*command, '--set', f'{name}=1']) == 2
     err = capsys.readouterr().err
-    assert f'--set {name}: no node of the set has this parameter' in err, err
+    assert f'error: {name}: no node of the set has this parameter' in err, err
     assert near in err and err.count('\n') == 1, err
 
 

@@ -173,7 +173,8 @@ def test_compare_tunes_each_rival_to_the_gptsmc_peak_torque(tmp_path):
 
 @pytest.mark.parametrize('argv, match', [
     (['montecarlo', '--scheduler', 'localhost:8786'], 'must be a Dask scheduler address'),
-    (['sweep', '--param', 'gptsmc.nope', '--values', '1'], "unknown gptsmc gain(s) ['nope']"),
+    (['sweep', '--param', 'gptsmc.nope', '--values', '1'],
+     'gptsmc.nope: no node of the set has this parameter (did you mean'),
     (['sweep', '--param', 'gptsmc.T', '--values', '0.2,x'], 'must be numbers separated by'),
     (['sweep', '--param', 'gptsmc.T', '--values', '4.5'], 'T_c must exceed T'),
     (['sweep', '--param', 'lqr.k', '--values', '1'], 'must be one of gptsmc, gsmc, gfntsmc'),

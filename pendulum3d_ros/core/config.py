@@ -264,16 +264,17 @@ def route_assignments(assignments: Mapping[str, object]) -> Dict[str, Values]:
             targets = [n for n in NODE_PARAMS if key in by_name(n)]
         if not targets or key in BUILT_IN:
             near = difflib.get_close_matches(name, every, n=3)
-            raise ParameterError(f'--set {name}: no node of the set has this parameter'
+            raise ParameterError(f'{name}: no node of the set has this parameter'
                                  + (f' (did you mean {", ".join(near)}?)' if near else ''))
         if key in RUN_OPTIONS:
-            raise ParameterError(f"--set {name}: {key} is the run's ({RUN_OPTIONS[key]})")
+            raise ParameterError(f"{name}: {key} is the run's ({RUN_OPTIONS[key]})")
         for target in targets:
             param = by_name(target)[key]
             typed = _coerced(param, value)
             wrong = type_error(param, typed)
             if wrong:
-                raise ParameterError(f'--set {name}: {key} {wrong}')
+                where = name if key == name else f'{name}: {key}'
+                raise ParameterError(f'{where} {wrong}')
             routed.setdefault(target, {})[key] = typed
     return routed
 
