@@ -107,7 +107,10 @@ def test_another_law_gives_the_difference(recordings, tmp_path, capsys, scenario
     (['{talker}', '--scenario', 'upright'], 'holds no state, command, torque topic'),
     (['{upright}', '--set', 'gsmc.kappa=-1', '--controller', 'gsmc'], 'kappa'),
     (['{upright}', '--scenario', 'nowhere'], 'nowhere'),
-], ids=['missing-bag', 'no-state-topic', 'bad-set', 'bad-scenario'])
+    (['{upright}', '--set', 'nope.x=1'], 'nope.x: no node of the set has this parameter'),
+    (['{upright}', '--set', 'gsmc.kapa=1'], '(did you mean gsmc.kappa'),
+], ids=['missing-bag', 'no-state-topic', 'bad-set', 'bad-scenario', 'unknown-set',
+        'near-set'])
 def test_bad_input_is_named(recordings, tmp_path, capsys, args, message):
     names = {'missing': tmp_path / 'missing', 'talker': FIXTURES / 'talker',
              'upright': recordings['upright']}
