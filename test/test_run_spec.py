@@ -218,3 +218,15 @@ def test_a_report_holding_infinity_is_refused_on_reading(tmp_path):
     (tmp_path / 'plant.json').write_text('{"latency_p99_ms": Infinity}')
     with pytest.raises(ReportError, match='Infinity is not JSON'):
         read(tmp_path)
+
+
+def test_a_bags_custom_data_is_read_back_as_the_runs_spec(tmp_path):
+    from pendulum3d_ros.analysis.recording import spec_of
+    from pendulum3d_ros.core.exceptions import BagError
+    nodes = NodeSet.load('upright', controller='gsmc', parameters={'gsmc.c': 2.0},
+                         record=str(tmp_path / 'bag'))
+    spec = spec_of(nodes.custom_data(), tmp_path / 'bag')
+    assert spec == nodes.resolved() and spec.assignments() == {'gsmc.c': 2.0}
+    assert spec_of({'scenario': 'upright', 'wall_time_s': '3'}, 'b') == RunSpec()
+    with pytest.raises(BagError, match="bag b: custom_data dt:='fast' is not a number"):
+        spec_of({'dt': 'fast'}, 'b')

@@ -39,8 +39,9 @@ import numpy as np
 from pendulum3d_ros import bag
 from pendulum3d_ros.core.cdr import stamped_vector3
 from pendulum3d_ros.core.controllers import GptsmcGains
-from pendulum3d_ros.core.exceptions import BagError
+from pendulum3d_ros.core.exceptions import BagError, ParameterError
 from pendulum3d_ros.core.messages import stamp_to_ns
+from pendulum3d_ros.core.run_spec import from_texts, RunSpec, spec_params
 from pendulum3d_ros.core.summary import law_list, SETTLE_TOL
 from pendulum3d_ros.core.topics import topic
 
@@ -264,6 +265,21 @@ class Recording:
         stamps = sorted(samples)
         t = np.array(stamps, dtype=np.int64) * 1e-9
         return t, np.array([samples[k] for k in stamps], dtype=float).reshape(-1, 3)
+
+
+def spec_of(custom_data: dict, path) -> RunSpec:
+    """
+    Return the RunSpec a bag's custom_data describes (`NodeSet.custom_data` wrote it).
+
+    Keys that are no RunSpec field (``T_c``, ``wall_time_s``) are left out; a key a bag of an
+    older version lacks takes the field's default. Raises BagError on a value it cannot read.
+    """
+    names = {p.name for p in spec_params()}
+    try:
+        return from_texts({k: str(v) for k, v in custom_data.items() if k in names},
+                          'custom_data')
+    except ParameterError as error:
+        raise BagError(f'bag {path}: {error}') from None
 
 
 def find_topics(bag_dir, names) -> dict:

@@ -31,7 +31,7 @@ from typing import Dict, List, Optional, Tuple
 
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.figures import finish_figure, new_figure
-from pendulum3d_ros.analysis.recording import find_topics, stamped_vector
+from pendulum3d_ros.analysis.recording import find_topics, spec_of, stamped_vector
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.control_step import ControlStep
 from pendulum3d_ros.core.controllers import ControllerConfig
@@ -112,12 +112,13 @@ def replay_setup(bag_dir, controller: Optional[str] = None, parameters: Optional
     if not kind:
         raise BagError(f'bag {bag_dir} names no controller (no custom_data controller, no '
                        'active_controller): give --controller')
-    dt = custom.get('dt')
-    loaded = config.load_scenario(scenario, controller=kind, parameters=parameters,
-                                  dt=float(dt) if dt else None)
+    # The run's own --set values first (its custom_data), then the replay's.
+    run = spec_of(custom, bag_dir)
+    parameters = {**run.assignments(), **(parameters or {})}
+    loaded = config.load_scenario(scenario, controller=kind, parameters=parameters, dt=run.dt)
     return ReplaySetup(bag_dir, topics, scenario, loaded, loaded.controller,
                        config.plant_from_values(loaded.values['controller']), recorded,
-                       dict(parameters or {}))
+                       parameters)
 
 
 @dataclass
