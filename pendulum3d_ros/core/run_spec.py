@@ -19,9 +19,11 @@ import math
 import os
 from typing import Dict, List, Mapping, Optional, Tuple
 
+from pendulum3d_ros.core.controllers import ControllerKind
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.node_params import Scheduling, Summary
 from pendulum3d_ros.core.param import described, fields_of, Param
+from pendulum3d_ros.core.plant import Integrator
 from pendulum3d_ros.core.plant_loop import check_timing, Mode
 import yaml
 
@@ -37,7 +39,8 @@ FOXGLOVE_PORT = 8765
 
 #: Each field's choices (the texts a launch argument or custom_data may hold).
 CHOICES = {'mode': tuple(m.value for m in Mode), 'compression': COMPRESSIONS,
-           'controller': ('gptsmc', 'gsmc', 'gfntsmc'), 'integrator': ('euler', 'rk4')}
+           'controller': tuple(k.value for k in ControllerKind),
+           'integrator': tuple(i.value for i in Integrator)}
 
 Assignments = Tuple[Tuple[str, object], ...]
 
