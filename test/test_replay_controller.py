@@ -13,6 +13,7 @@ from pathlib import Path
 
 from pendulum3d_ros.cli.main import main as cli_main
 from pendulum3d_ros.core.config import load_scenario
+from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros.launch import run_closed_loop
 import pytest
@@ -33,10 +34,11 @@ def recordings(module_domain_id, tmp_path_factory):
     bags = {}
     for scenario in SCENARIOS:
         bags[scenario] = root / scenario
-        outcome = run_closed_loop(scenario, duration=1.0, domain_id=module_domain_id,
-                                  record=str(bags[scenario]), progress=False,
-                                  log_dir=str(root / f'{scenario}_logs'),
-                                  plant_parameters={'torque_timeout': 120.0})
+        outcome = run_closed_loop(RunSpec(scenario, duration=1.0, domain=module_domain_id,
+                                          record=str(bags[scenario]),
+                                          logs=str(root / f'{scenario}_logs'),
+                                          parameters={'torque_timeout': 120.0},
+                                          viz=False), progress=False)
         assert not outcome.messages, outcome.messages
     return bags
 
@@ -105,7 +107,10 @@ def test_another_law_gives_the_difference(recordings, tmp_path, capsys, scenario
     (['{talker}', '--scenario', 'upright'], 'holds no state, command, torque topic'),
     (['{upright}', '--set', 'gsmc.kappa=-1', '--controller', 'gsmc'], 'kappa'),
     (['{upright}', '--scenario', 'nowhere'], 'nowhere'),
-], ids=['missing-bag', 'no-state-topic', 'bad-set', 'bad-scenario'])
+    (['{upright}', '--set', 'nope.x=1'], 'nope.x: no node of the set has this parameter'),
+    (['{upright}', '--set', 'gsmc.kapa=1'], '(did you mean gsmc.kappa'),
+], ids=['missing-bag', 'no-state-topic', 'bad-set', 'bad-scenario', 'unknown-set',
+        'near-set'])
 def test_bad_input_is_named(recordings, tmp_path, capsys, args, message):
     names = {'missing': tmp_path / 'missing', 'talker': FIXTURES / 'talker',
              'upright': recordings['upright']}

@@ -18,7 +18,7 @@ recorded in a namespace reads too):
 
 - controller: the first ``/active_controller`` message (None when there is none);
 - dt: the median difference of the ``/x1`` stamps; duration: steps * dt;
-- T_c: 4.0 s (the paper's), with a note; settle_tol: 1e-3;
+- T_c: the GPTSMC's default (4.0 s, the paper's), with a note; settle_tol: a run's default;
 - scenario, integrator: None (the figures then go to ``run_fig2..5``);
 - wall_time_s: the bag's duration from metadata.yaml, i.e. the span of the log (receive)
   times of its messages. With ``use_sim_time`` that is sim time, not the wall time the run
@@ -38,15 +38,17 @@ import sys
 import numpy as np
 from pendulum3d_ros import bag
 from pendulum3d_ros.core.cdr import stamped_vector3
-from pendulum3d_ros.core.exceptions import BagError
+from pendulum3d_ros.core.controllers import GptsmcGains
+from pendulum3d_ros.core.exceptions import BagError, ParameterError
 from pendulum3d_ros.core.messages import stamp_to_ns
-from pendulum3d_ros.core.summary import law_list
+from pendulum3d_ros.core.run_spec import from_texts, RunSpec, spec_params
+from pendulum3d_ros.core.summary import law_list, SETTLE_TOL
 from pendulum3d_ros.core.topics import topic
 
-#: T_c [s] assumed when a bag's custom_data has none (the paper's value).
-DEFAULT_T_C = 4.0
-#: |x1| below which a run counts as settled, when neither asked nor in custom_data.
-DEFAULT_SETTLE_TOL = 1e-3
+#: T_c [s] assumed when a bag's custom_data has none (the GPTSMC's default, the paper's value).
+DEFAULT_T_C = GptsmcGains().T_c
+#: |x1| below which a run counts as settled, when neither asked nor in custom_data: a run's.
+DEFAULT_SETTLE_TOL = SETTLE_TOL
 #: Scenario name of bags whose custom_data does not tell it.
 UNKNOWN_SCENARIO = 'run'
 #: Series longer than this are decimated (min and max per bucket) before plotting.
@@ -263,6 +265,21 @@ class Recording:
         stamps = sorted(samples)
         t = np.array(stamps, dtype=np.int64) * 1e-9
         return t, np.array([samples[k] for k in stamps], dtype=float).reshape(-1, 3)
+
+
+def spec_of(custom_data: dict, path) -> RunSpec:
+    """
+    Return the RunSpec a bag's custom_data describes (`NodeSet.custom_data` wrote it).
+
+    Keys that are no RunSpec field (``T_c``, ``wall_time_s``) are left out; a key a bag of an
+    older version lacks takes the field's default. Raises BagError on a value it cannot read.
+    """
+    names = {p.name for p in spec_params()}
+    try:
+        return from_texts({k: str(v) for k, v in custom_data.items() if k in names},
+                          'custom_data')
+    except ParameterError as error:
+        raise BagError(f'bag {path}: {error}') from None
 
 
 def find_topics(bag_dir, names) -> dict:
