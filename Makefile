@@ -29,18 +29,21 @@ $(STAMP): requirements.txt constraints.txt setup.py
 	for exe in $(VENV)/lib/pendulum3d_ros/*; do ln -sf "../lib/pendulum3d_ros/$${exe##*/}" $(VENV)/bin/; done
 	touch $(STAMP)
 
-# .venv as the package's ament prefix, as `colcon build` installs it (setup.py data_files, which
-# an editable install leaves out): the marker in the ament index and share/pendulum3d_ros, so
-# that `ros2 run`, `ros2 launch` and `ros2 pkg` find the package (and lib/pendulum3d_ros, where
-# setup.cfg puts the executables). Links into this checkout, so that edits show up.
-$(AMENT): $(STAMP) Makefile
-	mkdir -p $(VENV)/share/ament_index/resource_index/packages $(VENV)/share/pendulum3d_ros
-	ln -sf "$(CURDIR)/resource/pendulum3d_ros" \
-	  $(VENV)/share/ament_index/resource_index/packages/pendulum3d_ros
-	@# rm first: a `pip install .` leaves real folders there, which ln would link into.
-	for item in package.xml config launch foxglove; do \
-	  rm -rf "$(VENV)/share/pendulum3d_ros/$$item"; \
-	  ln -s "$(CURDIR)/$$item" "$(VENV)/share/pendulum3d_ros/$$item"; done
+# .venv as the package's ament prefix, laid out as `colcon build --symlink-install` lays out
+# install/ (setup.py's data_files, which an editable install leaves out): real folders and one
+# link per file into this checkout, made by colcon's own `symlink_data` command, so that edits
+# show up and `ros2 launch`'s os.walk (which follows no link to a folder) finds every file. The
+# marker in the ament index and share/pendulum3d_ros let `ros2 run`, `ros2 launch` and
+# `ros2 pkg` find the package (and lib/pendulum3d_ros, where setup.cfg puts the executables).
+# The folders are prerequisites too: a file added to or removed from one remakes the prefix.
+SHARED := config launch foxglove resource
+COLCON_COMMANDS = $$($(PY) -c 'import colcon_core.task.python as m, os; \
+  print(os.path.join(os.path.dirname(m.__file__), "colcon_distutils_commands"))')
+$(AMENT): $(STAMP) Makefile setup.py package.xml $(SHARED) $(wildcard $(addsuffix /*,$(SHARED)))
+	@# rm first: a `pip install .` leaves copies there, and an older prefix linked whole folders.
+	rm -rf $(VENV)/share/pendulum3d_ros $(VENV)/share/ament_index/resource_index/packages/pendulum3d_ros
+	PYTHONPATH=$(COLCON_COMMANDS) PYTHONWARNINGS=ignore \
+	  $(PY) setup.py --quiet symlink_data --install-dir "$(CURDIR)/$(VENV)"
 	touch $(AMENT)
 
 demo: $(STAMP) $(AMENT)

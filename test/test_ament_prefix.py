@@ -1,14 +1,18 @@
 """
 The pip path's environment as an ament prefix: what `ros2 run` and `ros2 launch` look up.
 
-`make setup` makes .venv (sys.prefix here) the package's prefix as `colcon build` makes
-install/: the marker in the ament index, share/pendulum3d_ros (package.xml, config, launch,
-foxglove: links into the checkout) and the executables in lib/pendulum3d_ros. The lookups are
+`make setup` makes .venv (sys.prefix here) the package's prefix as `colcon build
+--symlink-install` makes install/: setup.py's data_files (the marker in the ament index,
+share/pendulum3d_ros with package.xml, config, launch, foxglove) as real folders holding one link
+per file into the checkout, and the executables in lib/pendulum3d_ros. The lookups are
 ament_index_python's, which ros2cli uses: `ros2 run` runs
-get_package_prefix(package)/lib/package/EXECUTABLE, `ros2 launch` and the launch file read
-get_package_share_directory(package).
+get_package_prefix(package)/lib/package/EXECUTABLE, the launch file reads
+get_package_share_directory(package), and `ros2 launch PACKAGE FILE` finds FILE by
+ros2launch's get_share_file_path_from_package: an os.walk of the share folder, which follows no
+link to a folder, so a folder linked whole is empty to it.
 """
 
+from distutils.core import run_setup
 import filecmp
 import importlib.metadata
 import os
@@ -20,13 +24,30 @@ import xml.etree.ElementTree as ElementTree
 from ament_index_python.packages import (get_package_prefix, get_package_share_directory,
                                          get_packages_with_prefixes)
 import pytest
+import setuptools  # noqa: F401 (before distutils: setuptools' own copy, as colcon runs it)
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = 'pendulum3d_ros'
 PREFIX = Path(sys.prefix)
 EXECUTABLES = {'plant', 'controller', 'reference', 'recorder', 'composed', 'viz', 'pendulum3d'}
-# What setup.py's data_files install under share/pendulum3d_ros (colcon's layout).
-SHARED = {'config': '*.yaml', 'launch': '*.launch.py', 'foxglove': '*.json'}
+
+
+def _data_files() -> dict:
+    """Return setup.py's data_files as {path in the prefix: source path in the checkout}."""
+    cwd = os.getcwd()
+    try:
+        os.chdir(ROOT)
+        distribution = run_setup(str(ROOT / 'setup.py'), stop_after='init')
+    finally:
+        os.chdir(cwd)
+    return {f'{folder}/{Path(source).name}': ROOT / source
+            for folder, sources in distribution.data_files for source in sources}
+
+
+def _walked(top: Path) -> dict:
+    """Return {path relative to top: path} of the files os.walk finds, as ros2launch walks."""
+    return {(Path(root) / name).relative_to(top).as_posix(): Path(root) / name
+            for root, _, files in os.walk(top) for name in files}
 
 
 @pytest.fixture(autouse=True)
@@ -59,11 +80,24 @@ def test_the_share_folder_holds_what_colcon_installs():
     manifest = ElementTree.parse(share / 'package.xml').getroot()
     assert manifest.findtext('name') == PACKAGE
     assert manifest.findtext('export/build_type') == 'ament_python'
-    for folder, pattern in SHARED.items():
-        assert sorted(p.name for p in (share / folder).glob(pattern)) == sorted(
-            p.name for p in (ROOT / folder).glob(pattern)), folder
-    assert (share / 'config' / 'upright.yaml').is_file()
-    assert (share / 'launch' / 'pendulum3d.launch.py').is_file()
+    # The walk follows no link to a folder: what it finds is in real folders, as colcon has it.
+    installed = {f'share/{PACKAGE}/{path}': file for path, file in _walked(share).items()}
+    marker = f'share/ament_index/resource_index/packages/{PACKAGE}'
+    if (PREFIX / marker).is_file():
+        installed[marker] = PREFIX / marker
+    expected = _data_files()
+    assert {f'share/{PACKAGE}/launch/pendulum3d.launch.py',
+            f'share/{PACKAGE}/config/upright.yaml', marker} <= set(expected)
+    assert sorted(installed) == sorted(expected)
+    assert all(file.is_file() for file in installed.values())
+
+
+def test_ros2_launch_finds_the_launch_file_by_package():
+    # ros2launch.api.get_share_file_path_from_package, as `ros2 launch PACKAGE FILE` calls it.
+    share = get_package_share_directory(PACKAGE)
+    found = [os.path.join(root, name) for root, _, files in os.walk(share)
+             for name in files if name == 'pendulum3d.launch.py']
+    assert found == [os.path.join(share, 'launch', 'pendulum3d.launch.py')]
 
 
 def test_the_share_folder_is_this_checkouts():
@@ -72,7 +106,5 @@ def test_the_share_folder_is_this_checkouts():
     if linked != ROOT:
         # Worktrees sharing one .venv: `make setup` linked it into the checkout it ran in.
         pytest.skip(f'{PREFIX} is the ament prefix of {linked}, not of {ROOT}')
-    files = ['package.xml'] + [f'{folder}/{p.name}' for folder, pattern in SHARED.items()
-                               for p in (ROOT / folder).glob(pattern)]
-    _, mismatch, errors = filecmp.cmpfiles(share, ROOT, files, shallow=False)
-    assert not mismatch and not errors, (mismatch, errors)
+    for path, source in _data_files().items():
+        assert filecmp.cmp(PREFIX / path, source, shallow=False), path
