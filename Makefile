@@ -43,7 +43,7 @@ $(AMENT): $(STAMP) Makefile setup.py package.xml $(SHARED) $(wildcard $(addsuffi
 	@# rm first: a `pip install .` leaves copies there, and an older prefix linked whole folders.
 	rm -rf $(VENV)/share/pendulum3d_ros $(VENV)/share/ament_index/resource_index/packages/pendulum3d_ros
 	PYTHONPATH=$(COLCON_COMMANDS) PYTHONWARNINGS=ignore \
-	  $(PY) setup.py --quiet symlink_data --install-dir "$(CURDIR)/$(VENV)"
+	  $(PY) setup.py --quiet symlink_data --install-dir "$(abspath $(VENV))"
 	touch $(AMENT)
 
 demo: $(STAMP) $(AMENT)
