@@ -22,6 +22,11 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from std_msgs.msg import Header
 
+#: Set by a launcher of the package's own (`pendulum3d run`) to its pid: see end_with_launcher.
+LAUNCHER_ENV = 'PENDULUM3D_LAUNCHER_PID'
+_PR_SET_PDEATHSIG = 1                   # linux/prctl.h
+#: This process's parent as this module was imported: its launcher, unless that already died.
+_PARENT_AT_IMPORT = os.getppid()
 # How long one spin_once may wait before the loop checks `done` again [s].
 SPIN_PERIOD = 0.1
 #: [s] a node may take to end once stopped (a signal, or its spin done): see `bound_the_end`.
@@ -130,6 +135,39 @@ def return_free_memory() -> None:
     """Give the free memory of every heap back to the system (malloc_trim; elsewhere no-op)."""
     if _MALLOC_TRIM is not None:
         _MALLOC_TRIM(0)
+
+
+def end_with_launcher() -> None:
+    """
+    Be sent SIGTERM when the process that started this one dies, by any signal (Linux only).
+
+    The kernel's parent-death signal (prctl PR_SET_PDEATHSIG): a node started by `ros2 launch`
+    or `pendulum3d run` then ends through its SIGTERM handler (the recorder finishing its bag)
+    even when its launcher is killed with SIGKILL, or ends on SIGTERM without passing it on
+    (upstream launch does so). The signal comes when the launcher's thread that started the
+    node ends: launchers start their processes from the thread that lives as long as they do.
+    A launcher that died before the request is no longer this process's parent (LAUNCHER_ENV,
+    else the parent at this module's import): the process then ends at once, exit code 143.
+    """
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return                          # not Linux: a killed launcher leaves its nodes
+    if prctl(_PR_SET_PDEATHSIG, signal.SIGTERM) != 0:
+        return
+    launcher = os.environ.get(LAUNCHER_ENV, '')
+    launcher = int(launcher) if launcher.isdigit() else _PARENT_AT_IMPORT
+    if os.getppid() != launcher:
+        print(f'[{os.path.basename(sys.argv[0])}] its launcher (pid {launcher}) has ended: '
+              'not starting', file=sys.stderr)
+        raise SystemExit(128 + signal.SIGTERM)
+
+
+def start_node_process() -> None:
+    """Do what every node's process does first: end with its launcher, loopback DDS, dumps."""
+    end_with_launcher()
+    environment.apply_to_this_process()     # loopback DDS before the participant exists
+    enable_stack_dumps()
 
 
 # The stop signals this process received (`_note_signal`).
@@ -275,12 +313,12 @@ def run(*node_types, args=None) -> int:
     SIGINT and SIGTERM are noted only (not rclpy's handlers, which shut the context down at
     any instant, a node then logging to a /rosout it can no longer publish on): the spin loop
     ends at its next turn (`stop_if_asked`), each node is destroyed, its `close()` logs its
-    final report, the context is shut down last, and the exit code is 0. A node that meets
+    final report, the context is shut down last, and the exit code is 0. The launcher's end
+    is such a SIGTERM (`end_with_launcher`). A node that meets
     one of the package's errors (parameters refused at start-up, a bag it cannot write) exits
     with 2 and the reason, without a traceback.
     """
-    environment.apply_to_this_process()     # loopback DDS before the participant exists
-    enable_stack_dumps()
+    start_node_process()
     for signum in STOP_SIGNALS:
         signal.signal(signum, _note_signal)
     _bound_the_end_on_stop_signal()

@@ -7,12 +7,13 @@ STOP_ORDER, each node with SIGTERM (killed if it hangs). SIGTERM rather than SIG
 still starting Python, before it has handlers, then ends at once (-15, an interruption),
 where SIGINT raised a KeyboardInterrupt inside the interpreter's start-up (exit 1).
 
-Every process is told the run's reports folder (`final_report.REPORTS_ENV`), where each node
-writes its final report as it ends; `pendulum3d run` reads them from there, whatever the log
-format (`RCUTILS_CONSOLE_OUTPUT_FORMAT`) makes of the log lines.
+Each ends with the supervisor, whatever ends it (node_main.end_with_launcher; the supervisor's
+pid is in LAUNCHER_ENV). Every process is told the run's reports folder
+(`final_report.REPORTS_ENV`), where each node writes its final report as it ends; `pendulum3d
+run` reads them from there, whatever the log format (`RCUTILS_CONSOLE_OUTPUT_FORMAT`) makes of
+the log lines.
 """
 
-import ctypes
 import os
 from pathlib import Path
 import signal
@@ -21,10 +22,9 @@ import time
 from typing import Dict, List, Optional
 
 from pendulum3d_ros.ros import environment, final_report
-from pendulum3d_ros.ros.node_main import DUMP_SIGNAL, normal_scheduling
+from pendulum3d_ros.ros.node_main import DUMP_SIGNAL, LAUNCHER_ENV, normal_scheduling
 from pendulum3d_ros.ros.node_set import OVERRIDES, STOP_TIMEOUT
 
-_PR_SET_PDEATHSIG = 1
 #: Nodes whose process runs on idle CPU time (node_main.run_in_background): lifted to normal
 #: scheduling to stop, and one that still does not stop in time is killed without failing the
 #: run (it holds nothing the run needs).
@@ -57,7 +57,8 @@ class Processes:
     def __init__(self, logs: Path, env: dict, params_files: List[str], driver: str):
         self.logs = logs
         self.reports = final_report.clear(logs / REPORTS)     # none left from a previous run
-        self.env = {**env, final_report.REPORTS_ENV: str(self.reports)}
+        self.env = {**env, final_report.REPORTS_ENV: str(self.reports),
+                    LAUNCHER_ENV: str(os.getpid())}
         self.params_files = params_files
         self.driver = driver                 # the process whose end (0) ends the run
         self.running: Dict[str, subprocess.Popen] = {}
@@ -75,8 +76,7 @@ class Processes:
         log.flush()
         self._log_files.append(log)
         self.running[node] = subprocess.Popen(command, env=self.env, stdout=log,
-                                              stderr=subprocess.STDOUT, process_group=0,
-                                              preexec_fn=end_with_parent)
+                                              stderr=subprocess.STDOUT, process_group=0)
 
     def problem(self) -> Optional[str]:
         """Describe the first process that has ended early (with its log's tail), if any."""
@@ -102,14 +102,6 @@ class Processes:
     def final_reports(self) -> Dict[str, dict]:
         """Return {node: final report} of the nodes that wrote one."""
         return final_report.read(self.reports)
-
-
-def end_with_parent() -> None:
-    """In a node's process: be sent SIGTERM when the launcher dies (Linux prctl)."""
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-    except (OSError, AttributeError):
-        pass                             # not Linux: a killed launcher leaves its nodes
 
 
 def stop_all(processes: Dict[str, subprocess.Popen], order):

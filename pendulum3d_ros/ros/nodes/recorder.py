@@ -105,7 +105,7 @@ from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.core.topics import PER_STEP
 from pendulum3d_ros.ros import environment, final_report
 from pendulum3d_ros.ros.convert import message_class
-from pendulum3d_ros.ros.node_main import (enable_stack_dumps, make_executor, PolledReaders,
+from pendulum3d_ros.ros.node_main import (make_executor, PolledReaders, start_node_process,
                                           take_waiting)
 from pendulum3d_ros.ros.node_main import return_free_memory
 from pendulum3d_ros.ros.qos import offered_qos_dict, policy_name, subscription_qos
@@ -524,9 +524,8 @@ class Recorder(PolledReaders, Node):
 def main(args=None) -> int:
     """Run the recorder until SIGINT or SIGTERM, take what is still arriving, finish the bag."""
     stop = []
-    environment.apply_to_this_process()        # loopback DDS, as every node of the set
+    start_node_process()                       # ends with its launcher, as every node
     environment.free_reader_memory(os.environ)  # a backlog's memory freed once taken
-    enable_stack_dumps()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     # Only take note of a signal: the loop below ends between turns, so no write is cut
     # in half, and the context stays up to take what the publishers already sent.
