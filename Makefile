@@ -44,6 +44,12 @@ $(AMENT): $(STAMP) Makefile setup.py package.xml $(SHARED) $(wildcard $(addsuffi
 	rm -rf $(VENV)/share/pendulum3d_ros $(VENV)/share/ament_index/resource_index/packages/pendulum3d_ros
 	PYTHONPATH=$(COLCON_COMMANDS) PYTHONWARNINGS=ignore \
 	  $(PY) setup.py --quiet symlink_data --install-dir "$(abspath $(VENV))"
+	@# The activate scripts set ROS_DISTRO as a sourced Jazzy setup.bash does (ros2 doctor).
+	distro=$$($(PY) -c 'import pendulum3d_ros; print(pendulum3d_ros.ROS_DISTRO)') && \
+	  cd $(VENV)/bin && sed -i '/# pendulum3d_ros$$/d' activate activate.fish activate.csh && \
+	  echo "export ROS_DISTRO=$$distro  # pendulum3d_ros" >> activate && \
+	  echo "set -gx ROS_DISTRO $$distro  # pendulum3d_ros" >> activate.fish && \
+	  echo "setenv ROS_DISTRO $$distro  # pendulum3d_ros" >> activate.csh
 	touch $(AMENT)
 
 demo: $(STAMP) $(AMENT)

@@ -17,12 +17,15 @@ import filecmp
 import importlib.metadata
 import os
 from pathlib import Path
+import shutil
 import subprocess
 import sys
 import xml.etree.ElementTree as ElementTree
 
 from ament_index_python.packages import (get_package_prefix, get_package_share_directory,
                                          get_packages_with_prefixes)
+import pendulum3d_ros
+from pendulum3d_ros.ros.environment import ros_environment
 import pytest
 import setuptools  # noqa: F401 (before distutils: setuptools' own copy, as colcon runs it)
 
@@ -108,3 +111,24 @@ def test_the_share_folder_is_this_checkouts():
         pytest.skip(f'{PREFIX} is the ament prefix of {linked}, not of {ROOT}')
     for path, source in _data_files().items():
         assert filecmp.cmp(PREFIX / path, source, shallow=False), path
+
+
+def test_the_environment_names_its_ros_distro():
+    # `ros2 doctor` warns when ROS_DISTRO is unset; a sourced Jazzy setup.bash sets it.
+    assert pendulum3d_ros.ROS_DISTRO == 'jazzy'
+    assert ros_environment(base={})['ROS_DISTRO'] == 'jazzy'        # every node's process
+    assert ros_environment(base={'ROS_DISTRO': 'rolling'})['ROS_DISTRO'] == 'rolling'
+    if not (PREFIX / '.ament-prefix').is_file():
+        pytest.skip(f'{PREFIX} was not made by `make setup`')
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_DISTRO'}
+    tried = []
+    for shell, script in (('bash', 'activate'), ('fish', 'activate.fish'),
+                          ('csh', 'activate.csh')):
+        if shutil.which(shell) is None:
+            continue
+        done = subprocess.run(
+            [shell, '-c', f'source {PREFIX / "bin" / script}; printf %s "$ROS_DISTRO"'],
+            env=env, capture_output=True, text=True, timeout=60)
+        assert (done.returncode, done.stdout) == (0, 'jazzy'), (script, done.stderr)
+        tried.append(shell)
+    assert 'bash' in tried

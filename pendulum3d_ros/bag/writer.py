@@ -11,6 +11,7 @@ import time
 from mcap.writer import CompressionType
 from mcap.writer import IndexType
 from mcap.writer import Writer
+from pendulum3d_ros import ROS_DISTRO
 from pendulum3d_ros.bag.metadata import (_bag_metadata, _dump_yaml, _write_metadata_yaml,
                                          FileEntry, load_qos_profiles, SERIALIZATION_FORMAT)
 from pendulum3d_ros.bag.schema import installed_type_hash, schema_for
@@ -26,7 +27,7 @@ _COMPRESSION_TYPES = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD
 
 
 def _ros_distro() -> str:
-    return os.environ.get('ROS_DISTRO') or 'jazzy'
+    return os.environ.get('ROS_DISTRO') or ROS_DISTRO
 
 
 def _library() -> str:
@@ -143,7 +144,8 @@ class BagWriter:
     :param flush_period: seconds after which an open chunk is closed and written out even
         when not full (by `write` or `maybe_flush`); a hard kill loses at most this much.
         ``None`` closes chunks by size only.
-    :param ros_distro: written to metadata.yaml; default $ROS_DISTRO, else ``jazzy``.
+    :param ros_distro: written to metadata.yaml; default $ROS_DISTRO, else the package's
+        (``pendulum3d_ros.ROS_DISTRO``).
     :param custom_data: string pairs for metadata.yaml's ``custom_data``.
     :param clock: monotonic clock (s) for the flush period.
     :param max_bag_size: bytes after which a file is split off; 0 never.

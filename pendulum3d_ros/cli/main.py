@@ -2,6 +2,9 @@
 
 import argparse
 import importlib
+import os
+import select
+import signal
 import sys
 
 from pendulum3d_ros.core.exceptions import Interrupted, Pendulum3dError
@@ -31,18 +34,55 @@ def build_parser(argv=None) -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
-    """Entry point of `pendulum3d`."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    args = build_parser(argv).parse_args(argv)
+#: The exit code of a process ended by SIGPIPE, as a shell reports `cat` cut off by `| head`.
+CLOSED_PIPE = 128 + signal.SIGPIPE
+
+
+def _reader_gone(stream) -> bool:
+    """Return True if `stream` is a pipe whose reading end is closed (POLLERR on its fd)."""
     try:
-        return int(args.func(args) or 0)
-    except Interrupted as error:
-        print(f'pendulum3d: {error}', file=sys.stderr)
-        return error.exit_code
-    except Pendulum3dError as error:
-        print(f'pendulum3d: error: {error}', file=sys.stderr)
-        return 2
+        poller = select.poll()
+        poller.register(stream.fileno(), select.POLLOUT)
+        return any(events & select.POLLERR for _, events in poller.poll(0))
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+def _end_quietly_on_closed_pipe() -> int:
+    """Point stdout and stderr whose reader is gone at /dev/null; return CLOSED_PIPE."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    for stream in (sys.stdout, sys.stderr):
+        if _reader_gone(stream):
+            os.dup2(devnull, stream.fileno())    # nor does the interpreter's last flush fail
+    os.close(devnull)
+    return CLOSED_PIPE
+
+
+def main(argv=None) -> int:
+    """
+    Entry point of `pendulum3d`.
+
+    A command whose output's reader has gone (`pendulum3d bag metrics BAG | head`) ends as
+    `cat` does: at once, with no message, exit code CLOSED_PIPE (141). Python ignores SIGPIPE
+    (a write fails with BrokenPipeError instead); it is caught here, once for every command.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        args = build_parser(argv).parse_args(argv)
+        try:
+            return int(args.func(args) or 0)
+        except Interrupted as error:
+            print(f'pendulum3d: {error}', file=sys.stderr)
+            return error.exit_code
+        except Pendulum3dError as error:
+            print(f'pendulum3d: error: {error}', file=sys.stderr)
+            return 2
+        finally:
+            sys.stdout.flush()
+    except BrokenPipeError:
+        if not (_reader_gone(sys.stdout) or _reader_gone(sys.stderr)):
+            raise                        # a pipe of the command's own (a child's), not ours
+        return _end_quietly_on_closed_pipe()
 
 
 if __name__ == '__main__':

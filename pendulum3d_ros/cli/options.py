@@ -8,6 +8,8 @@ import textwrap
 BAD_INPUT = ('2', 'bad input or a failure, named on stderr (a bad option, a missing file, a '
                   'value out of range)')
 INTERRUPTED = ('130', 'Ctrl-C before anything ran')
+#: Every subcommand's last code (`cli.main.CLOSED_PIPE`), so `leaf` adds it.
+READER_GONE = ('141', 'the reader of its output has gone (`| head`): ended quietly, as `cat`')
 
 
 def exit_codes(*codes) -> str:
@@ -28,7 +30,7 @@ class ExitCodesFormatter(argparse.HelpFormatter):
 
 def leaf(*codes) -> dict:
     """Return add_parser keywords for a subcommand whose help ends with its exit codes."""
-    return {'formatter_class': ExitCodesFormatter, 'epilog': exit_codes(*codes)}
+    return {'formatter_class': ExitCodesFormatter, 'epilog': exit_codes(*codes, READER_GONE)}
 
 
 def bounded_int(low: int, high: int, what: str):

@@ -5,6 +5,7 @@ import os
 from pathlib import Path
 import sys
 
+from pendulum3d_ros import ROS_DISTRO
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 
 PACKAGE = 'pendulum3d_ros'
@@ -77,7 +78,8 @@ def ros_environment(domain_id=None, base=None) -> dict:
     a range. The domain is ROS's: `domain_id` if given, else the caller's
     ROS_DOMAIN_ID, else 0, so that `pendulum3d param` or `ros2 param` in a second terminal
     finds a running set. On the pip path AMENT_PREFIX_PATH is pointed at the virtual
-    environment, where the wheels put share/<pkg>/msg/.
+    environment, where the wheels put share/<pkg>/msg/, and ROS_DISTRO is set as a sourced
+    setup.bash sets it.
     """
     env = dict(os.environ if base is None else base)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -88,6 +90,8 @@ def ros_environment(domain_id=None, base=None) -> dict:
         env['ROS_DOMAIN_ID'] = '0'
     if not env.get('AMENT_PREFIX_PATH'):
         env['AMENT_PREFIX_PATH'] = sys.prefix
+    if not env.get('ROS_DISTRO'):
+        env['ROS_DISTRO'] = ROS_DISTRO
     return env
 
 

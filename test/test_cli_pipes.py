@@ -1,0 +1,75 @@
+"""
+`pendulum3d` as a Unix tool in a pipeline: a reader that has gone ends it quietly, as `cat`.
+
+The command's stdout (and stderr, as after `2>&1 | head`) is a real pipe whose reading end is
+closed before the command writes anything: its first write fails (EPIPE), which Python turns
+into BrokenPipeError. It must end with 141 (128 + SIGPIPE, what the shell reports for `cat`
+cut off) or 0, and nothing on stderr: no traceback, no "Exception ignored" at exit.
+"""
+
+import os
+import subprocess
+
+from pendulum3d_ros import bag
+from pendulum3d_ros.cli.main import CLOSED_PIPE
+from pendulum3d_ros.ros.convert import torque_bytes, vector_bytes
+from pendulum3d_ros.ros.environment import executable
+import pytest
+
+
+@pytest.fixture(scope='module')
+def run_bag(tmp_path_factory):
+    """Return a bag of 200 control steps: /x1, /s and /torque, enough for `bag metrics`."""
+    path = tmp_path_factory.mktemp('pipes') / 'run'
+    qos = bag.dump_qos_profiles([bag.qos_profile_dict(history='keep_last', depth=10)])
+    with bag.BagWriter(path, custom_data={'scenario': 'upright', 'controller': 'gptsmc',
+                                          'dt': '0.001', 'T_c': '0.1'}) as writer:
+        for name in ('x1', 's'):
+            writer.add_topic(f'/{name}', 'geometry_msgs/msg/Vector3Stamped', qos)
+        writer.add_topic('/torque', 'geometry_msgs/msg/WrenchStamped', qos)
+        for k in range(200):
+            ns, decay = k * 1_000_000, 0.97 ** k
+            writer.write('/x1', vector_bytes(ns, (0.1 * decay, 0.0, 0.0)), ns + 1, ns)
+            writer.write('/s', vector_bytes(ns, (decay, 0.0, 0.0)), ns + 1, ns)
+            writer.write('/torque', torque_bytes(ns, (-decay, 0.0, 0.0)), ns + 1, ns)
+    return path
+
+
+def _into_closed_pipe(argv, *, stderr_too=False):
+    """Run `pendulum3d ARGV` with stdout a pipe nobody reads any more; return (code, stderr)."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)                  # the reader has gone before the first write
+    try:
+        done = subprocess.run(
+            [str(executable('pendulum3d')), *map(str, argv)], stdout=write_end,
+            stderr=write_end if stderr_too else subprocess.PIPE, timeout=120)
+    finally:
+        os.close(write_end)
+    return done.returncode, (done.stderr or b'').decode()
+
+
+@pytest.mark.parametrize('command', [
+    ['bag', 'metrics', '{bag}'], ['bag', 'info', '{bag}'],
+    ['simulate', '--duration', '0.01']])
+def test_a_command_whose_reader_has_gone_ends_quietly(run_bag, command):
+    argv = [part.format(bag=run_bag) for part in command]
+    code, stderr = _into_closed_pipe(argv)
+    assert (code, stderr) == (CLOSED_PIPE, '')
+
+
+def test_with_stderr_in_the_same_closed_pipe_too(run_bag):
+    code, stderr = _into_closed_pipe(['bag', 'metrics', run_bag], stderr_too=True)
+    assert code == CLOSED_PIPE
+
+
+def test_help_into_a_closed_pipe_ends_quietly():
+    assert _into_closed_pipe(['--help']) in ((0, ''), (CLOSED_PIPE, ''))
+
+
+def test_bag_metrics_into_head_as_a_shell_runs_it(run_bag):
+    done = subprocess.run(
+        ['bash', '-c', 'set -o pipefail; "$0" bag metrics "$1" | head -n 1',
+         str(executable('pendulum3d')), str(run_bag)], capture_output=True, text=True,
+        timeout=120)
+    assert done.returncode in (0, CLOSED_PIPE) and done.stderr == '', done.stderr
+    assert done.stdout.startswith('upright / gptsmc')
