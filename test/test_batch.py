@@ -36,9 +36,14 @@ moved by a random -2..2 or -1..1 ulp): Lipschitz 3.0e-13 / 2.4e-12; GFNTSMC p 4.
 and kappa of the GPTSMC, exact or not, c and kappa of the GSMC, lam of the GFNTSMC. The
 GFNTSMC's k1, k2 and kappa act on xi alone, which the law holds at zero: off by 1e-6 they move
 the run about as much as other CPUs' last bits may (k2 and kappa fail from 1e-4 on; k1, even
-off by 1e-2, moves p by 2e-10). Where numpy's exp and power round as the C library's (here:
-with NPY_DISABLE_CPU_FEATURES naming every feature numpy dispatches, as the last test re-runs
-the cross-checks), the runs are equal bit for bit.
+off by 1e-2, moves p by 2e-10).
+
+One evaluation of a law on a batch, against the same law on each row: within LAW_ULPS units in
+the last place of the row's scale, max(1, peak |value|), per component (measured: 3; 0 with
+every dispatched feature disabled on the AMD EPYC here, 1 on another machine). Bit equality is
+no claim: it depends on how numpy's exp and power round on the CPU at hand. The last test
+re-runs these cross-checks in subprocesses under numpy's default dispatch, with each feature it
+dispatches to on this CPU disabled in turn, and with all of them disabled.
 """
 
 from dataclasses import dataclass, replace
@@ -78,8 +83,10 @@ TV_FACTOR = {LIPSCHITZ: 1e-9, TERMINAL: 5e-2, CONVERGED: 1.0}
 METRICS = ('settling_time_s', 'attitude_error_at_tc', 'final_attitude_error',
            'max_sliding_norm', 'peak_torque_norm', 'overshoot_pct', 'torque_tv_after_settle')
 
-# The re-run under other CPU dispatch (last test): set in its environment, so it does not
-# start another; and the scalar references of this process, which it reuses (the scalar core
+# A law on a batch against the same law on each row: ulps of the row's scale (docstring).
+LAW_ULPS = 16
+# The re-runs under other CPU dispatch (last test): set in their environment, so they do not
+# start others; and the scalar references of this process, which they reuse (the scalar core
 # does not use numpy, so they do not depend on numpy's dispatch).
 RERUN_ENV = 'PENDULUM3D_BATCH_DISPATCH_RERUN'
 REFERENCES_ENV = 'PENDULUM3D_BATCH_REFERENCES'
@@ -335,9 +342,8 @@ def test_the_laws_on_a_batch_equal_the_scalar_functions(kind, parameters):
 
     Rows 0 and 1 sit on x1 = 0 (g_p1's rho = 0 for the exact law) and x1' = 0 (GFNTSMC's
     |xi'|^(2 - gamma2) at its infinite slope); half the rows are re-anchored later, so tau,
-    and P(tau) on either side of T, differ between rows. Equal to a few ulp of the terms'
-    scale where numpy's exp and pow are its own (AVX-512), bit for bit where they are the C
-    library's (the re-run with the dispatched features disabled).
+    and P(tau) on either side of T, differ between rows. Equal to LAW_ULPS ulp of the row's
+    scale, whatever numpy's exp and power dispatch to.
     """
     scenario = load_scenario('upright', controller=kind, parameters=parameters)
     rng = np.random.default_rng(8)
@@ -357,7 +363,6 @@ def test_the_laws_on_a_batch_equal_the_scalar_functions(kind, parameters):
     batch.anchor_rows(law, t_b, stacked(later), mask)
     v, s = law.control(t, stacked(rows))
     u = batch.FastPlant(scenario.plant).apply_delta(stacked(rows), v)
-    exact = bool(os.environ.get(RERUN_ENV)) or not dispatched_cpu_features()
     for i in range(n):
         scalar = scenario.controller.make_law()
         scalar.anchor(t_a, rows[i])
@@ -367,11 +372,8 @@ def test_the_laws_on_a_batch_equal_the_scalar_functions(kind, parameters):
         u_i = scalar.output(t, rows[i], scenario.plant).u
         for name, got, expected in (('v', v, v_i), ('s', s, s_i), ('u', u, u_i)):
             got = tuple(float(c[i]) for c in got)
-            if exact:
-                assert got == expected, f'{name} of row {i}: {got} != {expected}'
-            else:
-                np.testing.assert_allclose(got, expected, rtol=0.0, err_msg=f'{name}, row {i}',
-                                           atol=1e-13 * max(1.0, max(map(abs, expected))))
+            np.testing.assert_allclose(got, expected, rtol=0.0, err_msg=f'{name}, row {i}',
+                                       atol=LAW_ULPS * math.ulp(max(1.0, *map(abs, expected))))
 
 
 @pytest.mark.parametrize('p0, w0, match', [
@@ -404,35 +406,53 @@ def cross_check_count() -> int:
     return count
 
 
-@pytest.mark.timeout(1800)     # two runs of this module's cross-checks, on a shared machine
-def test_the_cross_checks_hold_with_every_dispatched_cpu_feature_disabled(tmp_path):
+def dispatch_settings():
     """
-    Re-run this module's cross-checks with numpy on its baseline code paths only.
+    Return [(id, NPY_DISABLE_CPU_FEATURES)]: default, each dispatched feature off, all off.
 
-    Where numpy dispatches no feature beyond its baseline the re-run is the same as this run,
-    and still runs.
+    Read from numpy at run time; settings that disable the same features are listed once.
+    """
+    features = dispatched_cpu_features()
+    settings = [('default', ())] + [(f'without-{f}', (f,)) for f in features] + [
+        ('baseline-only', tuple(features))]
+    unique = {}
+    for name, disabled in settings:
+        unique.setdefault(frozenset(disabled), (name, ' '.join(disabled)))
+    return list(unique.values())
+
+
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize('disabled', [d for _, d in dispatch_settings()],
+                         ids=[name for name, _ in dispatch_settings()])
+def test_the_cross_checks_hold_under_every_cpu_dispatch(tmp_path, disabled):
+    """
+    Re-run this module's cross-checks in a subprocess with numpy dispatching less.
+
+    Where numpy dispatches no feature beyond its baseline there is only the default setting,
+    and it still runs.
     """
     if os.environ.get(RERUN_ENV):
-        pytest.skip('this is the re-run: it starts no other')
-    features = dispatched_cpu_features()
+        pytest.skip('this is a re-run: it starts no other')
     references = tmp_path / 'references.pickle'
     with open(references, 'wb') as stream:
         pickle.dump(_references, stream)
-    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=' '.join(features), **{
+    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=disabled, **{
         RERUN_ENV: '1', REFERENCES_ENV: str(references)})
     env.pop('NPY_ENABLE_CPU_FEATURES', None)       # numpy refuses both at once
+    features = dispatched_cpu_features()
     still_on = subprocess.run(
         [sys.executable, '-c', 'import sys\n'
          'from numpy._core._multiarray_umath import __cpu_features__ as on\n'
          'print(" ".join(f for f in sys.argv[1:] if on[f]))', *features],
         env=env, capture_output=True, text=True, check=True).stdout.split()
-    assert still_on == [], f'NPY_DISABLE_CPU_FEATURES left {still_on} on'
+    assert still_on == [f for f in features if f not in disabled.split()], (
+        f'NPY_DISABLE_CPU_FEATURES="{disabled}" left {still_on} on')
     done = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider',
                            '-k', ' or '.join(CROSS_CHECKS), __file__],
                           cwd=Path(__file__).resolve().parents[1], env=env,
-                          capture_output=True, text=True, timeout=1750)
+                          capture_output=True, text=True, timeout=850)
     output = done.stdout[-6000:] + done.stderr[-3000:]
-    assert done.returncode == 0, f'NPY_DISABLE_CPU_FEATURES="{" ".join(features)}":\n{output}'
+    assert done.returncode == 0, f'NPY_DISABLE_CPU_FEATURES="{disabled}":\n{output}'
     passed = re.search(r'(\d+) passed', done.stdout)
     assert passed and int(passed.group(1)) == cross_check_count(), output
     assert 'skipped' not in done.stdout, output
