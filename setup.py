@@ -5,6 +5,19 @@ from glob import glob
 from setuptools import find_packages, setup
 
 package_name = 'pendulum3d_ros'
+INSTALL_REQUIRES = ['numpy', 'scipy', 'PyYAML', 'mcap', 'mcap-ros2-support', 'zstandard',
+                    'matplotlib', 'tqdm']
+EXTRAS = {
+    # ROS 2 Jazzy from PyPI wheels, for `pendulum3d run`, `param`, `bag play`, the nodes; on a
+    # Jazzy install they come from /opt/ros/jazzy instead.
+    'ros': ['ros-jazzy-rclpy', 'ros-jazzy-rmw-fastrtps-cpp', 'ros-jazzy-rcl-interfaces',
+            'ros-jazzy-std-msgs', 'ros-jazzy-geometry-msgs', 'ros-jazzy-nav-msgs',
+            'ros-jazzy-trajectory-msgs', 'ros-jazzy-rosgraph-msgs',
+            'ros-jazzy-visualization-msgs'],
+    'live': ['foxglove-sdk'],                   # `pendulum3d run --foxglove`
+    'animate': ['imageio-ffmpeg'],              # `pendulum3d bag animate` to MP4
+    'cluster': ['dask', 'distributed'],         # `pendulum3d study --scheduler`
+}
 
 setup(
     name=package_name,
@@ -20,7 +33,11 @@ setup(
     ],
     # The Jazzy wheels exist for 3.10-3.13; the pip path's pinned set is a 3.11 freeze.
     python_requires='>=3.10',
-    install_requires=['setuptools'],
+    # What `pip install .` brings: every command but those of the extras below. Unpinned (the
+    # tested versions are requirements.txt's and constraints.txt's); a colcon build installs
+    # none of them (package.xml's keys, through rosdep, do; README: the pip-only ones).
+    install_requires=INSTALL_REQUIRES,
+    extras_require={**EXTRAS, 'all': sorted({d for ds in EXTRAS.values() for d in ds})},
     zip_safe=True,
     author='pendulum3d_ros maintainers',
     author_email='maintainers@pendulum3d-ros.org',

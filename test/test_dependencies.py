@@ -156,3 +156,55 @@ def test_readme_quotes_the_pip_line():
     readme = (ROOT / 'README.md').read_text(encoding='utf-8')
     line = pip_line()
     assert line in readme, f'README.md must quote the pip-only install line: {line}'
+
+
+# --- setup.py: what `pip install .` brings, and its extras
+
+# Import name -> PyPI distribution of the rosdep-keyed Python packages.
+ROSDEP_DISTRIBUTIONS = {'matplotlib': 'matplotlib', 'numpy': 'numpy', 'scipy': 'scipy',
+                        'yaml': 'PyYAML'}
+
+
+def _setup_keywords() -> dict:
+    import setuptools  # noqa: F401 (first: distutils is then setuptools' own)
+    from distutils.core import run_setup
+    return vars(run_setup(str(ROOT / 'setup.py'), stop_after='init'))
+
+
+def test_pip_install_brings_every_imported_distribution():
+    keywords = _setup_keywords()
+    required = set(keywords['install_requires'])
+    extras = keywords['extras_require']
+    offered = required | {d for name, ds in extras.items() if name not in ('ros', 'all')
+                          for d in ds}
+    needed = {ROSDEP_DISTRIBUTIONS[name] for name in imports()
+              if name in ROSDEP_DISTRIBUTIONS} | set(PIP_ONLY.values())
+    assert offered == needed, (sorted(offered - needed), sorted(needed - offered))
+    assert extras['all'] == sorted({d for name, ds in extras.items() if name != 'all'
+                                    for d in ds})
+    # Each requirement unpinned (the pins are requirements.txt's) and pinned there.
+    pins = _pins()
+    for requirement in offered | set(extras['ros']):
+        assert re.fullmatch(r'[A-Za-z0-9_.\-]+', requirement), requirement
+        assert requirement.lower() in pins, f'{requirement} not pinned in requirements.txt'
+
+
+def test_the_ros_extra_is_the_pinned_jazzy_wheels_the_code_imports():
+    # The ament linters are for the tests only; every other ros-jazzy pin is run time.
+    wheels = {name for name in _pins() if name.startswith('ros-jazzy-')
+              and not name.startswith('ros-jazzy-ament-')}
+    assert set(_setup_keywords()['extras_require']['ros']) == wheels
+
+
+def test_a_missing_optional_module_is_named_with_its_extra():
+    from pendulum3d_ros.cli.main import EXTRA_OF, missing_module, ROS_MODULES
+    extras = _setup_keywords()['extras_require']
+    for name, extra in EXTRA_OF.items():
+        assert PIP_ONLY[name] in extras[extra], (name, extra)
+        assert f"pip install 'pendulum3d_ros[{extra}]'" in missing_module(
+            ModuleNotFoundError(f"No module named '{name}'", name=name))
+    assert {name for name in imports() if name in ROS_PACKAGES} <= ROS_MODULES | {
+        n for n in ROS_PACKAGES if n.endswith('_msgs')}
+    ros = missing_module(ModuleNotFoundError("No module named 'rclpy'", name='rclpy'))
+    assert "pip install 'pendulum3d_ros[ros]'" in ros and 'source /opt/ros/jazzy' in ros
+    assert missing_module(ModuleNotFoundError("No module named 'nosuch'", name='nosuch')) is None

@@ -34,6 +34,26 @@ def build_parser(argv=None) -> argparse.ArgumentParser:
     return parser
 
 
+#: Import name -> the extra of setup.py that installs it, for the commands that need one.
+EXTRA_OF = {'foxglove': 'live', 'imageio_ffmpeg': 'animate', 'dask': 'cluster',
+            'distributed': 'cluster'}
+#: ROS 2 packages (with every `*_msgs`): the `ros` extra, or a sourced Jazzy install.
+ROS_MODULES = frozenset(('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'ament_index_python',
+                         'rosidl_parser', 'rosidl_runtime_py', 'rmw_fastrtps_cpp', 'launch',
+                         'launch_ros'))
+
+
+def missing_module(error: ModuleNotFoundError):
+    """Return the one-line reason and remedy for an optional module not installed, or None."""
+    top = (error.name or '').partition('.')[0]
+    if top in ROS_MODULES or top.endswith('_msgs'):
+        return (f'this command needs ROS 2 Jazzy ({error}): pip install '
+                "'pendulum3d_ros[ros]' (the pip path), or source /opt/ros/jazzy/setup.bash")
+    if top in EXTRA_OF:
+        return f"this needs {top} ({error}): pip install 'pendulum3d_ros[{EXTRA_OF[top]}]'"
+    return None
+
+
 #: The exit code of a process ended by SIGPIPE, as a shell reports `cat` cut off by `| head`.
 CLOSED_PIPE = 128 + signal.SIGPIPE
 
@@ -62,9 +82,11 @@ def main(argv=None) -> int:
     """
     Entry point of `pendulum3d`.
 
-    A command whose output's reader has gone (`pendulum3d bag metrics BAG | head`) ends as
-    `cat` does: at once, with no message, exit code CLOSED_PIPE (141). Python ignores SIGPIPE
-    (a write fails with BrokenPipeError instead); it is caught here, once for every command.
+    A command that needs what an extra of setup.py installs (`missing_module`) says so in one
+    line and exits with 2. A command whose output's reader has gone (`pendulum3d bag metrics
+    BAG | head`) ends as `cat` does: at once, with no message, exit code CLOSED_PIPE (141).
+    Python ignores SIGPIPE (a write fails with BrokenPipeError instead); it is caught here,
+    once for every command.
     """
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
@@ -76,6 +98,12 @@ def main(argv=None) -> int:
             return error.exit_code
         except Pendulum3dError as error:
             print(f'pendulum3d: error: {error}', file=sys.stderr)
+            return 2
+        except ModuleNotFoundError as error:
+            reason = missing_module(error)
+            if reason is None:
+                raise
+            print(f'pendulum3d: error: {reason}', file=sys.stderr)
             return 2
         finally:
             sys.stdout.flush()

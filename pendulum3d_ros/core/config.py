@@ -20,6 +20,7 @@ import difflib
 import math
 import os
 from pathlib import Path
+import sys
 from typing import Dict
 
 from pendulum3d_ros.core import checks
@@ -44,10 +45,18 @@ Values = Dict[str, object]
 
 
 def config_dir() -> Path:
-    """Return the folder of the scenario files: the installed share dir, else the source tree."""
+    """
+    Return the folder of the scenario files: the source tree's, else the installed share dir.
+
+    Installed by `pip install` (setup.py's data_files, in this environment's prefix) or by
+    colcon (found through the ament index).
+    """
     source = Path(__file__).resolve().parents[2] / 'config'
     if source.is_dir():
         return source
+    installed = Path(sys.prefix) / 'share' / PACKAGE / 'config'
+    if installed.is_dir():
+        return installed
     try:
         from ament_index_python.packages import get_package_share_directory
         return Path(get_package_share_directory(PACKAGE)) / 'config'

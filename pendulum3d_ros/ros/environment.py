@@ -4,6 +4,7 @@ import fcntl
 import os
 from pathlib import Path
 import sys
+import sysconfig
 
 from pendulum3d_ros import ROS_DISTRO
 from pendulum3d_ros.core.exceptions import Pendulum3dError
@@ -106,7 +107,8 @@ def executable(node: str) -> Path:
     Return the installed executable of `node`, where `ros2 run pendulum3d_ros NODE` finds it.
 
     That is ``lib/pendulum3d_ros/NODE`` under the package's prefix: the colcon install
-    folder's on a Jazzy install (ament index), the virtual environment's on the pip path.
+    folder's on a Jazzy install (ament index), the virtual environment's on the pip path
+    (`make setup`); after a plain `pip install`, the environment's scripts folder (bin/).
     """
     prefixes = []
     try:
@@ -115,13 +117,16 @@ def executable(node: str) -> Path:
     except (ImportError, LookupError, ValueError, OSError):
         pass
     prefixes.append(Path(sys.prefix))
-    for prefix in prefixes:
-        path = prefix / 'lib' / PACKAGE / node
+    folders = [prefix / 'lib' / PACKAGE for prefix in prefixes]
+    folders.append(Path(sysconfig.get_path('scripts')))
+    for folder in folders:
+        path = folder / node
         if os.access(path, os.X_OK):
             return path
     raise Pendulum3dError(
-        f'no {node} executable in ' + ' or '.join(str(p / 'lib' / PACKAGE) for p in prefixes)
-        + ' (run `make setup`, or `colcon build` and source install/setup.bash)')
+        f'no {node} executable in ' + ' or '.join(map(str, folders))
+        + ' (run `make setup`, `pip install .`, or `colcon build` and source '
+        'install/setup.bash)')
 
 
 def remove_stale_shared_memory(folder: Path = SHARED_MEMORY) -> int:
