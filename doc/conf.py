@@ -4,9 +4,24 @@ import importlib
 from pathlib import Path
 import pkgutil
 import re
+import shutil
 import sys
 
-ROOT = Path(__file__).resolve().parents[1]
+
+def _repository_root() -> Path:
+    """
+    Return the repository's root: this file's folder's parent.
+
+    rosdoc2 builds a copy of doc/ beside pages of its own, with a conf.py of its own that
+    exec()s this file (so __file__ is that conf.py): the root is then the one of the file it
+    reads.
+    """
+    here = Path(__file__).resolve()
+    wrapped = re.search(r'exec\(open\("(.+?)"\)', here.read_text())
+    return Path(wrapped.group(1)).resolve().parents[1] if wrapped else here.parents[1]
+
+
+ROOT = _repository_root()
 sys.path.insert(0, str(ROOT))
 
 project = 'pendulum3d_ros'
@@ -18,6 +33,11 @@ extensions = ['sphinx.ext.autodoc', 'sphinx.ext.napoleon', 'sphinx.ext.mathjax',
 source_suffix = {'.rst': 'restructuredtext', '.md': 'markdown'}
 myst_heading_anchors = 3
 exclude_patterns = ['_build']
+# Under rosdoc2 (rosdoc2.yaml): its sphinx-apidoc pages (the API pages are api/'s), its listing
+# of doc/'s folders (index.rst's toctrees are the site's) and its copies of the README (the
+# site's is readme.md) and of the other files at the root.
+exclude_patterns += ['modules.rst', 'pendulum3d_ros.rst', 'pendulum3d_ros.*.rst', 'user_docs*',
+                     'standards.rst', 'standard_docs', '__readme_include.rst']
 html_theme = 'alabaster'
 autodoc_member_order = 'bysource'
 autodoc_default_options = {'members': True, 'undoc-members': False}
@@ -82,6 +102,30 @@ def _api_pages(app) -> None:
         (folder / 'index.rst').write_text(index)
 
 
+def _repository_beside(app) -> None:
+    """
+    Under rosdoc2, put the README and docs/ beside the copy of doc/, as in the repository.
+
+    The pages' figures (../docs/...) and readme.md's ../README.md then resolve there too.
+    """
+    parent = Path(app.srcdir).parent
+    if parent != ROOT:
+        shutil.copyfile(ROOT / 'README.md', parent / 'README.md')
+        shutil.copytree(ROOT / 'docs', parent / 'docs', dirs_exist_ok=True)
+
+
+def _readme_links(app, relative_path, parent_docname, content) -> None:
+    """
+    Point the README's links and images (GitHub's: doc/PAGE.md, docs/figures/...) at the site.
+
+    readme.md (this folder) includes it: doc/ is this site, and docs/ is beside it.
+    """
+    if Path(relative_path).name == 'README.md':
+        content[0] = content[0].replace('](doc/', '](').replace('](docs/', '](../docs/')
+
+
 def setup(app):
+    app.connect('include-read', _readme_links)
+    app.connect('builder-inited', _repository_beside)
     app.connect('builder-inited', _api_pages)
     app.connect('autodoc-process-docstring', _plain_docstring)

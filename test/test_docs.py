@@ -2,8 +2,10 @@
 
 import argparse
 import importlib.util
+import os
 from pathlib import Path
 import re
+import shutil
 import subprocess
 import sys
 
@@ -12,6 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / 'doc'
+PACKAGE = 'pendulum3d_ros'
 
 
 def test_sphinx_builds_the_site_with_warnings_as_errors(tmp_path):
@@ -112,3 +115,31 @@ def test_every_markdown_link_of_the_docs_and_readme_resolves():
             if '://' not in target and not (page.parent / target).exists():
                 broken.append(f'{page.relative_to(ROOT)} -> {target}')
     assert not broken, broken
+
+
+def test_rosdoc2_builds_the_site_without_a_warning(tmp_path):
+    """`rosdoc2 build --package-path .` (rosdoc2.yaml) on a copy: no warning, one API set."""
+    from test_colcon_build import COPY_IGNORE
+    rosdoc2 = Path(sys.executable).with_name('rosdoc2')
+    assert rosdoc2.exists(), f'rosdoc2 is not installed beside {sys.executable}: make setup'
+    package = tmp_path / 'pendulum3d_ros'
+    shutil.copytree(ROOT, package, ignore=COPY_IGNORE)
+    out = tmp_path / 'out'
+    # sphinx-apidoc, which rosdoc2 runs, is found on PATH.
+    env = dict(os.environ, PATH=os.pathsep.join([str(rosdoc2.parent), os.environ['PATH']]))
+    build = subprocess.run(
+        [str(rosdoc2), 'build', '--package-path', str(package), '--output-directory', str(out),
+         '--cross-reference-directory', str(tmp_path / 'xref'), '--doc-build-directory',
+         str(tmp_path / 'docs_build'), '--base-url', 'http://localhost'],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
+    output = build.stdout + build.stderr
+    assert build.returncode == 0, output[-6000:]
+    problems = [line for line in output.splitlines()
+                if 'WARNING' in line or 'ERROR' in line or 'Unparseable' in line]
+    assert not problems, '\n'.join(problems[:40])
+    html = out / PACKAGE
+    assert (html / 'api' / 'pendulum3d_ros.core.controllers.html').is_file()
+    assert not list(html.glob('pendulum3d_ros*.html')), "sphinx-apidoc's pages were built"
+    readme = (html / 'readme.html').read_text()
+    assert 'src="_images/upright_race.gif"' in readme and 'href="dds.html"' in readme
+    assert (html / '_images' / 'upright_race.gif').is_file()
