@@ -171,6 +171,41 @@ def test_switch_mid_run_reanchors_and_keeps_converging(domain_id, tmp_path):
     assert replay.summary['final_attitude_error'] < 1e-3
 
 
+def test_only_a_set_that_changes_the_running_law_re_anchors_it(domain_id, tmp_path):
+    results = {}
+
+    def sets():
+        # The running law's value, another law's gain: no-ops for the running law.
+        for values in ({'controller': 'gptsmc'}, {'gptsmc.T_c': 4.0}, {'gsmc.c': 2.0}):
+            results.setdefault('no-op', []).append(set_parameters(
+                '/controller', values, domain_id=domain_id, timeout=60.0))
+        results['change'] = set_parameters('/controller', {'gptsmc.kappa': 0.25},
+                                           domain_id=domain_id, timeout=60.0)
+
+    def set_when_due(monitor, elapsed):
+        if 'thread' not in results and monitor.latest_ns > 0.5e9:
+            results['thread'] = threading.Thread(target=sets)
+            results['thread'].start()
+
+    outcome = run_keeping_samples('upright', duration=SWITCH_RUN, domain_id=domain_id,
+                                  progress=False, log_dir=str(tmp_path), during=set_when_due,
+                                  plant_parameters=PATIENT)
+    results['thread'].join()
+    for result in [*results['no-op'], results['change']]:
+        assert all(r.successful for r in result.values()), result
+    s = outcome.samples['s']
+    anchored = sorted(ns for ns, v in s.items() if ns > 0 and v == (0.0, 0.0, 0.0))
+    assert len(anchored) == 1, f'one re-anchor (the kappa change), not {len(anchored)}'
+    log = (tmp_path / 'controller.log').read_text()
+    assert log.count('anchored at') == 1, log
+    # The run is the offline run with the one change, at that step.
+    scenario = load_scenario('upright', duration=SWITCH_RUN)
+    changed = scenario.controller.with_values({'gsmc.c': 2.0, 'gptsmc.kappa': 0.25})
+    switches = {anchored[0] // dt_nanoseconds(scenario.dt): changed}
+    assert max_state_difference(outcome.samples, offline_states(scenario, switches)) < 1e-9
+    assert outcome.summary['laws'] == [{'controller': 'gptsmc', 'from_s': 0.0}]
+
+
 def test_refused_parameters_and_bad_messages_leave_the_loop_untouched(domain_id, tmp_path):
     results = {}
     bad_torque = WrenchStamped()

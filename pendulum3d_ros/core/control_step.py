@@ -4,8 +4,9 @@ One control step as the controller node and the offline simulator both take it.
 `ControlStep` holds the active law and answers a state stamped t_k with the command stamped
 t_k: it matches states with commands that may arrive in any order, applies a requested law or
 gain change at the next step (a fresh law, re-anchored there so that its s starts at exactly
-zero), and when a state's command was lost (a reference falling behind in real time) takes the
-next command rather than wait for ever, counting it. What is waiting is bounded: when more than
+zero; only when the active law or its own gains change value), and when a state's command
+was lost (a reference falling behind in real time) takes the next command rather than wait for
+ever, counting it. What is waiting is bounded: when more than
 `max_waiting` states (or commands) wait, the one farthest in time from the one just added is
 dropped and counted (the oldest, or a far-future stamp a foreign publisher sent). An answer whose
 torque, x1 or s is not finite (a state or command with huge numbers) is not given, and counted.
@@ -60,9 +61,19 @@ class ControlStep:
         self.dropped_commands = 0    # commands never asked for, dropped
         self.nonfinite = 0           # answers not given: the law's output was not finite
 
-    def request(self, config: ControllerConfig) -> None:
-        """Make `config` the law from the next step on (re-anchored there)."""
+    def request(self, config: ControllerConfig) -> bool:
+        """
+        Make `config` the configuration from the next step on; return True if it re-anchors.
+
+        A new active law, or new values of the active law's own gains, is a fresh law
+        re-anchored at the next step; new gains of another law are only kept (for a later
+        switch) and a configuration equal to the running one is a no-op: the law runs on.
+        """
+        if config.kind == self.config.kind and config.gains() == self.config.gains():
+            self.config, self.pending = config, None    # the running law is unchanged
+            return False
         self.pending = config
+        return True
 
     def target(self) -> ControllerConfig:
         """Return the configuration the next step will run (the pending one, if any)."""

@@ -5,7 +5,9 @@ For every state stamped t_k it takes the command stamped t_k (the reference publ
 computes the torque, and publishes it stamped t_k with x1, x2, s and their norms. The law and
 every gain are parameters: a change is checked in the on-set callback (a refusal names the
 parameter, the value and the bound) and takes effect at the next control step, where the new
-law is re-anchored so that its s starts at zero. The active law's name is latched on
+law is re-anchored so that its s starts at zero; only a change of the active law or of its own
+gains re-anchors (`ControlStep.request`): another law's gains are kept for a later switch, and a
+set to the value in use is a no-op. The active law's name is latched on
 `active_controller`. A state or command that is not finite, not a rotation, in another frame,
 undecodable or stamped more than 1 s after the node's sim time is refused and counted; so is
 an answer whose output is not finite (no torque is published for it). The counts go into the
