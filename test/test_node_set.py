@@ -231,7 +231,11 @@ def test_the_rate_and_the_live_view_reach_the_plant_and_the_viz():
     live = NodeSet.load('upright', rate=1.0, live_view=True, viz=True).overrides()
     assert live['plant']['rate'] == 1.0
     assert live['plant']['listener_window'] == 100          # 0.1 s of the live view at 1 ms
-    assert live['viz'] == {'background': False}
+    assert live['viz'] == {'background': False, 'every_frame': False,
+                           'initial.euler123_deg': [-180.0, 10.0, 10.0]}
+    # A recorded lockstep run: every frame, drawn at normal scheduling (the loop waits for it).
+    recorded = NodeSet.load('upright', record='bag', viz=True).overrides()['viz']
+    assert recorded['every_frame'] and not recorded['background']
     free = NodeSet.load('upright').overrides()
     assert free['plant']['rate'] == 0.0 and 'listener_window' not in free['plant']
     assert 'viz' not in free

@@ -135,6 +135,10 @@ class Viz:
     background: bool = described(True, 'run under SCHED_IDLE, on CPU time the loop leaves; '
                                  'false: normal scheduling (a live view of a paced lockstep '
                                  'loop on a busy machine)', read_only=True)
+    every_frame: bool = described(False, 'lockstep recording: read every plot sample, draw '
+                                  'every frame and report progress, so the loop waits for the '
+                                  'view; false: the newest only, frames dropped and counted',
+                                  read_only=True)
 
 
 def model_params() -> List[Param]:
@@ -164,7 +168,8 @@ NODE_PARAMS: Dict[str, Tuple[Param, ...]] = {
                         + fields_of(ControllerLoop) + fields_of(Summary)
                         + fields_of(Scheduling)),
     'reference': tuple(fields_of(Timing) + fields_of(Clock) + reference_params()),
-    'viz': tuple(model_params() + fields_of(Viz)),
+    'viz': tuple(model_params() + [p for p in fields_of(Run) if p.name == 'initial.euler123_deg']
+                 + fields_of(Viz)),
 }
 
 #: Parameters rclpy declares on every node itself.

@@ -61,9 +61,9 @@ TOPICS: Tuple[Topic, ...] = (
           'x = ‖x1‖, y = ‖x2‖, z = ‖s‖'),
     Topic('active_controller', 'std_msgs/msg/String', 'latched', '–', 'on change',
           'controller', 'the law in use, latched'),
-    Topic('viz/markers', 'visualization_msgs/msg/MarkerArray', 'diagnostics', 'world',
+    Topic('viz/markers', 'visualization_msgs/msg/MarkerArray', 'view', 'world',
           VIZ_RATE, 'viz', 'pivot, rod, body, axes, command ghost, torque, gravity'),
-    Topic('viz/body', 'geometry_msgs/msg/TransformStamped', 'diagnostics', 'world → body',
+    Topic('viz/body', 'geometry_msgs/msg/TransformStamped', 'view', 'world → body',
           VIZ_RATE, 'viz', 'the attitude as a transform, for a 3D view following the body'),
 )
 

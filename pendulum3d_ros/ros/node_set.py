@@ -168,8 +168,12 @@ class NodeSet:
         # The reference sends its commands ahead of the plant's /clock (nodes/reference.py).
         sections['reference'] = {'clock_period': sections['plant'].get(
             'clock_period', s.values['plant']['clock_period'])}
-        if self.live_view and self.rate and self.viz:
-            sections['viz'] = {'background': False}     # the 3D view keeps up (nodes/viz.py)
+        if self.viz:     # the first frame at the first state; the view keeps up (nodes/viz.py)
+            every_frame = self.record is not None and self.mode == 'lockstep'
+            sections['viz'] = {
+                'initial.euler123_deg': list(s.values['plant']['initial.euler123_deg']),
+                'background': not (every_frame or self.live_view and self.rate),
+                'every_frame': every_frame}
         if self.record is not None:
             sections['recorder'] = {
                 'output': self.record, 'compression': self.compression,

@@ -70,9 +70,16 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
+# viz/markers, viz/body: reliable and transient local with the loop's depth, so that a reader
+# that matches late (a recorder, a live view) still gets the first frame, drawn before the loop
+# starts, and every frame a lockstep recording needs.
+VIEW = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY,
+                  reliability=ReliabilityPolicy.RELIABLE,
+                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
 # The QoS names of the topic table (pendulum3d_ros.core.topics).
 PROFILES = {'loop': LOOP, 'command': COMMAND, 'diagnostics': DIAGNOSTICS, 'latched': LATCHED,
-            'clock': CLOCK}
+            'clock': CLOCK, 'view': VIEW}
 
 # The viz node's readers of state, command and torque: the newest only, best effort, so a slow
 # viewer owes the loop's writers no acknowledgements and gets no resends.

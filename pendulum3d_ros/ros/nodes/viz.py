@@ -9,6 +9,15 @@ commanded attitude, the torque as an arrow at the centre of mass, gravity pointi
 `viz/body` (geometry_msgs/TransformStamped world → body). A TransformStamped topic rather than /tf:
 Foxglove's 3D panel reads transforms from either, and tf2_msgs has no wheel on the pip path.
 
+The first frame is drawn at start, at t = 0 from the initial state (`initial.euler123_deg`),
+before the loop runs; both topics are transient local (`qos.VIEW`), so a reader matching later
+(a recorder, a live view) has the world frame and the scene from the first instant. With
+`every_frame` (a recorded lockstep run) the readers keep all, each frame due is drawn with the
+torque and command of its own stamp (waiting for the torque), and the node reports how far it
+has drawn on `_progress`, as a recorder does (`core.flow`): the loop waits for the view, so the
+bag holds every frame, the same ones each run. Otherwise the paragraphs below hold, and a
+frame due but not drawn is counted (`frames_dropped`, final report).
+
 Off the critical path. Its process runs under SCHED_IDLE (`background`): only on CPU time
 the loop leaves, so its wake-ups never preempt the loop's processes (doc/decisions/0007). A
 live view of paced lockstep (`pendulum3d run --foxglove`) runs it at normal scheduling instead
@@ -27,19 +36,21 @@ It keeps no sim-time clock of its own (`use_sim_time` off: the stamps are the me
 its parameters are read at start (no parameter services while it polls).
 """
 
+import math
 import time
 from typing import NamedTuple
 
 from geometry_msgs.msg import Point, TransformStamped
 from pendulum3d_ros.bag.schema import leading_stamp_ns
 from pendulum3d_ros.core import config
-from pendulum3d_ros.core.attitude import mrp_to_quat
+from pendulum3d_ros.core.attitude import euler123_to_mrp, mrp_to_quat
 from pendulum3d_ros.core.scene import pose, to_world, TORQUE_SCALE
 from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
 from pendulum3d_ros.core.vec3 import add, norm, scale
 from pendulum3d_ros.ros import convert, params, qos, topics
 from pendulum3d_ros.ros.final_report import FinalReportFile
-from pendulum3d_ros.ros.node_main import run, SetNode, stop_if_asked
+from pendulum3d_ros.ros.node_main import PolledReaders, run, SetNode, stop_if_asked
+from pendulum3d_ros.ros.node_main import take_waiting
 from pendulum3d_ros.ros.wire import Template
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -51,6 +62,7 @@ _AXIS_COLOURS = ((0.9, 0.2, 0.2), (0.2, 0.8, 0.2), (0.2, 0.4, 0.95))
 _GHOST = 0.3        # alpha of the commanded attitude
 _XYZ = 'xyz'
 _STAMP = ['header.stamp.sec', 'header.stamp.nanosec']
+_READ = ('applied_torque', 'command_mrp', 'attitude_mrp')      # the attitude last
 
 
 def _colour(rgb, alpha: float = 1.0) -> ColorRGBA:
@@ -61,13 +73,14 @@ def _point(v) -> Point:
     return Point(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
 
-class Viz(FinalReportFile, Node, SetNode):
+class Viz(PolledReaders, FinalReportFile, Node, SetNode):
     """Publishes `viz/markers` and `viz/body` at `rate` Hz of sim time."""
 
     NODE_NAME = 'viz'
     background = True       # SCHED_IDLE (node_main.run_in_background)
 
     def __init__(self):
+        self.polled = {}            # topic name -> reader (PolledReaders), no executor's
         super().__init__(self.NODE_NAME,
                          parameter_overrides=[Parameter('use_sim_time', value=False)])
         self.init_done()
@@ -77,17 +90,26 @@ class Viz(FinalReportFile, Node, SetNode):
         self.period_ns = max(1, round(1e9 / values['rate']))
         self.poll_s = 1.0 / values['poll_rate']
         self.background = values['background']
+        self.every_frame = values['every_frame']
         self.next_ns = 0
-        self.newest = {}
+        self.drawn = self.dropped = 0
+        self.tables = {name: {} for name in _READ}      # topic -> {stamp ns: message}
         # Messages as bytes from templates (wire.py): building a MarkerArray each time took
         # more of the node's time than anything else.
         self.scene = scene_template(self.r_cm)
         self.transform = body_template()
         self.markers = topics.create_publisher(self, 'viz/markers')
         self.body = topics.create_publisher(self, 'viz/body')
-        self.readers = [topics.create_subscription(
-            self, name, lambda data, name=name: self.newest.__setitem__(name, data),
-            qos.VIEWER, raw=True) for name in ('applied_torque', 'command_mrp', 'attitude_mrp')]
+        for name in _READ:
+            self.polled[name] = topics.create_subscription(
+                self, name, lambda data: None,
+                qos.LISTENER if self.every_frame else qos.VIEWER, raw=True)
+        if self.every_frame:
+            self.init_progress(('attitude_mrp',))       # the loop waits for the view
+        # The first frame, at the first state (t = 0): a bag or a live view has the world
+        # frame and the scene from its first instant (transient local: also a late reader).
+        p0 = euler123_to_mrp(tuple(math.radians(a) for a in values['initial.euler123_deg']))
+        self.draw(0, p0, p0, (0.0, 0.0, 0.0))
 
     def spin(self, executor) -> None:
         """Poll the readers until stopped (the node leaves the executor: nothing to run)."""
@@ -95,34 +117,63 @@ class Viz(FinalReportFile, Node, SetNode):
         while self.context.ok() and not self.done.done():
             stop_if_asked()
             time.sleep(self.poll_s)
-            for reader in self.readers:
-                with reader.handle:
-                    taken = reader.handle.take_message(reader.msg_type, True)
-                if taken is not None:
-                    reader.callback(taken[0])
-            if 'attitude_mrp' in self.newest:
-                self.show(self.newest.pop('attitude_mrp'))
+            for name, reader in self.polled.items():
+                table = self.tables[name]
+                for data, _ in take_waiting(reader):
+                    if not self.every_frame:
+                        table.clear()                   # live: the newest only
+                    table[leading_stamp_ns(data)] = data
+            attitudes = self.tables['attitude_mrp']
+            for ns in sorted(attitudes):
+                torques = self.tables['applied_torque']
+                if self.every_frame and not (torques and max(torques) >= ns):
+                    break                               # its torque is on the way
+                self.show(ns, attitudes.pop(ns))
+            self.report_progress()
 
-    def show(self, data: bytes) -> None:
-        """Publish the scene of the attitude `data` if its stamp reached the next one due."""
-        ns = leading_stamp_ns(data)
+    def show(self, ns: int, data: bytes) -> None:
+        """Draw the attitude `data` stamped `ns` if its stamp reached the next one due."""
         if ns < self.next_ns - self.period_ns:       # sim time went back: a new run
             self.next_ns = 0
-        if ns < self.next_ns:
-            return
-        self.next_ns = ns - ns % self.period_ns + self.period_ns
-        try:
-            p = convert.vector_from_bytes(data)[1]
-            torque, command = self.newest.get('applied_torque'), self.newest.get('command_mrp')
-            u = convert.vector_from_bytes(torque)[1] if torque else (0.0, 0.0, 0.0)
-            p_c = convert.vector_from_bytes(command)[1] if command else None
-        except ValueError as error:
-            self.get_logger().warning(f'not shown: {error}')
-            return
+        if ns >= self.next_ns:
+            try:
+                p = convert.vector_from_bytes(data)[1]
+                torque = _at(self.tables['applied_torque'], ns)
+                command = _at(self.tables['command_mrp'], ns)
+                u = convert.vector_from_bytes(torque)[1] if torque else (0.0, 0.0, 0.0)
+                p_c = convert.vector_from_bytes(command)[1] if command else p
+            except ValueError as error:
+                self.get_logger().warning(f'not shown: {error}')
+            else:
+                self.dropped += (ns - self.next_ns) // self.period_ns    # frames due, not drawn
+                self.draw(ns, p, p_c, u)
+        self.took('attitude_mrp', data)
+
+    def draw(self, ns: int, p, p_c, u) -> None:
+        """Publish the scene and the transform of attitude p, command p_c, torque u at `ns`."""
         stamp = (ns // 1_000_000_000, ns % 1_000_000_000)
         self.markers.publish(self.scene.write(tuple(
-            v for shape in scene(p, p_c or p, u, self.r_cm) for v in stamp + _numbers(shape))))
+            v for shape in scene(p, p_c, u, self.r_cm) for v in stamp + _numbers(shape))))
         self.body.publish(self.transform.write(stamp + mrp_to_quat(p)))
+        self.next_ns = ns - ns % self.period_ns + self.period_ns
+        self.drawn += 1
+
+    def final_report(self) -> dict:
+        """Return the final report: frames drawn, and those due but not drawn (live)."""
+        return {'frames_drawn': self.drawn, 'frames_dropped': self.dropped,
+                'every_frame': self.every_frame}
+
+
+def _at(table: dict, ns: int):
+    """Return the message stamped at or next before `ns` (else the newest); drop older ones."""
+    if not table:
+        return None
+    before = [k for k in table if k <= ns]
+    key = max(before) if before else max(table)
+    for old in before:
+        if old < key:
+            del table[old]
+    return table[key]
 
 
 class Shape(NamedTuple):
