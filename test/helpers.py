@@ -506,8 +506,10 @@ class RecorderProcess:
     def __init__(self, env, output: Path, log: Path, *parameters):
         self.output = output
         self.log = log
+        # Its own loop health (/diagnostics) is left out: the tests count what they sent.
         command = [str(executable('recorder')), '--ros-args',
-                   '-p', f'output:={output}', '-p', 'discovery_period:=0.1']
+                   '-p', f'output:={output}', '-p', 'discovery_period:=0.1',
+                   '-p', 'exclude_topics:=[/rosout, /parameter_events, /diagnostics]']
         for parameter in parameters:
             command += ['-p', parameter]
         self._log_stream = open(log, 'w')

@@ -25,7 +25,7 @@ SCANNED = ('pendulum3d_ros', 'launch')
 ROS_PACKAGES = frozenset((
     'ament_index_python', 'builtin_interfaces', 'geometry_msgs', 'launch', 'launch_ros',
     'nav_msgs', 'rcl_interfaces', 'rclpy', 'rosgraph_msgs', 'rosidl_parser', 'std_msgs',
-    'trajectory_msgs', 'visualization_msgs'))
+    'trajectory_msgs', 'visualization_msgs', 'diagnostic_msgs'))
 
 # Python packages with a rosdep key, checked in ros/rosdistro rosdep/python.yaml (each has
 # debian and ubuntu rules there).

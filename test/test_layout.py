@@ -20,7 +20,7 @@ from pendulum3d_ros.bag.layout import layout, LAYOUT_NAME, layout_text, write_la
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PANEL_TYPES = {'3D', 'Plot'}
+PANEL_TYPES = {'3D', 'Plot', 'DiagnosticSummary'}
 FOLLOW_MODES = {'follow-pose', 'follow-position', 'follow-none'}    # IRenderer.ts FollowMode
 LEGENDS = {'floating', 'top', 'left'}                               # PlotLegendDisplay
 TIMESTAMP_METHODS = {'receiveTime', 'headerStamp'}                  # util/time.ts
@@ -160,3 +160,12 @@ def test_every_plot_series_is_drawn_and_its_legend_is_beside_it(data):
             assert re.fullmatch(r'#[0-9a-f]{6}', series['color'])
             # A label fits the legend column (10 characters in 110 px).
             assert 0 < len(series['label']) <= 10, series['label']
+
+
+def test_the_diagnostics_summary_shows_every_level_of_the_loop_health(data):
+    # Lichtblick's panels/DiagnosticSummary: DiagnosticSummaryConfig and its defaultConfig.
+    (panel,) = [c for i, c in data['configById'].items() if i.startswith('DiagnosticSummary!')]
+    assert panel['topicToRender'] == '/diagnostics'
+    assert panel['minLevel'] == 0 and panel['hardwareIdFilter'] == ''   # OK and up, any host
+    assert panel['pinnedIds'] == [] and panel['sortByLevel'] is True
+    assert panel['foxglovePanelTitle'] == panel['lichtblickPanelTitle'] != ''

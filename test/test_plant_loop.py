@@ -340,3 +340,26 @@ def test_a_throttle_lets_one_message_per_key_and_period():
     throttle = Throttle()
     assert throttle.allows('a', 1.0, 0.0) and not throttle.allows('a', 1.0, 0.5)
     assert throttle.allows('b', 1.0, 0.5) and throttle.allows('a', 1.0, 1.0)
+
+
+def test_the_loop_health_says_its_rate_and_warns_of_missing_and_late_torques():
+    loop, io, clock = make_loop()
+    assert loop.health()[:2] == ('OK', 'waiting for subscribers')
+    start(loop, clock)
+    clock.now += 1.0
+    loop.health()                           # the look the next rate is measured from
+    for k in range(4):
+        loop.torque(k * DT_NS, U)
+    clock.now += 0.5
+    level, _, figures = loop.health()
+    assert level == 'OK' and figures['steps'] == 4 and figures['rate_steps_per_s'] == 8.0
+    clock.now += 3.1
+    loop.tick(torque_timeout=3.0)           # zero torque applied: said as a warning
+    assert loop.health()[0] == 'WARN' and loop.health()[2]['timeouts'] == 1
+    realtime, _, clock = make_loop(Mode.REALTIME)
+    start(realtime, clock)
+    realtime.torque(0, U)
+    clock.now += 0.2005                     # 200 steps with one torque: 1 on time
+    realtime.run_due()
+    level, message, figures = realtime.health()
+    assert level == 'WARN' and figures['on_time_fraction'] < 0.01, message

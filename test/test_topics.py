@@ -25,4 +25,7 @@ def test_each_node_publishes_its_share():
     assert names['reference'] == {'command', 'command_mrp'}
     assert 'torque' in names['controller'] and 'active_controller' in names['controller']
     assert names['viz'] == {'viz/markers', 'viz/body'}
-    assert sum(len(v) for v in names.values()) == len(TOPICS)
+    # /diagnostics: every node's loop health (ros/diagnostics.py), the one shared topic.
+    shared = [t for t in TOPICS if t.publisher == 'plant, controller, recorder, viz']
+    assert [t.name for t in shared] == ['/diagnostics']
+    assert sum(len(v) for v in names.values()) + len(shared) == len(TOPICS)

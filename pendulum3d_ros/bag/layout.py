@@ -22,6 +22,9 @@ unless set, half a plot of the column). A panel's title is under both
 apps' keys (Foxglove's `foxglovePanelTitle`, Lichtblick's `lichtblickPanelTitle`): each app
 keeps the key it does not read.
 
+Below the 3D view, the Diagnostics summary panel (`DiagnosticSummary`, both apps' id) lists
+each node's loop health from /diagnostics (`ros/diagnostics.py`), worst level first.
+
 The recorder writes it next to every bag (`LAYOUT_NAME`); the package installs the same file
 under share/pendulum3d_ros/foxglove/ (`foxglove/` in the source tree; `test_viz.py` checks
 the two are equal).
@@ -82,6 +85,13 @@ def _view() -> dict:
             'order': 1}}})
 
 
+def _diagnostics() -> dict:
+    """Return the Diagnostics summary panel's config: every node's loop health, worst first."""
+    return _titled('loop health (/diagnostics)', {
+        'topicToRender': '/diagnostics', 'minLevel': 0, 'pinnedIds': [],
+        'hardwareIdFilter': '', 'sortByLevel': True})
+
+
 def _column(ids: list) -> object:
     """Return the mosaic tree of `ids` stacked top to bottom with equal heights."""
     if len(ids) == 1:
@@ -104,12 +114,15 @@ def layout() -> dict:
         'Plot!p': _plot('attitude MRP vs command (Fig. 2)', attitude),
     }
     return {
-        'configById': {'3D!pendulum': _view(), **plots},
+        'configById': {'3D!pendulum': _view(), 'DiagnosticSummary!health': _diagnostics(),
+                       **plots},
         'globalVariables': {},
         'userNodes': {},
         'playbackConfig': {'speed': 1.0},
-        'layout': {'direction': 'row', 'first': '3D!pendulum', 'second': _column(list(plots)),
-                   'splitPercentage': 55.0},
+        'layout': {'direction': 'row',
+                   'first': {'direction': 'column', 'first': '3D!pendulum',
+                             'second': 'DiagnosticSummary!health', 'splitPercentage': 75.0},
+                   'second': _column(list(plots)), 'splitPercentage': 55.0},
     }
 
 

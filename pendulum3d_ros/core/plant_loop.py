@@ -146,6 +146,7 @@ class PlantLoop:
         self.torque_seen = False
         self.started = False
         self.started_at: Optional[float] = None
+        self.looked: Optional[Tuple[float, int]] = None     # (wall time, steps) at health()
         self.finished = False
         self.ready_since: Optional[float] = None   # wall time the readers were all there
         self.waiting_since: Optional[float] = None  # wall time the current state went out
@@ -380,6 +381,36 @@ class PlantLoop:
                 'latency_p50_ms': None if p50 is None else p50 * 1e3,
                 'latency_p99_ms': None if p99 is None else p99 * 1e3,
                 'steps_per_s_wall': s['steps'] / wall}
+
+    def health(self) -> tuple:
+        """
+        Return (level, message, figures) of the loop's health, for /diagnostics.
+
+        The rate achieved is the steps per wall second since the previous look. WARN when
+        torques were missing or timed out, or in real time fewer than REALTIME_ON_TIME of them
+        came on time; ERROR when the state is not finite.
+        """
+        s = self.stats
+        now = self.clock()
+        then, steps = self.looked or (self.started_at or now, 0)
+        self.looked = (now, s['steps'])
+        figures = {'mode': self.mode.value, 't_s': self.stamp() * 1e-9, 'steps': s['steps'],
+                   'rate_steps_per_s': (s['steps'] - steps) / max(now - then, 1e-9),
+                   'on_time_fraction': s['on_time'] / s['steps'] if s['steps'] else 1.0,
+                   'late_torques': s['late'], 'missing_torques': s['missing'],
+                   'timeouts': s['timeouts'], 'refused_torques': s['bad'] + s['stale']}
+        if self.mode is not Mode.REALTIME:
+            figures['on_time_fraction'] = 1.0           # every step waits for its torque
+        if not all(math.isfinite(v) for part in self.x for v in part):
+            return 'ERROR', 'the state is not finite', figures
+        if not self.started:
+            return 'OK', 'waiting for subscribers', figures
+        if s['missing'] or s['timeouts']:
+            return 'WARN', 'torques missing: zero torque applied', figures
+        if (self.mode is Mode.REALTIME and s['steps'] > 100
+                and figures['on_time_fraction'] < REALTIME_ON_TIME):
+            return 'WARN', 'not keeping real time', figures
+        return 'OK', f'{s["steps"]} steps', figures
 
     def figures(self) -> dict:
         """Return the final report's figures: every count, the real-time ones in real time."""

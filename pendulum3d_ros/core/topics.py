@@ -5,7 +5,7 @@ The nodes create their publishers and subscriptions from it (`pendulum3d_ros.ros
 turns the type names into message classes and the QoS names into profiles), the launcher
 waits for the recorder on the topics it lists, the figures look their series up in it, and the
 README's topic table is checked against it. Names are relative (a namespace or a remap moves
-the whole set) except /clock. Stamps are sim time t_k = k dt.
+the whole set) except /clock and /diagnostics. Stamps are sim time t_k = k dt.
 """
 
 from __future__ import annotations
@@ -65,6 +65,9 @@ TOPICS: Tuple[Topic, ...] = (
           VIZ_RATE, 'viz', 'pivot, rod, body, axes, command ghost, torque, gravity'),
     Topic('viz/body', 'geometry_msgs/msg/TransformStamped', 'view', 'world → body',
           VIZ_RATE, 'viz', 'the attitude as a transform, for a 3D view following the body'),
+    Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'diagnostics', '–',
+          '1 Hz of wall time', 'plant, controller, recorder, viz',
+          'loop health, a status per node: OK / WARN / ERROR and its counts'),
 )
 
 BY_NAME: Dict[str, Topic] = {t.name: t for t in TOPICS}

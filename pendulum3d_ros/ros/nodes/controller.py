@@ -12,7 +12,8 @@ set to the value in use is a no-op. The active law's name is latched on
 undecodable or stamped more than 1 s after the node's sim time is refused and counted; so is
 an answer whose output is not finite (no torque is published for it). The counts go into the
 final report at the end (`ros/final_report.py`), with each law and the stamp of the step it
-answered first (`laws`, which the run summary gives).
+answered first (`laws`, which the run summary gives). Its health goes on /diagnostics every
+second (`ros.diagnostics`): the active law, the step it was anchored at, ||s||, refusals.
 
 The run summary of `pendulum3d run` is kept here, by the node that has x1, s and u of every
 step (`core.summary.AnswerSummary`): sent latched on the hidden `_run_summary` every
@@ -30,7 +31,7 @@ from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.summary import AnswerSummary, RunSummary
 from pendulum3d_ros.core.topics import SUMMARY_TOPIC
 from pendulum3d_ros.core.vec3 import norm
-from pendulum3d_ros.ros import convert, params, qos, topics
+from pendulum3d_ros.ros import convert, diagnostics, params, qos, topics
 from pendulum3d_ros.ros.final_report import FinalReportFile
 from pendulum3d_ros.ros.node_main import run, SetNode
 from rcl_interfaces.msg import SetParametersResult
@@ -65,6 +66,8 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
         self.max_torque = 0.0         # the largest |u| published [N m]
         self.lost_commands = 0
         self.laws = []                # [stamp ns, law] of the first step each law answered
+        self.anchored_ns = None       # the stamp of the step the running law was anchored at
+        self.s_norm = 0.0             # ||s|| of the newest answer
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
         self.torque_pub = topics.create_publisher(self, 'torque')
@@ -77,6 +80,7 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
         topics.create_subscription(self, 'state', self.on_state,
                                    qos.newest(values['state_queue_depth']), raw=True)
         topics.create_subscription(self, 'command', self.on_command, raw=True)
+        diagnostics.Health(self, self.health)
         self.get_logger().info(f'running {self.step.config.kind.value}')
 
     def on_set_parameters(self, changed) -> SetParametersResult:
@@ -128,6 +132,19 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
                 'max_torque': self.max_torque, 'laws': self.laws,
                 'summary': self.answered.report()}
 
+    def health(self) -> tuple:
+        """Return the law's health for /diagnostics: the law, when anchored, ||s||, refusals."""
+        step = self.step
+        refused = sum(self.rejected.values()) + step.nonfinite
+        figures = {'active_law': self.active_kind,
+                   'anchored_at_s': 'not yet' if self.anchored_ns is None
+                   else self.anchored_ns * 1e-9,
+                   'sliding_norm': self.s_norm, 'answers': self.answered.summary.steps,
+                   'refused': refused, 'lost_commands': step.lost_commands}
+        if refused or step.lost_commands:
+            return 'WARN', f'{self.active_kind}: messages refused or commands lost', figures
+        return 'OK', f'{self.active_kind} running', figures
+
     def publish(self, answers) -> None:
         """Publish each answer's torque and diagnostics; say what changed."""
         for answer in answers:
@@ -135,6 +152,7 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
                 self.switched(answer)
             elif not self.laws:
                 self.laws.append([answer.ns, self.active_kind])
+                self.anchored_ns = answer.ns
             ns, out = answer.ns, answer.output
             self.max_torque = max(self.max_torque, norm(out.u))
             torque = convert.torque_bytes(ns, out.u)
@@ -144,6 +162,7 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
             pubs['x1'].publish(convert.vector_bytes(ns, out.x1))
             pubs['s'].publish(convert.vector_bytes(ns, out.s))
             self.answered.add(ns, out.x1, out.s, out.u)
+            self.s_norm = norm(out.s)
             if params.plot_step(ns, self.dt_ns, self.plot_period):
                 self.summary_pub.publish(String(data=json.dumps(self.answered.report())))
                 pubs['x2'].publish(convert.vector_bytes(ns, out.x2))
@@ -158,6 +177,7 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
     def switched(self, answer) -> None:
         """Say that a new law was anchored at this step; latch its name."""
         kind = answer.switched_to.kind.value
+        self.anchored_ns = answer.ns
         if kind != self.active_kind or not self.laws:
             self.laws.append([answer.ns, kind])
         if kind != self.active_kind:

@@ -6,9 +6,10 @@ torques, back-pressure from the listeners) is `core.plant_loop.PlantLoop`; the n
 the torque and `_progress` subscriptions and the watchdog timer call the loop, and the loop
 publishes through the node (`LoopIO`). Until its subscribers have matched the plant waits:
 the controller, and the recorders and monitors it is told to wait for. Counts are
-logged every `report_period` and, at the end, in the node's final report (`ros/final_report.py`),
-which `pendulum3d run` reads, with the scheduling the process got (`realtime_priority` > 0
-asks for SCHED_FIFO: node_main).
+logged every `report_period`, sent as loop health on /diagnostics every second
+(`ros.diagnostics`: steps, rate achieved, on-time fraction, late and missing torques) and, at
+the end, in the node's final report (`ros/final_report.py`), which `pendulum3d run` reads,
+with the scheduling the process got (`realtime_priority` > 0 asks for SCHED_FIFO: node_main).
 """
 
 from dataclasses import replace
@@ -18,7 +19,7 @@ from pendulum3d_ros.core.controllers import parse_enum
 from pendulum3d_ros.core.plant_loop import LoopIO, Mode, PlantLoop
 from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
 from pendulum3d_ros.core.topics import PROGRESS_TOPIC, SUMMARY_TOPIC, WORLD_FRAME
-from pendulum3d_ros.ros import convert, params, qos, topics
+from pendulum3d_ros.ros import convert, diagnostics, params, qos, topics
 from pendulum3d_ros.ros.final_report import FinalReportFile
 from pendulum3d_ros.ros.node_main import run, scheduling, SetNode, stop_if_asked
 from rclpy.clock import Clock, ClockType
@@ -67,6 +68,7 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
         self.create_timer(0.01, topics.quiet_at_shutdown(self, self.watchdog), clock=wall)
         self.create_timer(values['report_period'],
                           topics.quiet_at_shutdown(self, self.loop.report), clock=wall)
+        diagnostics.Health(self, self.loop.health)
         loop = self.loop
         self.get_logger().info(
             f'{loop.mode.value} plant, dt = {dt_ns * 1e-9:g} s, {loop.integrator.value}, '

@@ -46,6 +46,9 @@ Scheduling: normal. Its main thread under SCHED_IDLE gave the loop more in short
 of real time: 92-93 % on time against 74-75 %) but lost most of a 30-minute soak (1.1 million
 states, counted): starved, it fell behind, and what its readers could not hold was dropped.
 
+Health: every second on /diagnostics (`ros.diagnostics`): messages written, lost, the longest
+wait of a message in the readers since the last look (lag), stalls.
+
 Memory: a reader that lags holds its backlog in Fast DDS's history; the recorder's readers
 free it once taken, and the freed memory goes back to the system every flush period
 (`environment.free_reader_memory`).
@@ -103,7 +106,7 @@ from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.core.topics import PER_STEP
-from pendulum3d_ros.ros import environment, final_report
+from pendulum3d_ros.ros import diagnostics, environment, final_report
 from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.node_main import (enable_stack_dumps, make_executor, PolledReaders,
                                           take_waiting)
@@ -198,6 +201,7 @@ class Recorder(PolledReaders, Node):
         self._sim_ns = [0 if self.get_parameter('use_sim_time').value else None]
         self._refused = set()
         self.counts = {'unparsable stamps': 0, 'resubscribed': 0, 'stalls': 0, 'stalled_s': 0.0}
+        self.lag_ns = 0                       # the longest wait of a message since the last look
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._bag = BagWriter(
             settings['output'], compression=settings['compression'],
@@ -211,6 +215,7 @@ class Recorder(PolledReaders, Node):
                 settings['discovery_period'], self._discover, clock=steady)
             self._flush_timer = self.create_timer(
                 settings['flush_period'], self._flush, clock=steady)
+            diagnostics.Health(self, self.health)
             self.get_logger().info(
                 f'recording to {self._bag.path} (compression {settings["compression"]}, '
                 f'chunks of {settings["chunk_size"]} B, flushed every '
@@ -313,10 +318,24 @@ class Recorder(PolledReaders, Node):
                 self.took(topic, taken[-1][2])
             batch.extend(taken)
         batch.sort(key=itemgetter(0))
+        if batch and batch[0][0]:      # how long the oldest message waited to be written
+            self.lag_ns = max(self.lag_ns, time.time_ns() - batch[0][0])
         for received_ns, write, data in batch:
             write(data, received_ns)
         self.report_progress()
         return len(batch)
+
+    def health(self) -> tuple:
+        """Return the recording's health for /diagnostics: messages, lost, lag, stalls."""
+        lag_s, self.lag_ns = self.lag_ns * 1e-9, 0
+        lost = sum(self.lost.values())
+        figures = {'messages': self._bag.message_count, 'lost': lost,
+                   'lag_s': lag_s, 'stalls': self.counts['stalls'], 'bag': str(self._bag.path)}
+        if lost:
+            return 'ERROR', f'{lost} messages lost', figures
+        if self.counts['stalls'] or lag_s > 1.0:
+            return 'WARN', 'falling behind', figures
+        return 'OK', f'{self._bag.message_count} messages recorded', figures
 
     # Discovery ----------------------------------------------------------------------------
 

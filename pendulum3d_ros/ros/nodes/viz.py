@@ -47,7 +47,7 @@ from pendulum3d_ros.core.attitude import euler123_to_mrp, mrp_to_quat
 from pendulum3d_ros.core.scene import pose, to_world, TORQUE_SCALE
 from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
 from pendulum3d_ros.core.vec3 import add, norm, scale
-from pendulum3d_ros.ros import convert, params, qos, topics
+from pendulum3d_ros.ros import convert, diagnostics, params, qos, topics
 from pendulum3d_ros.ros.final_report import FinalReportFile
 from pendulum3d_ros.ros.node_main import PolledReaders, run, SetNode, stop_if_asked
 from pendulum3d_ros.ros.node_main import take_waiting
@@ -106,6 +106,7 @@ class Viz(PolledReaders, FinalReportFile, Node, SetNode):
                 qos.LISTENER if self.every_frame else qos.VIEWER, raw=True)
         if self.every_frame:
             self.init_progress(('attitude_mrp',))       # the loop waits for the view
+        self.health = diagnostics.Health(self, self.view_health, timer=False)
         # The first frame, at the first state (t = 0): a bag or a live view has the world
         # frame and the scene from its first instant (transient local: also a late reader).
         p0 = euler123_to_mrp(tuple(math.radians(a) for a in values['initial.euler123_deg']))
@@ -130,6 +131,7 @@ class Viz(PolledReaders, FinalReportFile, Node, SetNode):
                     break                               # its torque is on the way
                 self.show(ns, attitudes.pop(ns))
             self.report_progress()
+            self.health.tick()
 
     def show(self, ns: int, data: bytes) -> None:
         """Draw the attitude `data` stamped `ns` if its stamp reached the next one due."""
@@ -157,6 +159,14 @@ class Viz(PolledReaders, FinalReportFile, Node, SetNode):
         self.body.publish(self.transform.write(stamp + mrp_to_quat(p)))
         self.next_ns = ns - ns % self.period_ns + self.period_ns
         self.drawn += 1
+
+    def view_health(self) -> tuple:
+        """Return the view's health for /diagnostics: frames drawn and dropped."""
+        figures = {'frames_drawn': self.drawn, 'frames_dropped': self.dropped,
+                   'every_frame': self.every_frame}
+        if self.dropped:
+            return 'WARN', f'{self.dropped} frames dropped', figures
+        return 'OK', f'{self.drawn} frames drawn', figures
 
     def final_report(self) -> dict:
         """Return the final report: frames drawn, and those due but not drawn (live)."""
