@@ -134,6 +134,8 @@ def test_the_3d_panel_keeps_world_up_and_hides_the_frames(data):
     for key in ('scene', 'transforms', 'topics', 'layers', 'cameraState'):
         assert _object(view[key]), key
     assert view['scene']['transforms']['showLabel'] is False
+    # RendererConfig.scene.transforms.enablePreloading: no "activating preloading" notice.
+    assert view['scene']['transforms']['enablePreloading'] is True
     assert view['transforms'] == {'frame:world': {'visible': False},
                                   'frame:body': {'visible': False}}
     assert view['topics'] == {'/viz/markers': {'visible': True}}
@@ -151,6 +153,7 @@ def test_every_plot_series_is_drawn_and_its_legend_is_beside_it(data):
     for panel_id, config in plots.items():
         assert config['foxglovePanelTitle'] == config['lichtblickPanelTitle'] != ''
         assert config['xAxisVal'] == 'timestamp'
+        assert config['xAxisLabel'] == 'sim time t [s]' and config['yAxisLabel'] != ''
         assert config['legendDisplay'] in LEGENDS and config['legendDisplay'] != 'top'
         assert config['showLegend'] is True and _number(config['sidebarDimension'])
         for series in config['paths']:
@@ -169,3 +172,17 @@ def test_the_diagnostics_summary_shows_every_level_of_the_loop_health(data):
     assert panel['minLevel'] == 0 and panel['hardwareIdFilter'] == ''   # OK and up, any host
     assert panel['pinnedIds'] == [] and panel['sortByLevel'] is True
     assert panel['foxglovePanelTitle'] == panel['lichtblickPanelTitle'] != ''
+
+
+def test_the_plots_are_two_rows_of_two_each_tall_enough_for_its_legend(data):
+    # The plots' share of the window's height: four stacked cut Fig. 2's sixth entry at 900 px.
+    def height_shares(node, share=1.0):
+        if isinstance(node, str):
+            return {node: share}
+        first = node['splitPercentage'] / 100 if node['direction'] == 'column' else 1.0
+        second = 1 - node['splitPercentage'] / 100 if node['direction'] == 'column' else 1.0
+        return {**height_shares(node['first'], share * first),
+                **height_shares(node['second'], share * second)}
+    shares = height_shares(data['layout'])
+    plots = {i: c for i, c in data['configById'].items() if i.startswith('Plot!')}
+    assert len(plots) == 4 and all(shares[panel_id] == 0.5 for panel_id in plots), shares

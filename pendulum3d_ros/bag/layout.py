@@ -16,11 +16,14 @@ axes and labels of `world` and `body` are off: both frames sit at the pivot, and
 axes hide the rod and, once it swings up, the body; the markers draw the body's axes. The
 plots: log10 ||x1|| (Fig. 3; the Plot panel has no log axis, the `@log10` modifier of the
 message path takes its place), s (Fig. 4), u (Fig. 5), the attitude MRP against the command
-(Fig. 2, the command lighter, and dashed where the app draws dashes), each legend in a narrow
-column on the left (`sidebarDimension` is its width there; on top it is its height, 240 px
-unless set, half a plot of the column). A panel's title is under both
-apps' keys (Foxglove's `foxglovePanelTitle`, Lichtblick's `lichtblickPanelTitle`): each app
-keeps the key it does not read.
+(Fig. 2, the command lighter, and dashed where the app draws dashes), two rows of two, each
+with axis titles (`xAxisLabel`, `yAxisLabel`) and its legend in a narrow column on the left
+(`sidebarDimension` is its width there; on top it is its height, 240 px unless set): a plot
+is half the window's height, room for the six entries of Fig. 2 (four stacked plots cut the
+last entry off at 900 px). The 3D panel preloads the transforms
+(`scene.transforms.enablePreloading`), which Lichtblick recommends on open otherwise. A
+panel's title is under both apps' keys (Foxglove's `foxglovePanelTitle`, Lichtblick's
+`lichtblickPanelTitle`): each app keeps the key it does not read.
 
 Below the 3D view, the Diagnostics summary panel (`DiagnosticSummary`, both apps' id) lists
 each node's loop health from /diagnostics (`ros/diagnostics.py`), worst level first.
@@ -52,10 +55,11 @@ def _series(path: str, label: str, colour: str, dashed: bool = False) -> dict:
             'lineStyle': 'dashed' if dashed else 'solid'}
 
 
-def _plot(title: str, series: list) -> dict:
+def _plot(title: str, series: list, y_label: str) -> dict:
     """Return a Plot panel's config: `series` against the header stamp, legend on the left."""
     return _titled(title, {
         'paths': series, 'xAxisVal': 'timestamp', 'isSynced': True,
+        'xAxisLabel': 'sim time t [s]', 'yAxisLabel': y_label,
         'showLegend': True, 'legendDisplay': 'left', 'sidebarDimension': _LEGEND_WIDTH,
         'showPlotValuesInLegend': False, 'showXAxisLabels': True, 'showYAxisLabels': True})
 
@@ -74,7 +78,10 @@ def _view() -> dict:
                         'target': [0.0, 0.0, 0.0], 'targetOffset': [0.0, 0.0, 0.0],
                         'targetOrientation': [0.0, 0.0, 0.0, 1.0]},
         # `visible` of all frames is Foxglove's; the per-frame entries below are both apps'.
-        'scene': {'transforms': {'showLabel': False, 'visible': False}},
+        # Preloading: every transform of the bag is read at open, so a seek finds the pose
+        # (without it both apps recommend it on open).
+        'scene': {'transforms': {'showLabel': False, 'visible': False,
+                                 'enablePreloading': True}},
         'transforms': {f'frame:{WORLD_FRAME}': hidden, f'frame:{BODY_FRAME}': hidden},
         'topics': {'/viz/markers': {'visible': True}},
         # A floor of 0.1 m squares below the hanging body, level in world.
@@ -92,12 +99,13 @@ def _diagnostics() -> dict:
         'hardwareIdFilter': '', 'sortByLevel': True})
 
 
-def _column(ids: list) -> object:
-    """Return the mosaic tree of `ids` stacked top to bottom with equal heights."""
-    if len(ids) == 1:
-        return ids[0]
-    return {'direction': 'column', 'first': ids[0], 'second': _column(ids[1:]),
-            'splitPercentage': round(100.0 / len(ids), 2)}
+def _grid(ids: list) -> dict:
+    """Return the four plots as two rows of two: tall enough for six legend entries."""
+    return {'direction': 'column', 'splitPercentage': 50.0,
+            'first': {'direction': 'row', 'first': ids[0], 'second': ids[1],
+                      'splitPercentage': 50.0},
+            'second': {'direction': 'row', 'first': ids[2], 'second': ids[3],
+                       'splitPercentage': 50.0}}
 
 
 def layout() -> dict:
@@ -108,10 +116,12 @@ def layout() -> dict:
                  for i, c in enumerate(_XYZ)]
     plots = {
         'Plot!x1': _plot('log10 ||x1|| (Fig. 3)', [
-            _series('/error_norm.vector.x.@log10', 'log ||x1||', _COLOURS[2])]),
-        'Plot!s': _plot('sliding variable s (Fig. 4)', _components('s', 'vector', 's')),
-        'Plot!u': _plot('torque u [N m] (Fig. 5)', _components('torque', 'wrench.torque', 'u')),
-        'Plot!p': _plot('attitude MRP vs command (Fig. 2)', attitude),
+            _series('/error_norm.vector.x.@log10', 'log ||x1||', _COLOURS[2])], 'log10 ||x1||'),
+        'Plot!s': _plot('sliding variable s (Fig. 4)', _components('s', 'vector', 's'),
+                        's [1/s]'),
+        'Plot!u': _plot('torque u [N m] (Fig. 5)', _components('torque', 'wrench.torque', 'u'),
+                        'u [N m]'),
+        'Plot!p': _plot('attitude MRP vs command (Fig. 2)', attitude, 'p (MRP)'),
     }
     return {
         'configById': {'3D!pendulum': _view(), 'DiagnosticSummary!health': _diagnostics(),
@@ -122,7 +132,7 @@ def layout() -> dict:
         'layout': {'direction': 'row',
                    'first': {'direction': 'column', 'first': '3D!pendulum',
                              'second': 'DiagnosticSummary!health', 'splitPercentage': 75.0},
-                   'second': _column(list(plots)), 'splitPercentage': 55.0},
+                   'second': _grid(list(plots)), 'splitPercentage': 50.0},
     }
 
 
