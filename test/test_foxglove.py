@@ -161,3 +161,77 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
     # of the 150 frames of 3 s at 50 Hz on the quiet 2-core machine; paced at rate 1 and at
     # normal scheduling, more. Enough of them, and over most of the run, not only its start.
     assert len(shown) >= 20 and max(shown) - min(shown) >= 0.5 * DURATION * 1000, shown
+
+
+def _run_waiting(port: int, tmp_path, domain_id, *wait):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+    return subprocess.Popen(
+        [sys.executable, '-m', 'pendulum3d_ros.cli.main', 'run', '--duration', '1',
+         '--no-viz', '--foxglove', '--foxglove-port', str(port), '--wait-for-viewer', *wait,
+         '--logs', str(tmp_path / 'logs')],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _read_until(run: subprocess.Popen, text: str) -> list:
+    lines = []
+    while not lines or text not in lines[-1]:
+        line = run.stdout.readline()
+        assert line, f'{text!r} never said:\n' + ''.join(lines)
+        lines.append(line)
+    return lines
+
+
+def test_wait_for_viewer_starts_the_run_when_a_client_subscribes(domain_id, tmp_path):
+    port = _free_port()
+    run = _run_waiting(port, tmp_path, domain_id)
+    try:
+        said = _read_until(run, 'waiting for a viewer to subscribe')
+        assert f'at ws://127.0.0.1:{port}: the run starts then' in said[-1], said
+        # Not a node started while nobody watches (a node's log appears as it starts).
+        assert sorted(p.name for p in (tmp_path / 'logs').glob('*.log')) == []
+        with _connect(f'ws://127.0.0.1:{port}', run) as ws:
+            channels = {}
+            while '/state' not in channels:
+                message = ws.recv(timeout=10)
+                if isinstance(message, str) and json.loads(message)['op'] == 'advertise':
+                    channels.update({c['topic']: c['id']
+                                     for c in json.loads(message)['channels']})
+            ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                {'id': 0, 'channelId': channels['/state']}]}))
+            stamps = []
+            try:
+                while True:
+                    data = ws.recv(timeout=60)
+                    if isinstance(data, bytes) and data[0] == 1:
+                        stamps.append(struct.unpack_from('<IQ', data, 1)[1])
+            except ConnectionClosed:
+                pass
+        output = ''.join(said) + run.communicate(timeout=60)[0]
+    finally:
+        if run.poll() is None:
+            run.kill()
+    assert run.returncode == 0, output
+    assert 'pendulum3d run: a viewer has subscribed: starting the run' in output
+    # The viewer saw the run from its first state on: every step of the second, in order.
+    # (The first state may come more than once: the plant re-sends it until its torque.)
+    assert stamps[0] == 0 and stamps == sorted(stamps), stamps[:10]
+    assert sorted(set(stamps))[:3] == [0, 1_000_000, 2_000_000], stamps[:10]
+    assert len(stamps) >= 1000
+
+
+def test_wait_for_viewer_for_seconds_starts_without_one_and_needs_foxglove(domain_id,
+                                                                           tmp_path):
+    run = _run_waiting(_free_port(), tmp_path, domain_id, '0.5')
+    try:
+        output = ''.join(_read_until(run, '(at most 0.5 s)')) + run.communicate(timeout=120)[0]
+    finally:
+        if run.poll() is None:
+            run.kill()
+    assert run.returncode == 0, output
+    assert 'pendulum3d run: no viewer after 0.5 s: starting the run' in output
+    refused = subprocess.run(
+        [sys.executable, '-m', 'pendulum3d_ros.cli.main', 'run', '--wait-for-viewer'],
+        capture_output=True, text=True, env=dict(os.environ, ROS_DOMAIN_ID=str(domain_id)))
+    assert refused.returncode == 2
+    assert refused.stderr.strip().endswith(
+        'error: --wait-for-viewer waits for a Foxglove client: give --foxglove'), refused.stderr

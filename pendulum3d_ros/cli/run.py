@@ -57,6 +57,8 @@ def composed(args, mode: str) -> bool:
 def run_command(args) -> int:
     from pendulum3d_ros.ros.launch import run_closed_loop
     mode, rate = timing(args)
+    if args.wait_for_viewer is not None and not args.foxglove:
+        raise ParameterError('--wait-for-viewer waits for a Foxglove client: give --foxglove')
     if mode == 'realtime':
         print(f'pendulum3d run: note: {REALTIME_NOTE}', file=sys.stderr)
     outcome = run_closed_loop(
@@ -67,7 +69,7 @@ def run_command(args) -> int:
         composed=composed(args, mode),
         max_bag_size=args.max_bag_size, max_bag_duration=args.max_bag_duration,
         viz=not args.no_viz, foxglove_port=args.foxglove_port if args.foxglove else None,
-        realtime_priority=args.realtime_priority)
+        realtime_priority=args.realtime_priority, wait_for_viewer=args.wait_for_viewer)
     print(format_summary(outcome.summary))
     for message in outcome.messages + outcome.notes:
         print(f'pendulum3d run: {message}', file=sys.stderr)
@@ -194,6 +196,11 @@ def register(subparsers) -> None:
                         'is given')
     parser.add_argument('--foxglove-port', type=int, default=8765, metavar='P',
                         help='port of --foxglove (default %(default)s; 0: a free one)')
+    parser.add_argument('--wait-for-viewer', type=non_negative(float, 'seconds'), nargs='?',
+                        const=float('inf'), metavar='S',
+                        help='with --foxglove: start the run once a WebSocket client has '
+                        'subscribed (a viewer sees the swing-up), or after S seconds without '
+                        'one (default: no limit)')
     parser.add_argument('--domain-id', type=int,
                         help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else 0, as ros2 does)')
     parser.add_argument('--logs', metavar='DIR', help='node logs (default: a temp folder)')

@@ -15,10 +15,16 @@ per message would forward one message per turn of the launcher, which fell 0.5 s
 loop under load. After each batch the bridge reports its progress on the per-step topics like
 the recorder: a lockstep plant holds the loop within `listener_window` steps of what the live
 view has been sent (`run_closed_loop` sets that to `launch.LIVE_WINDOW_S`, 0.1 s of sim time).
+
+`subscribed()` says whether a client has subscribed to a channel yet (the SDK's
+`ServerListener.on_subscribe`): `pendulum3d run --wait-for-viewer` starts the set only then,
+so a viewer who connects first sees the whole run, the swing-up included.
 """
 
+import threading
+
 import foxglove
-from foxglove.websocket import Capability
+from foxglove.websocket import Capability, ServerListener
 from pendulum3d_ros.bag.schema import has_leading_stamp, leading_stamp_ns, schema_for
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.core.topics import PER_STEP, TOPICS
@@ -30,17 +36,29 @@ from rclpy.parameter import Parameter
 HOST = '127.0.0.1'
 
 
+class _FirstSubscription(ServerListener):
+    """Sets `event` when a client first subscribes to a channel (the SDK's own thread)."""
+
+    def __init__(self):
+        self.event = threading.Event()
+
+    def on_subscribe(self, client, channel) -> None:
+        self.event.set()
+
+
 class FoxgloveBridge(PolledReaders, Node):
     """Forwards every topic of the table to a Foxglove WebSocket server on `HOST`."""
 
     def __init__(self, context, port: int):
         self.polled = {}                     # topic name -> reader, /clock last (PolledReaders)
         self.routes = {}                     # topic name -> (channel, stamped, clock)
+        self.listener = _FirstSubscription()     # `subscribed`: a viewer is watching
         super().__init__('foxglove_bridge', context=context,
                          parameter_overrides=[Parameter('use_sim_time', value=False)])
         try:
             self.server = foxglove.start_server(name='pendulum3d', host=HOST, port=port,
                                                 capabilities=[Capability.Time],
+                                                server_listener=self.listener,
                                                 supported_encodings=['cdr'])
         except RuntimeError as error:
             raise Pendulum3dError(f'cannot serve Foxglove on {HOST}:{port}: {error}') from None
@@ -59,6 +77,10 @@ class FoxgloveBridge(PolledReaders, Node):
                 self, entry.name, lambda data: None,
                 qos.LISTENER if entry.name in PER_STEP else None, raw=True)
         self.init_progress(PER_STEP)
+
+    def subscribed(self) -> bool:
+        """Return True once a WebSocket client has subscribed to a channel."""
+        return self.listener.event.is_set()
 
     def take(self) -> None:
         """Forward every message waiting in the readers; report the progress."""

@@ -16,6 +16,8 @@ of what ran), or as soon as any node exits early (named, with its log).
 """
 
 from contextlib import contextmanager
+import functools
+import math
 import os
 from pathlib import Path
 import signal
@@ -68,7 +70,8 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                     composed: bool = False, during=None, max_bag_size: int = 0,
                     max_bag_duration: float = 0.0, viz: bool = False,
                     foxglove_port: Optional[int] = None,
-                    realtime_priority: int = 0, rate: float = 0.0) -> RunOutcome:
+                    realtime_priority: int = 0, rate: float = 0.0,
+                    wait_for_viewer: Optional[float] = None) -> RunOutcome:
     """
     Run one scenario through the real nodes over DDS and return its summary.
 
@@ -95,7 +98,8 @@ def run_closed_loop(scenario_name: str = 'upright', *, controller: Optional[str]
                          live_view=foxglove_port is not None, monitor=True,
                          plant_parameters=dict(plant_parameters or {}))
     return run_node_set(nodes, domain_id=domain_id, log_dir=log_dir, progress=progress,
-                        during=during, foxglove_port=foxglove_port)
+                        during=during, foxglove_port=foxglove_port,
+                        wait_for_viewer=wait_for_viewer)
 
 
 class _Watch:
@@ -133,6 +137,20 @@ class _Watch:
             if time.monotonic() > deadline:
                 raise LaunchError(f'timed out after {timeout:g} s {what}')
             self.turn()
+
+    def wait_for_viewer(self, limit: float) -> None:
+        """Turn until a WebSocket client has subscribed, `limit` s at most; say so."""
+        say = functools.partial(print, 'pendulum3d run:', file=sys.stderr, flush=True)
+        say(f'waiting for a viewer to subscribe at {self.bridge.url}'
+            + ('' if math.isinf(limit) else f' (at most {limit:g} s)')
+            + ': the run starts then')
+        deadline = time.monotonic() + limit
+        while not self.bridge.subscribed():
+            if time.monotonic() > deadline:
+                say(f'no viewer after {limit:g} s: starting the run')
+                return
+            self.turn()
+        say('a viewer has subscribed: starting the run')
 
     def foreign_set(self, own_plant: bool) -> str:
         """Describe publishers on the loop topics that are not this set's (before the plant)."""
@@ -249,15 +267,18 @@ def _settle(nodes: NodeSet, watch: _Watch) -> None:
 
 def run_node_set(nodes: NodeSet, *, domain_id: Optional[int] = None,
                  log_dir: Optional[str] = None, progress: bool = True, during=None,
-                 foxglove_port: Optional[int] = None) -> RunOutcome:
+                 foxglove_port: Optional[int] = None,
+                 wait_for_viewer: Optional[float] = None) -> RunOutcome:
     """
     Bring `nodes` up as processes, watch the run with the monitor, end the set; summarize.
 
     `nodes` must have its `monitor` set: the plant waits for this process's monitor.
     `during(monitor, elapsed_wall)` is called about 20 times a second while the plant runs
     (tests use it to switch the law mid-run). `foxglove_port` serves the set's topics live to
-    Foxglove on 127.0.0.1 (`ros/foxglove.py`, 0: a free port). `log_dir` holds the node logs,
-    the run's overrides and the nodes' final reports (default: a new temporary folder).
+    Foxglove on 127.0.0.1 (`ros/foxglove.py`, 0: a free port); with `wait_for_viewer` (s, inf:
+    no limit) the set starts only once a WebSocket client has subscribed, or that long has
+    passed, said on stderr, so a viewer sees the run from its start. `log_dir` holds the node
+    logs, the run's overrides and the nodes' final reports (default: a new temporary folder).
     """
     domain = environment.apply_to_this_process(domain_id)     # the monitor's, too
     logs = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='pendulum3d-run-'))
@@ -278,6 +299,8 @@ def run_node_set(nodes: NodeSet, *, domain_id: Optional[int] = None,
     with _interruptible():
         watch = _Watch(nodes, domain, foxglove_port)
         try:
+            if wait_for_viewer is not None and watch.bridge is not None:
+                watch.wait_for_viewer(wait_for_viewer)
             _bring_up(nodes, processes, watch, domain)
             wall_start = time.monotonic()
             line = ProgressLine() if progress else None
