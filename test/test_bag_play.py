@@ -21,6 +21,7 @@ import signal
 import subprocess
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from helpers import merge_into_split_bag, STRING, VECTOR, WRENCH, write_rosbags_bag
 from mcap.reader import make_reader
 from pendulum3d_ros.analysis.metrics import bag_metrics
@@ -36,6 +37,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from rosbags.rosbag2 import Reader as RosbagsReader
 from std_msgs.msg import String
@@ -138,6 +140,14 @@ def test_record_play_record_gives_the_same_messages_and_metrics(domain_id, tmp_p
         recorder.send_signal(signal.SIGINT)
         assert recorder.wait(TIMEOUT) == 0, (tmp_path / 'recorder.log').read_text()
     recorded, replayed = rosbags_by_topic(first), rosbags_by_topic(second)
+    # /diagnostics: the played loop health is among the second recorder's own, each status
+    # decoded (its CDR may be padded to 4 bytes when played: a string ends it).
+
+    def statuses(messages):
+        return [(s.name, s.message, [(v.key, v.value) for v in s.values])
+                for m in messages for s in deserialize_message(m, DiagnosticArray).status]
+    replayed_health = statuses(replayed.pop('/diagnostics'))
+    assert all(s in replayed_health for s in statuses(recorded.pop('/diagnostics')))
     assert set(replayed) == set(recorded)
     for topic, messages in recorded.items():
         assert replayed[topic] == messages, topic          # same bytes, same order
