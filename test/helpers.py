@@ -500,16 +500,19 @@ DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       durability=DurabilityPolicy.VOLATILE)
 
 
+#: A recorder's arguments leaving its own loop health (/diagnostics) out of the bag: the
+#: tests of a recorder alone count what they sent.
+WITHOUT_HEALTH = ('-p', 'exclude_topics:=[/rosout, /parameter_events, /diagnostics]')
+
+
 class RecorderProcess:
     """The recorder in a subprocess, its log in a file."""
 
     def __init__(self, env, output: Path, log: Path, *parameters):
         self.output = output
         self.log = log
-        # Its own loop health (/diagnostics) is left out: the tests count what they sent.
         command = [str(executable('recorder')), '--ros-args',
-                   '-p', f'output:={output}', '-p', 'discovery_period:=0.1',
-                   '-p', 'exclude_topics:=[/rosout, /parameter_events, /diagnostics]']
+                   '-p', f'output:={output}', '-p', 'discovery_period:=0.1', *WITHOUT_HEALTH]
         for parameter in parameters:
             command += ['-p', parameter]
         self._log_stream = open(log, 'w')

@@ -14,7 +14,8 @@ import subprocess
 import sys
 import time
 
-from helpers import claim_domains, DATA_QOS, make_message, RecorderProcess, rosbags_messages
+from helpers import (claim_domains, DATA_QOS, make_message, RecorderProcess, rosbags_messages,
+                     WITHOUT_HEALTH)
 from helpers import TIMEOUT, TOPICS, wait_acked, wait_matched, wait_until
 from mcap.reader import make_reader
 from pendulum3d_ros import bag
@@ -40,7 +41,7 @@ class TreeRecorder(RecorderProcess):
         self.output = output
         self.log = log
         command = [sys.executable, '-c', MAIN, '--ros-args', '-p', f'output:={output}',
-                   '-p', 'discovery_period:=0.1']
+                   '-p', 'discovery_period:=0.1', *WITHOUT_HEALTH]
         for parameter in parameters:
             command += ['-p', parameter]
         self._log_stream = open(log, 'w')
