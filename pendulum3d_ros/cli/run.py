@@ -142,6 +142,7 @@ def register(subparsers) -> None:
                         'is given')
     spec_option(parser, 'foxglove_port', default=FOXGLOVE_PORT, metavar='P',
                 help=f'port of --foxglove (default {FOXGLOVE_PORT}; 0: a free one)')
+    spec_option(parser, 'wait_for_viewer', nargs='?', const=float('inf'), metavar='S')
     spec_option(parser, 'domain', '--domain-id', metavar='N')
     spec_option(parser, 'logs', metavar='DIR')
     parser.set_defaults(func=run_command)

@@ -89,6 +89,10 @@ class RunSpec:
     foxglove_port: Optional[int] = described(None, 'serve the topics live to Foxglove on this '
                                              'port of 127.0.0.1 (0: a free one; default: no '
                                              'live server)', 0, 65535)
+    wait_for_viewer: Optional[float] = described(None, 'with a live server: start the run once '
+                                                 'a WebSocket client has subscribed, or after S '
+                                                 'seconds without one (no S: no limit)',
+                                                 0.0, math.inf)
     settle_tol: float = described(_SETTLE_TOL.default, _SETTLE_TOL.description,
                                   _SETTLE_TOL.low, _SETTLE_TOL.high)
     domain: Optional[int] = described(None, 'ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else 0, '
@@ -121,7 +125,7 @@ class RunSpec:
             value = getattr(self, p.name)
             if p.low is not None and value is not None:
                 if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-                        math.isfinite(value) and p.low <= value <= p.high):
+                        p.low <= value <= p.high and math.isfinite(value) or value == p.high):
                     raise ParameterError(f'{p.name} must lie in [{p.low:g}, {p.high:g}], got '
                                          f'{value!r}')
         for name, choices in CHOICES.items():
@@ -129,6 +133,9 @@ class RunSpec:
             value = value.value if isinstance(value, enum.Enum) else value
             if value is not None and value not in choices:
                 raise ParameterError(f'{name} {value!r} is none of {" | ".join(choices)}')
+        if self.wait_for_viewer is not None and self.foxglove_port is None:
+            raise ParameterError('wait_for_viewer needs the live server (foxglove_port, '
+                                 '--foxglove)')
         if self.record is not None:
             # The nodes may run in another folder than the one that describes them.
             set_(self, 'record', os.path.abspath(self.record))

@@ -16,6 +16,8 @@ of what ran), or as soon as any node exits early (named, with its log).
 """
 
 from contextlib import contextmanager
+import functools
+import math
 import os
 from pathlib import Path
 import signal
@@ -105,6 +107,20 @@ class _Watch:
             if time.monotonic() > deadline:
                 raise LaunchError(f'timed out after {timeout:g} s {what}')
             self.turn()
+
+    def wait_for_viewer(self, limit: float) -> None:
+        """Turn until a WebSocket client has subscribed, `limit` s at most; say so."""
+        say = functools.partial(print, 'pendulum3d run:', file=sys.stderr, flush=True)
+        say(f'waiting for a viewer to subscribe at {self.bridge.url}'
+            + ('' if math.isinf(limit) else f' (at most {limit:g} s)')
+            + ': the run starts then')
+        deadline = time.monotonic() + limit
+        while not self.bridge.subscribed():
+            if time.monotonic() > deadline:
+                say(f'no viewer after {limit:g} s: starting the run')
+                return
+            self.turn()
+        say('a viewer has subscribed: starting the run')
 
     def foreign_set(self, own_plant: bool) -> str:
         """Describe publishers on the loop topics that are not this set's (before the plant)."""
@@ -226,9 +242,11 @@ def run_node_set(nodes: NodeSet, *, progress: bool = True, during=None) -> RunOu
     `nodes` must have its `monitor` set: the plant waits for this process's monitor.
     `during(monitor, elapsed_wall)` is called about 20 times a second while the plant runs
     (tests use it to switch the law mid-run). The spec's `foxglove_port` serves the set's
-    topics live to Foxglove on 127.0.0.1 (`ros/foxglove.py`, 0: a free port); its `logs` hold
-    the node logs, the run's overrides and the nodes' final reports (default: a new temporary
-    folder).
+    topics live to Foxglove on 127.0.0.1 (`ros/foxglove.py`, 0: a free port); with its
+    `wait_for_viewer` (s, inf: no limit) the set starts only once a WebSocket client has
+    subscribed, or that long has passed, said on stderr, so a viewer sees the run from its
+    start. Its `logs` hold the node logs, the run's overrides and the nodes' final reports
+    (default: a new temporary folder).
     """
     spec = nodes.spec
     spec.check_new_recording()
@@ -249,6 +267,8 @@ def run_node_set(nodes: NodeSet, *, progress: bool = True, during=None) -> RunOu
     with _interruptible():
         watch = _Watch(nodes, domain, spec.foxglove_port)
         try:
+            if spec.wait_for_viewer is not None:
+                watch.wait_for_viewer(spec.wait_for_viewer)
             _bring_up(nodes, processes, watch, domain)
             wall_start = time.monotonic()
             line = ProgressLine() if progress else None

@@ -31,7 +31,7 @@ STOP_TIMEOUT = 15.0               # [s] for a node to end once told to, before i
 
 #: RunSpec fields that are this process's, not the launch file's: the domain and log folder
 #: are the environment's and launch's own, the live server runs in `pendulum3d run`.
-NOT_LAUNCHED = ('domain', 'logs', 'foxglove_port')
+NOT_LAUNCHED = ('domain', 'logs', 'foxglove_port', 'wait_for_viewer')
 
 
 def launch_arguments() -> Tuple[Tuple[str, str, str], ...]:
@@ -151,11 +151,13 @@ class NodeSet:
         # The reference sends its commands ahead of the plant's /clock (nodes/reference.py).
         sections['reference'] = {**routed.get('reference', {}), 'clock_period': plant.get(
             'clock_period', s.values['plant']['clock_period'])}
-        viz = dict(routed.get('viz', {}))
-        if self.live_view and self.rate and self.viz:
-            viz['background'] = False     # the 3D view keeps up (nodes/viz.py)
-        if viz:
-            sections['viz'] = viz
+        if self.viz:     # the first frame at the first state; the view keeps up (nodes/viz.py)
+            every_frame = self.record is not None and self.mode is Mode.LOCKSTEP
+            sections['viz'] = {
+                **routed.get('viz', {}),
+                'initial.euler123_deg': list(s.values['plant']['initial.euler123_deg']),
+                'background': not (every_frame or self.live_view and self.rate),
+                'every_frame': every_frame}
         if self.record is not None:
             sections['recorder'] = {
                 'output': self.record, 'compression': spec.compression,
