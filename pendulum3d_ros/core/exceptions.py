@@ -29,3 +29,7 @@ class BadMessage(Pendulum3dError, ValueError):
     def __init__(self, reason: str, text: str):
         super().__init__(text)
         self.reason = reason
+
+
+class NotABodyWarning(UserWarning):
+    """The plant's inertia is no rigid body's (said once per inertia; the run goes on)."""

@@ -13,6 +13,9 @@ tuple of three components, floats or numpy arrays over a batch's rows alike, and
 - Delay: the torque applied over [t_k, t_k + dt] answers the state at t_(k - d); zero before.
 - Model error: the plant's m, J and r_cm are the nominal ones scaled, J also rotated by an
   angle about the axis (1, 1, 1) / sqrt(3) (R J R'); the controller keeps the nominal model.
+  With ``inertia_about: centroid`` the plant reads that J as about its centre of mass, as the
+  text after eq. (6) calls J_b, and turns about the pivot with J + m (|r|^2 I - r r')
+  (parallel axes); the controller keeps the paper's J as about the pivot (eq. 8).
 - Sensor noise: per step n_a, n_w ~ N(0, I_3); the attitude the controller sees is the true one
   followed by the rotation of MRP sigma_a n_a / 4 (angle 4 atan(sigma_a |n_a| / 4), about
   sigma_a |n_a| [rad]: rational, so no trigonometry enters), the rate w + sigma_w n_w [rad/s].
@@ -31,7 +34,8 @@ from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import mrp_to_quat, quat_multiply
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.param import described
-from pendulum3d_ros.core.plant import Disturbance, PlantParams
+from pendulum3d_ros.core.plant import (Disturbance, InertiaAbout, parallel_axis, PlantParams,
+                                       warn_if_not_a_body)
 from pendulum3d_ros.core.vec3 import matmul, transpose
 
 #: Steps of noise drawn at a time from each stream (the stream does not depend on it).
@@ -64,6 +68,10 @@ class Perturbation:
                                          'changed)', 0.0, 1e6)
     disturbance_frequency_scale: float = described(1.0, "d_b's frequency over the paper's",
                                                    0.0, 1e6)
+    inertia_about: str = described('pivot', "pivot | centroid: the point the plant's "
+                                   'model.inertia is about; centroid turns the plant about '
+                                   "the pivot with J + m (|r|^2 I - r r'), the controller "
+                                   'keeps J')
 
     def __post_init__(self):
         for f in ('saturation', 'attitude_noise', 'rate_noise', 'disturbance_scale',
@@ -76,6 +84,9 @@ class Perturbation:
             value = getattr(self, f)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ParameterError(f'perturbation.{f} must be an integer >= 0, got {value!r}')
+        if self.inertia_about not in [k.value for k in InertiaAbout]:
+            raise ParameterError(f'perturbation.inertia_about must be pivot or centroid, got '
+                                 f'{self.inertia_about!r}')
         if not isinstance(self.per_axis, bool):
             raise ParameterError(f'perturbation.per_axis must be true or false, got '
                                  f'{self.per_axis!r}')
@@ -87,7 +98,8 @@ class Perturbation:
     @property
     def model_error(self) -> bool:
         return (self.mass_scale, self.inertia_scale, self.inertia_rotation, self.r_cm_scale,
-                self.disturbance_scale, self.disturbance_frequency_scale) != (1, 1, 0, 1, 1, 1)
+                self.disturbance_scale, self.disturbance_frequency_scale,
+                self.inertia_about) != (1, 1, 0, 1, 1, 1, InertiaAbout.PIVOT.value)
 
 
 #: The fields `pendulum3d study robustness --perturb` sweeps (not the flag and the seed).
@@ -120,7 +132,17 @@ def rotation_matrix(angle: float):
 
 
 def true_plant(nominal: PlantParams, perturbation: Perturbation) -> PlantParams:
-    """Return the plant the torque acts on: `nominal` itself unless the model is off."""
+    """
+    Return the plant the torque acts on: `nominal` itself unless the model is off.
+
+    Warns once (NotABodyWarning) when its inertia is no rigid body's (plant.body_violation).
+    """
+    actual = _perturbed(nominal, perturbation)
+    warn_if_not_a_body(actual)
+    return actual
+
+
+def _perturbed(nominal: PlantParams, perturbation: Perturbation) -> PlantParams:
     if not perturbation.model_error:
         return nominal
     pt = perturbation
@@ -129,13 +151,15 @@ def true_plant(nominal: PlantParams, perturbation: Perturbation) -> PlantParams:
         r = rotation_matrix(pt.inertia_rotation)
         j = matmul(matmul(r, j), transpose(r))
         j = tuple(tuple(0.5 * (j[i][k] + j[k][i]) for k in range(3)) for i in range(3))
+    mass = pt.mass_scale * nominal.mass
+    r_cm = tuple(pt.r_cm_scale * r for r in nominal.r_cm)
+    if pt.inertia_about == InertiaAbout.CENTROID.value:
+        j = parallel_axis(j, mass, r_cm)
     d = nominal.disturbance
     disturbance = Disturbance(amplitude=tuple(pt.disturbance_scale * a for a in d.amplitude),
                               frequency=pt.disturbance_frequency_scale * d.frequency,
                               phase=d.phase)
-    return replace(nominal, mass=pt.mass_scale * nominal.mass, inertia=j,
-                   r_cm=tuple(pt.r_cm_scale * r for r in nominal.r_cm),
-                   disturbance=disturbance)
+    return replace(nominal, mass=mass, inertia=j, r_cm=r_cm, disturbance=disturbance)
 
 
 # --- the actuator: saturation, then delay ----------------------------------------------------

@@ -12,15 +12,23 @@ from __future__ import annotations
 from dataclasses import dataclass
 import enum
 import math
-from typing import Callable, Tuple
+from typing import Callable, Optional, Tuple
+import warnings
 
 from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import mrp_rate, mrp_to_dcm, short_mrp
-from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.exceptions import NotABodyWarning, ParameterError
 from pendulum3d_ros.core.param import described
 from pendulum3d_ros.core.vec3 import add, cross, inverse, Mat, mat, matvec, scale, sub, Vec
 
 State = Tuple[Vec, Vec]
+
+
+class InertiaAbout(enum.Enum):
+    """The point the plant takes `PlantParams.inertia` about: the pivot B or the centre of mass."""
+
+    PIVOT = 'pivot'          # as eq. (8) uses J_b: h_b = J_b w about B
+    CENTROID = 'centroid'    # as the text after eq. (6) calls J_b: centroidal
 
 
 class Integrator(enum.Enum):
@@ -64,7 +72,9 @@ class PlantParams:
 
     mass: float = described(30.5, 'pendulum mass m [kg]', 1e-6, 1e6, True)
     inertia: Mat = described(((5.3, 0.0, 0.0), (0.0, 9.5, 0.0), (0.0, 0.0, 14.5)),
-                             'inertia J_b about the pivot [kg m^2], row-major 3x3',
+                             'inertia J_b [kg m^2], row-major 3x3: about the pivot, '
+                             "the plant's about the centre of mass under "
+                             'perturbation.inertia_about centroid',
                              read_only=True)
     r_cm: Vec = described((0.0, 0.0, 0.22), 'centre of mass in the body frame [m]',
                           read_only=True)
@@ -107,6 +117,69 @@ def check_inertia(value) -> Mat:
         raise ParameterError(f'inertia must be positive definite (leading minors {m1:g}, '
                              f'{m2:g}, {m3:g} must all be > 0), got {value!r}')
     return j
+
+
+def parallel_axis(j: Mat, mass: float, r: Vec) -> Mat:
+    """Return J + m (|r|^2 I - r r'): the inertia J about the centre of mass moved by r."""
+    rr = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+    return tuple(tuple(j[i][k] + mass * ((rr if i == k else 0.0) - r[i] * r[k])
+                       for k in range(3)) for i in range(3))
+
+
+def centroidal_inertia(params: PlantParams) -> Mat:
+    """Return the inertia about the centre of mass, J_b - m (|r|^2 I - r r') (parallel axes)."""
+    return parallel_axis(params.inertia, -params.mass, params.r_cm)
+
+
+def principal_moments(j: Mat) -> Vec:
+    """Return the eigenvalues of the symmetric 3x3 `j`, ascending (the trigonometric form)."""
+    q = (j[0][0] + j[1][1] + j[2][2]) / 3.0
+    off = j[0][1] ** 2 + j[0][2] ** 2 + j[1][2] ** 2
+    scale_sq = (sum((j[i][i] - q) ** 2 for i in range(3)) + 2.0 * off) / 6.0
+    if scale_sq <= 0.0:
+        return q, q, q
+    s = math.sqrt(scale_sq)
+    b = tuple(tuple((j[i][k] - (q if i == k else 0.0)) / s for k in range(3)) for i in range(3))
+    det = (b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1])
+           - b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0])
+           + b[0][2] * (b[1][0] * b[2][1] - b[1][1] * b[2][0]))
+    phi = math.acos(max(-1.0, min(1.0, det / 2.0))) / 3.0
+    high = q + 2.0 * s * math.cos(phi)
+    low = q + 2.0 * s * math.cos(phi + 2.0 * math.pi / 3.0)
+    return low, 3.0 * q - high - low, high
+
+
+def body_violation(params: PlantParams) -> Optional[str]:
+    """Return why the inertia about the centre of mass is no rigid body's, or None."""
+    a, b, c = principal_moments(centroidal_inertia(params))
+    # A body's principal moments about its centre of mass obey A + B >= C (the second
+    # moments (A + B - C) / 2 = integral of z^2 dm are >= 0); rounding gets a little slack.
+    if a + b >= c * (1.0 - 1e-12) and a > 0.0:
+        return None
+    return (f'the principal moments about the centre of mass, {a:.4g}, {b:.4g}, {c:.4g} '
+            'kg m^2, break the triangle inequality A + B >= C: no rigid body has this inertia')
+
+
+_SAID = set()
+
+
+def warn_if_not_a_body(params: PlantParams) -> None:
+    """Warn (NotABodyWarning, once per inertia, mass and r_cm) when the plant is no body."""
+    key = (params.inertia, params.mass, params.r_cm)
+    if key in _SAID:
+        return
+    _SAID.add(key)
+    why = body_violation(params)
+    if why is not None:
+        warnings.warn(f'plant inertia {plain_matrix(params.inertia)} about the pivot: {why} '
+                      '(the run goes on)', NotABodyWarning, stacklevel=3)
+
+
+def plain_matrix(j: Mat) -> str:
+    """Return J as 'diag(a, b, c)' when diagonal, else its rows."""
+    if all(j[i][k] == 0.0 for i in range(3) for k in range(3) if i != k):
+        return f'diag({j[0][0]:.4g}, {j[1][1]:.4g}, {j[2][2]:.4g})'
+    return str(tuple(tuple(round(v, 6) for v in row) for row in j))
 
 
 def gravity_torque(p: Vec, params: PlantParams) -> Vec:
