@@ -244,30 +244,34 @@ def controller_names(choice: str) -> List[str]:
 
 
 def study_scenario(controller: str, duration: float = 10.0, parameters: Optional[dict] = None,
-                   integrator: str = 'euler', dt: Optional[float] = None) -> Scenario:
-    """Return the upright scenario (p = 0 command, paper's gains and disturbance) for a law."""
-    return load_scenario('upright', controller=controller, duration=duration,
+                   integrator: str = 'euler', dt: Optional[float] = None,
+                   scenario: str = 'upright') -> Scenario:
+    """Return a scenario (default upright: p = 0 command, the paper's gains) for a law."""
+    return load_scenario(scenario, controller=controller, duration=duration,
                          integrator=integrator, dt=dt, parameters=parameters or {})
 
 
 def montecarlo(controllers: Sequence[str], n: int, seed: int, runner: Runner,
                omega_max: float = 1.0, duration: float = 10.0,
                parameters: Optional[dict] = None, settle_tol: float = 1e-3,
-               lift_limit: Optional[float] = DEFAULT_LIFT_LIMIT) -> dict:
+               lift_limit: Optional[float] = DEFAULT_LIFT_LIMIT, *,
+               scenario: str = 'upright') -> dict:
     """Return {'controllers': {name: summary}, ...} and the raw settling times per law."""
     p0, w0 = initial_conditions(n, seed, omega_max)
     report = {'n': int(n), 'seed': seed, 'omega_max': omega_max, 'duration': duration,
               'settle_tol': settle_tol, 'lift_limit': lift_limit, 'controllers': {}}
+    if scenario != 'upright':
+        report['scenario'] = scenario
     raw = {}
     for name in controllers:
-        scenario = study_scenario(name, duration, parameters)
-        outcome = run_batch(scenario, p0, w0, runner, settle_tol, lift_limit,
+        loaded = study_scenario(name, duration, parameters, scenario=scenario)
+        outcome = run_batch(loaded, p0, w0, runner, settle_tol, lift_limit,
                             desc=f'montecarlo {name}')
-        report['controllers'][name] = montecarlo_summary(outcome,
-                                                         scenario.controller.gptsmc.T_c)
+        report['controllers'][name] = montecarlo_summary(outcome, loaded.controller.gptsmc.T_c)
         raw[name] = outcome['metrics']
-    report['T_c'] = study_scenario(controllers[0], duration, parameters).controller.gptsmc.T_c
-    gains = study_scenario('gptsmc', duration, parameters).controller.gptsmc
+    report['T_c'] = study_scenario(controllers[0], duration, parameters,
+                                   scenario=scenario).controller.gptsmc.T_c
+    gains = study_scenario('gptsmc', duration, parameters, scenario=scenario).controller.gptsmc
     report['bound_sup_s'] = design_bound_sup(gains.T, gains.T_c, gains.p1, settle_tol)
     return {'report': report, 'raw': raw}
 

@@ -53,7 +53,8 @@ def montecarlo_command(args) -> int:
                               _runner(args), omega_max=args.omega_max,
                               duration=args.duration,
                               parameters=parse_assignments(args.parameters),
-                              settle_tol=args.settle_tol, lift_limit=_lift(args))
+                              settle_tol=args.settle_tol, lift_limit=_lift(args),
+                              scenario=args.scenario)
     report = result['report']
     table = study_report.montecarlo_table(report)
     print(table)
@@ -141,7 +142,8 @@ def _common(parser, runs=True) -> None:
                             help='initial body rates uniform in [-W, W]^3 rad/s (default 1)')
         parser.add_argument('--set', dest='parameters', action='append', default=[],
                             metavar='NAME=VALUE',
-                            help='controller parameter, e.g. gptsmc.delta=0 (repeatable)')
+                            help='controller or plant parameter, e.g. gptsmc.delta=0, '
+                            'perturbation.inertia_about=centroid (repeatable)')
         parser.add_argument('--lift-limit', type=float, default=DEFAULT_LIFT_LIMIT,
                             help='|x1| up to which x1 stays continuous through 180 degrees '
                                  f'(default {DEFAULT_LIFT_LIMIT:g})')
@@ -165,6 +167,9 @@ def register(subparsers) -> None:
     mc.add_argument('--controller', default='gptsmc',
                     choices=['gptsmc', 'gsmc', 'gfntsmc', 'all'],
                     help='the law to study, or all three (default gptsmc)')
+    mc.add_argument('--scenario', default='upright',
+                    help='upright, tracking or a params file: its command, plant and gains '
+                    '(default upright); the starts replace its initial state')
     _common(mc)
     mc.set_defaults(func=montecarlo_command)
     sw = commands.add_parser('sweep', help="settling against one parameter's values", **done)
