@@ -8,6 +8,8 @@
 - ``compare``: the laws at equal peak torque, and a Pareto figure.
 - ``robustness --perturb saturation --values 20,40,66``: each law's Monte Carlo under one
   perturbation's values (``core.perturbation``), the fraction within T_c against the value.
+- ``tune --controller gptsmc --settle-within 4 --saturation 60 --out tuned.yaml``: the gains
+  of one law for a settling specification (`analysis.tune`), written as a params file.
 
 Runs go to a process pool (one worker per core) unless ``--workers 1`` or
 ``--scheduler tcp://HOST:PORT`` (a Dask cluster) says otherwise. `pendulum3d_ros.analysis.study`
@@ -17,7 +19,7 @@ Runs go to a process pool (one worker per core) unless ``--workers 1`` or
 from pathlib import Path
 import sys
 
-from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, leaf
+from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, exit_codes, leaf
 from pendulum3d_ros.cli.simulate import parse_assignments
 from pendulum3d_ros.core import jsonfile
 from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
@@ -45,6 +47,9 @@ def _lift(args):
 
 
 positive_int = bounded_int(1, 2 ** 31, 'a count of at least 1')
+#: `study tune`: the best gains found miss the specification on the final starts.
+INFEASIBLE = (3, 'the specification is not met: the best gains found and what they miss on '
+                 'stderr (and in --json); the params file is not written')
 
 
 def montecarlo_command(args) -> int:
@@ -129,7 +134,37 @@ def robustness_command(args) -> int:
     return 0
 
 
-def _common(parser, runs=True) -> None:
+def tune_command(args) -> int:
+    from pendulum3d_ros.analysis import study_report, tune
+    spec = tune.Spec(controller=args.controller, scenario=args.scenario,
+                     settle_within=args.settle_within, fraction=args.fraction,
+                     saturation=args.saturation, tv_max=args.tv_max,
+                     parameters=parse_assignments(args.parameters))
+    search = tune.Search(n=args.n, search_n=args.search_n, seed=args.seed,
+                         generations=args.generations, popsize=args.popsize,
+                         margin=args.margin, duration=args.duration,
+                         omega_max=args.omega_max, settle_tol=args.settle_tol,
+                         lift_limit=_lift(args))
+    result = tune.tune(spec, search, _runner(args), progress=not args.no_progress)
+    print(study_report.montecarlo_table(result))
+    print(f'(over T_c: settled after X = {spec.settle_within:g} s or never)')
+    for label, gains in (('tuned', result['gains']), ('own gains', result['own_gains'])):
+        figures = result['controllers'][f'{spec.controller} {label}']
+        print(f'{label}: {figures["fraction_meeting_spec"]:.3f} meet the specification; '
+              + ', '.join(f'{k} = {v:.6g}' for k, v in gains.items()))
+    if args.json:
+        _write_json(args.json, result)
+    if not result['feasible']:
+        print(f'infeasible: {result["missed"]}; best found: '
+              + ', '.join(f'{k} = {v:.6g}' for k, v in result['gains'].items())
+              + f'; {args.out} not written', file=sys.stderr)
+        return INFEASIBLE[0]
+    tune.write_params_file(args.out, result, spec, 'pendulum3d ' + ' '.join(sys.argv[1:]))
+    print(f'written {args.out}', file=sys.stderr)
+    return 0
+
+
+def _common(parser, runs=True, out=True) -> None:
     parser.add_argument('--duration', type=float, default=10.0,
                         help='sim time per run [s] (default 10)')
     parser.add_argument('--settle-tol', type=float, default=1e-3,
@@ -150,7 +185,9 @@ def _common(parser, runs=True) -> None:
         parser.add_argument('--no-lift', action='store_true',
                             help='x1 as eq. (10) prints it: jumps to the shadow MRP at 180 deg')
     parser.add_argument('--json', metavar='FILE', help='write the results as JSON')
-    parser.add_argument('--out', metavar='DIR', help='write the figure and Markdown table here')
+    if out:
+        parser.add_argument('--out', metavar='DIR',
+                            help='write the figure and Markdown table here')
     parser.add_argument('--workers', type=positive_int,
                         help='processes on this machine (default: one per core; 1: this one)')
     parser.add_argument('--scheduler', metavar='tcp://HOST:PORT',
@@ -196,3 +233,33 @@ def register(subparsers) -> None:
                     help='comma-separated values of it, e.g. 0,20,40 (saturation, N m)')
     _common(rb)
     rb.set_defaults(func=robustness_command)
+    tu = commands.add_parser('tune', help='search the gains for a settling specification',
+                             formatter_class=done['formatter_class'],
+                             epilog=exit_codes(('0', 'gains found, params file written'),
+                                               (str(INFEASIBLE[0]), INFEASIBLE[1]), BAD_INPUT))
+    tu.add_argument('--controller', required=True, choices=['gptsmc', 'gsmc', 'gfntsmc'],
+                    help='the law whose gains to search')
+    tu.add_argument('--scenario', default='upright',
+                    help='upright, tracking or a params file (default upright)')
+    tu.add_argument('--settle-within', type=float, required=True, metavar='X',
+                    help='settle within X [s] (|x1| < --settle-tol from then on)')
+    tu.add_argument('--fraction', type=float, default=1.0, metavar='F',
+                    help='of the starts that must (default 1: every one); the search '
+                    'maximizes the fraction')
+    tu.add_argument('--saturation', type=float, default=0.0, metavar='U',
+                    help='applied torque clipped to |u| <= U [N m] (default 0: none)')
+    tu.add_argument('--tv-max', type=float, metavar='V',
+                    help="bound on the torque's total variation after settling [N m]")
+    tu.add_argument('--search-n', type=positive_int, default=64,
+                    help='the first this many starts while searching (default 64)')
+    tu.add_argument('--generations', type=positive_int, default=10,
+                    help='differential evolution generations (default 10)')
+    tu.add_argument('--popsize', type=positive_int, default=5,
+                    help='population per gain, as scipy counts it (default 5)')
+    tu.add_argument('--margin', type=float, default=1.0,
+                    help='sim time past X while searching [s] (default 1)')
+    tu.add_argument('--out', metavar='FILE', required=True,
+                    help='the tuned params file (run/simulate --scenario FILE, ros2 '
+                    '--params-file FILE)')
+    _common(tu, out=False)
+    tu.set_defaults(func=tune_command)
