@@ -30,6 +30,8 @@ plant:
       amplitude: [0.1, 0.1, 0.1]         # [N m]
       frequency: 0.5                     # [Hz]
       phase: [0.0, 0.0, 0.0]             # [rad]
+    perturbation:
+      inertia_about: pivot               # model.inertia about the pivot (eq. 8) | centroid
 
 controller:
   ros__parameters:
