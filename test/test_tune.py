@@ -13,10 +13,12 @@ from helpers import run_keeping_samples
 import numpy as np
 from pendulum3d_ros.analysis import tune
 from pendulum3d_ros.cli.main import main
-from pendulum3d_ros.core.config import load_scenario, read_params_file
+from pendulum3d_ros.core.config import (initial_state_from_values, load_scenario,
+                                        read_params_file)
 from pendulum3d_ros.core.controllers import ControllerConfig
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 import pytest
+from scipy.spatial.transform import Rotation
 
 # The paper's gains, in the first population, settle these starts within 3 s: feasible.
 TINY = ['study', 'tune', '--controller', 'gptsmc', '--settle-within', '3.0', '--saturation',
@@ -84,17 +86,30 @@ def test_a_bad_specification_is_refused_naming_the_option():
 
 
 @pytest.mark.dds
-def test_the_tuned_file_over_dds_equals_its_offline_run(tuned, domain_id, tmp_path):
-    path, _ = tuned
-    outcome = run_keeping_samples(str(path), duration=0.5, domain_id=domain_id,
+def test_the_tuned_file_over_dds_from_the_studys_first_start_gives_its_numbers(
+        tuned, domain_id, tmp_path):
+    path, report = tuned
+    first = report['controllers']['gptsmc tuned']['first_start']
+    # The plant node starts from Euler 1-2-3 angles: scipy's intrinsic 'XYZ' (attitude.py).
+    angles = Rotation.from_mrp(first['p0']).as_euler('XYZ', degrees=True)
+    start = {'initial.euler123_deg': [float(a) for a in angles],
+             'initial.rate': [float(w) for w in first['w0']], 'torque_timeout': 120.0}
+    duration = report['duration']
+    outcome = run_keeping_samples(str(path), duration=duration, domain_id=domain_id,
                                   log_dir=str(tmp_path), progress=False,
-                                  plant_parameters={'torque_timeout': 120.0})
+                                  plant_parameters=start)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
-    series = simulate(load_scenario(str(path), duration=0.5)).series
-    dt_ns = dt_nanoseconds(0.001)
+    scenario = load_scenario(str(path), duration=duration)
+    scenario = replace(scenario, initial_state=initial_state_from_values(start))
+    series = simulate(scenario).series
+    dt_ns = dt_nanoseconds(scenario.dt)
     for topic, name in (('torque', 'u'), ('attitude_mrp', 'p')):
         got = outcome.samples[topic]
         assert len(got) > 10, topic
         worst = max(np.abs(np.subtract(v, getattr(series, name)[ns // dt_ns])).max()
                     for ns, v in got.items())
         assert worst < 1e-9, (topic, worst)
+    assert outcome.summary['settling_time_s'] == pytest.approx(first['settling_time_s'],
+                                                               abs=1e-9)
+    assert outcome.summary['peak_torque_norm'] == pytest.approx(first['peak_torque_norm'],
+                                                                rel=1e-9)
