@@ -8,6 +8,7 @@ run of the file over DDS equals the offline run of it.
 
 from dataclasses import replace
 import json
+from pathlib import Path
 
 from helpers import run_keeping_samples
 import numpy as np
@@ -20,6 +21,7 @@ from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 import pytest
 from scipy.spatial.transform import Rotation
 
+STUDY = Path(__file__).resolve().parents[1] / 'docs' / 'study'
 # The paper's gains, in the first population, settle these starts within 3 s: feasible.
 TINY = ['study', 'tune', '--controller', 'gptsmc', '--settle-within', '3.0', '--saturation',
         '400', '--n', '3', '--search-n', '2', '--generations', '1', '--popsize', '1',
@@ -88,8 +90,21 @@ def test_a_bad_specification_is_refused_naming_the_option():
 @pytest.mark.dds
 def test_the_tuned_file_over_dds_from_the_studys_first_start_gives_its_numbers(
         tuned, domain_id, tmp_path):
-    path, report = tuned
-    first = report['controllers']['gptsmc tuned']['first_start']
+    check_over_dds(*tuned, domain_id, tmp_path)
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize('name', ['upright-u60', 'tracking-2s'])
+def test_each_committed_tuned_file_over_dds_gives_the_studys_numbers(name, domain_id,
+                                                                     tmp_path):
+    path = STUDY / 'tune' / f'{name}.yaml'
+    check_over_dds(path, json.loads((STUDY / f'tune-{name}.json').read_text()), domain_id,
+                   tmp_path)
+
+
+def check_over_dds(path, report, domain_id, tmp_path):
+    """Run `path` over DDS from the study's first start: the offline run, the study's numbers."""
+    first = report['controllers'][f'{report["spec"]["controller"]} tuned']['first_start']
     # The plant node starts from Euler 1-2-3 angles: scipy's intrinsic 'XYZ' (attitude.py).
     angles = Rotation.from_mrp(first['p0']).as_euler('XYZ', degrees=True)
     start = {'initial.euler123_deg': [float(a) for a in angles],
@@ -109,7 +124,15 @@ def test_the_tuned_file_over_dds_from_the_studys_first_start_gives_its_numbers(
         worst = max(np.abs(np.subtract(v, getattr(series, name)[ns // dt_ns])).max()
                     for ns, v in got.items())
         assert worst < 1e-9, (topic, worst)
-    assert outcome.summary['settling_time_s'] == pytest.approx(first['settling_time_s'],
-                                                               abs=1e-9)
-    assert outcome.summary['peak_torque_norm'] == pytest.approx(first['peak_torque_norm'],
-                                                                rel=1e-9)
+    if first['settling_time_s'] is None:
+        assert outcome.summary['settling_time_s'] is None
+    else:
+        assert outcome.summary['settling_time_s'] == pytest.approx(first['settling_time_s'],
+                                                                   abs=1e-9)
+    if report['spec']['saturation'] > 0.0:
+        # The controller's run summary counts the law's torque; the plant applies it clipped.
+        applied = outcome.samples['applied_torque'].values()
+        assert max(np.linalg.norm(u) for u in applied) <= first['peak_torque_norm']
+    else:
+        assert outcome.summary['peak_torque_norm'] == pytest.approx(
+            first['peak_torque_norm'], rel=1e-9)
