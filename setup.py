@@ -13,7 +13,7 @@ EXTRAS = {
     'ros': ['ros-jazzy-rclpy', 'ros-jazzy-rmw-fastrtps-cpp', 'ros-jazzy-rcl-interfaces',
             'ros-jazzy-std-msgs', 'ros-jazzy-geometry-msgs', 'ros-jazzy-nav-msgs',
             'ros-jazzy-trajectory-msgs', 'ros-jazzy-rosgraph-msgs',
-            'ros-jazzy-visualization-msgs'],
+            'ros-jazzy-visualization-msgs', 'ros-jazzy-diagnostic-msgs'],
     'live': ['foxglove-sdk'],                   # `pendulum3d run --foxglove`
     'animate': ['imageio-ffmpeg'],              # `pendulum3d bag animate` to MP4
     'cluster': ['dask', 'distributed'],         # `pendulum3d study --scheduler`

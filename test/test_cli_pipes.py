@@ -54,7 +54,9 @@ def _into_closed_pipe(argv, *, stderr_too=False):
 def test_a_command_whose_reader_has_gone_ends_quietly(run_bag, command):
     argv = [part.format(bag=run_bag) for part in command]
     code, stderr = _into_closed_pipe(argv)
-    assert (code, stderr) == (CLOSED_PIPE, '')
+    assert code == CLOSED_PIPE
+    # Nothing but the command's own warnings (the paper's inertia is no body's): no traceback.
+    assert all(line.startswith('pendulum3d: warning: ') for line in stderr.splitlines()), stderr
 
 
 def test_with_stderr_in_the_same_closed_pipe_too(run_bag):

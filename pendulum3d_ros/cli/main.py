@@ -6,6 +6,7 @@ import os
 import select
 import signal
 import sys
+import warnings
 
 from pendulum3d_ros.core.exceptions import Interrupted, Pendulum3dError
 
@@ -78,6 +79,11 @@ def _end_quietly_on_closed_pipe() -> int:
     return CLOSED_PIPE
 
 
+def _one_line(message, category, filename, lineno, file=None, line=None) -> None:
+    """Show a warning as the command's own line: ``pendulum3d: warning: ...``."""
+    print(f'pendulum3d: warning: {message}', file=file or sys.stderr)
+
+
 def main(argv=None) -> int:
     """
     Entry point of `pendulum3d`.
@@ -86,9 +92,10 @@ def main(argv=None) -> int:
     line and exits with 2. A command whose output's reader has gone (`pendulum3d bag metrics
     BAG | head`) ends as `cat` does: at once, with no message, exit code CLOSED_PIPE (141).
     Python ignores SIGPIPE (a write fails with BrokenPipeError instead); it is caught here,
-    once for every command.
+    once for every command. A warning (the paper's inertia that is no body's) is one line.
     """
     argv = sys.argv[1:] if argv is None else list(argv)
+    warnings.showwarning = _one_line
     try:
         args = build_parser(argv).parse_args(argv)
         try:
