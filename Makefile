@@ -55,13 +55,17 @@ $(AMENT): $(STAMP) Makefile setup.py package.xml $(SHARED) $(wildcard $(addsuffi
 demo: $(STAMP) $(AMENT)
 	$(VENV)/bin/pendulum3d demo
 
+# Parallel test workers (pytest-xdist): the DDS tests mostly wait on their nodes, and each
+# claims domains of its own (test/helpers.py). TEST_WORKERS=0 runs the suite in one process.
+TEST_WORKERS ?= 2
+
 # Everything, as CI runs it; the slowest tests listed at the end.
 test: $(STAMP) $(AMENT)
-	$(PY) -m pytest -q --durations=15 test
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal --durations=15 test
 
 # The quick tier: no DDS (core, bag, analysis, the offline command line, the linters).
 check: $(STAMP) $(AMENT)
-	$(PY) -m pytest -q -m 'not dds' test
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal -m 'not dds' test
 
 # The linters alone: flake8 and pep257 as ament configures them, the import floors.
 lint: $(STAMP)

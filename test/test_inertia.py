@@ -87,9 +87,9 @@ def test_the_batch_engine_runs_the_centroid_reading_as_the_offline_simulator():
 @pytest.mark.dds
 def test_a_centroid_lockstep_run_equals_the_centroid_offline_run(domain_id, tmp_path):
     duration = 1.0
-    outcome = run_keeping_samples('upright', duration=duration, domain_id=domain_id,
-                                  log_dir=str(tmp_path), progress=False, parameters=CENTROID,
-                                  plant_parameters={'torque_timeout': 120.0})
+    outcome = run_keeping_samples('upright', duration=duration, domain=domain_id,
+                                  logs=str(tmp_path), viz=False,
+                                  parameters={**CENTROID, 'torque_timeout': 120.0})
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
     series = simulate(load_scenario('upright', duration=duration, parameters=CENTROID)).series
     pivot = simulate(load_scenario('upright', duration=duration)).series

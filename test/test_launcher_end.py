@@ -58,6 +58,9 @@ def test_the_nodes_end_with_their_launcher_and_the_bag_is_complete(
     children = {}
     try:
         children = dict(zip(nodes.executables(), json.loads(launcher.stdout.readline())))
+        deadline = time.monotonic() + 30
+        while node_pids(tmp_path) != children and time.monotonic() < deadline:
+            time.sleep(0.05)            # a child just forked has not yet run its node
         assert children == node_pids(tmp_path), 'the launcher started the set as children'
         wait_for_log(logs['plant'], 'subscribers matched: starting', timeout=120)
         wait_for_log(logs['recorder'], 'recording /state', timeout=60)

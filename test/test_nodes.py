@@ -188,9 +188,9 @@ def test_only_a_set_that_changes_the_running_law_re_anchors_it(domain_id, tmp_pa
             results['thread'] = threading.Thread(target=sets)
             results['thread'].start()
 
-    outcome = run_keeping_samples('upright', duration=SWITCH_RUN, domain_id=domain_id,
-                                  progress=False, log_dir=str(tmp_path), during=set_when_due,
-                                  plant_parameters=PATIENT)
+    outcome = run_keeping_samples('upright', duration=SWITCH_RUN, domain=domain_id,
+                                  logs=str(tmp_path), viz=False, during=set_when_due,
+                                  parameters=PATIENT)
     results['thread'].join()
     for result in [*results['no-op'], results['change']]:
         assert all(r.successful for r in result.values()), result

@@ -55,7 +55,8 @@ def test_run_options_launch_arguments_and_node_parameters_agree_with_the_spec():
         if param.low is not None:
             parse = action.type
             assert parse(repr(param.low)) == param.low
-            for outside in (param.low - max(abs(param.low), 1.0), param.high * 2 + 1):
+            beyond = () if math.isinf(param.high) else (param.high * 2 + 1,)   # inf: no bound
+            for outside in (param.low - max(abs(param.low), 1.0), *beyond):
                 with pytest.raises(argparse.ArgumentTypeError, match='outside'):
                     parse(repr(run_spec.field_types()[param.name](outside)))
         if param.name in NODE_PARAMETER:

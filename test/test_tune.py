@@ -110,9 +110,8 @@ def check_over_dds(path, report, domain_id, tmp_path):
     start = {'initial.euler123_deg': [float(a) for a in angles],
              'initial.rate': [float(w) for w in first['w0']], 'torque_timeout': 120.0}
     duration = report['duration']
-    outcome = run_keeping_samples(str(path), duration=duration, domain_id=domain_id,
-                                  log_dir=str(tmp_path), progress=False,
-                                  plant_parameters=start)
+    outcome = run_keeping_samples(str(path), duration=duration, domain=domain_id,
+                                  logs=str(tmp_path), viz=False, parameters=start)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
     scenario = load_scenario(str(path), duration=duration)
     scenario = replace(scenario, initial_state=initial_state_from_values(start))

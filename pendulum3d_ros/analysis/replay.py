@@ -58,11 +58,6 @@ class ReplaySetup:
     recorded_law: Optional[str]
     parameters: dict = field(default_factory=dict)
 
-    @property
-    def same_law(self) -> bool:
-        """Tell whether the law replayed is the one recorded (with --set values, maybe not)."""
-        return self.recorded_law == self.law.kind.value
-
 
 def _custom_data(bag_dir: Path) -> dict:
     try:

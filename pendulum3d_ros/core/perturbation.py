@@ -204,11 +204,6 @@ class Actuator:
         return u
 
 
-def applies_torque_as_is(perturbation: Perturbation) -> bool:
-    """Return True if the applied torque is the law's (no saturation, no delay)."""
-    return perturbation.saturation == 0.0 and perturbation.delay_steps == 0
-
-
 # --- the sensor: noise streams ---------------------------------------------------------------
 
 class Sensor:

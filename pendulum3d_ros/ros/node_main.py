@@ -70,7 +70,7 @@ class PolledReaders:
     polled: dict
     _per_step = frozenset()
     _newest = None
-    _reported = (None, 0.0)         # (ns, monotonic time) of the last report
+    _progress_sent = (None, 0.0)     # (ns, monotonic time) of the last progress report
     #: [s] between two reports of unchanged progress: how the plant learns of a new listener.
     PROGRESS_PERIOD = 0.5
 
@@ -103,10 +103,10 @@ class PolledReaders:
                 newest.append(-1 if data is None else _stamp_or_none(data))
         ns = newest_common_ns(n for n in newest if n is not None)
         now = time.monotonic()
-        if ns is None or (ns == self._reported[0]
-                          and now - self._reported[1] < self.PROGRESS_PERIOD):
+        if ns is None or (ns == self._progress_sent[0]
+                          and now - self._progress_sent[1] < self.PROGRESS_PERIOD):
             return
-        self._reported = (ns, now)
+        self._progress_sent = (ns, now)
         msg = Header(frame_id=self.get_fully_qualified_name())
         # -1 ns (sec -1, nanosec 999999999) when nothing was taken yet: before t = 0.
         msg.stamp.sec, msg.stamp.nanosec = divmod(ns, 1_000_000_000)
@@ -379,6 +379,6 @@ class SetNode:
 
     def close(self) -> None:
         """Log the final report once (`final report: {JSON}`, read by `pendulum3d run`)."""
-        if not getattr(self, '_reported', False):
-            self._reported = True
+        if not getattr(self, '_final_report_logged', False):
+            self._final_report_logged = True
             self.get_logger().info('final report: ' + jsonfile.compact(self.final_report()))
