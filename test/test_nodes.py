@@ -32,7 +32,7 @@ from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.environment import REALTIME_PRIORITY
 from pendulum3d_ros.ros.final_report import read, REPORTS_ENV
 from pendulum3d_ros.ros.launch import run_closed_loop
-from pendulum3d_ros.ros.param_client import set_parameters
+from pendulum3d_ros.ros.param_client import ParameterClient, set_parameters
 from pendulum3d_ros.ros.processes import node_pids, reports
 import pytest
 
@@ -176,19 +176,20 @@ def test_only_a_set_that_changes_the_running_law_re_anchors_it(domain_id, tmp_pa
     results = {}
 
     def sets():
-        # The running law's value, another law's gain: no-ops for the running law.
-        for values in ({'controller': 'gptsmc'}, {'gptsmc.T_c': 4.0}, {'gsmc.c': 2.0}):
-            results.setdefault('no-op', []).append(set_parameters(
-                '/controller', values, domain_id=domain_id, timeout=60.0))
-        results['change'] = set_parameters('/controller', {'gptsmc.kappa': 0.25},
-                                           domain_id=domain_id, timeout=60.0)
+        # The running law's value, another law's gain: no-ops for the running law. One client
+        # for every set: it finds the node once.
+        with ParameterClient('/controller', timeout=60.0, domain_id=domain_id) as client:
+            for values in ({'controller': 'gptsmc'}, {'gptsmc.T_c': 4.0}, {'gsmc.c': 2.0}):
+                results.setdefault('no-op', []).append(client.set_values(values))
+            results['change'] = client.set_values({'gptsmc.kappa': 0.25})
 
     def set_when_due(monitor, elapsed):
         if 'thread' not in results and monitor.latest_ns > 0.5e9:
             results['thread'] = threading.Thread(target=sets)
             results['thread'].start()
 
-    outcome = run_keeping_samples('upright', duration=SWITCH_RUN, domain=domain_id,
+    # Paced (the result stays the offline one): the run outlasts the sets on a loaded machine.
+    outcome = run_keeping_samples('upright', duration=SWITCH_RUN, rate=1.0, domain=domain_id,
                                   logs=str(tmp_path), viz=False, during=set_when_due,
                                   parameters=PATIENT)
     results['thread'].join()
