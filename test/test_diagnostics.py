@@ -36,7 +36,11 @@ def test_every_node_reports_its_loop_health_into_the_bag(domain_id, tmp_path, ca
     statuses = {}
     for message in bag.read_messages(folder, topics=['/diagnostics']):
         assert message.type_name == 'diagnostic_msgs/msg/DiagnosticArray'
-        for status in bag.decode_message(message).status:
+        array = bag.decode_message(message)
+        # Every node's status in the run's sim time, as the bag's log times are.
+        stamp = array.header.stamp.sec + array.header.stamp.nanosec * 1e-9
+        assert 0.0 <= stamp <= DURATION, (array.status[0].name, stamp)
+        for status in array.status:
             statuses.setdefault(status.name, []).append(status)
     assert set(statuses) == {f'{node}: loop health' for node in KEYS}
     for node, keys in KEYS.items():

@@ -161,7 +161,7 @@ def test_every_plot_series_is_drawn_and_its_legend_is_beside_it(data):
             assert series['enabled'] is True, (panel_id, series)
             assert series['timestampMethod'] in TIMESTAMP_METHODS
             assert re.fullmatch(r'#[0-9a-f]{6}', series['color'])
-            # A label fits the legend column (10 characters in 110 px).
+            # A label fits the legend column (10 characters, layout._LEGEND_WIDTH).
             assert 0 < len(series['label']) <= 10, series['label']
 
 

@@ -42,7 +42,7 @@ LAYOUT_NAME = 'pendulum3d.foxglove.json'
 _XYZ = 'xyz'
 _COLOURS = ('#e34a33', '#31a354', '#3182bd')
 _LIGHT = ('#fdbb84', '#a1d99b', '#9ecae1')     # the command's, lighter than the attitude's
-_LEGEND_WIDTH = 110                            # px: the left legend column (short labels)
+_LEGEND_WIDTH = 150                            # px: the left legend, a 10-character label
 
 
 def _titled(title: str, config: dict) -> dict:

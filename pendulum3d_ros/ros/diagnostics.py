@@ -8,8 +8,9 @@ one-line message, the host as hardware_id and the node's figures as key-value te
 `check()`, which returns (level, message, {key: value}) from the node's own counters; the
 level is one of the names 'OK', 'WARN', 'ERROR' (so a ROS-free core can say it). The
 header is stamped with the node's clock (sim time under use_sim_time), as diagnostic_updater
-stamps it. A node with an executor gets a wall timer; one that polls without an executor (the
-viz) calls `tick()` in its loop.
+stamps it, or by `now_ns()` for a node whose clock is not the run's (the viz: the sim time of
+its last frame). A node with an executor gets a wall timer; one that polls without an executor
+(the viz) calls `tick()` in its loop.
 """
 
 import socket
@@ -32,8 +33,8 @@ def text(value) -> str:
 class Health:
     """Publishes `check()` on /diagnostics every `PERIOD` s of wall time (see the module)."""
 
-    def __init__(self, node, check, timer: bool = True):
-        self.node, self.check = node, check
+    def __init__(self, node, check, timer: bool = True, now_ns=None):
+        self.node, self.check, self.now_ns = node, check, now_ns
         self.name = f'{node.get_name()}: loop health'
         self.hardware_id = socket.gethostname()
         self.publisher = topics.create_publisher(node, '/diagnostics')
@@ -56,5 +57,9 @@ class Health:
             level=LEVELS[level], name=self.name, message=message, hardware_id=self.hardware_id,
             values=[KeyValue(key=key, value=text(value)) for key, value in values.items()])
         array = DiagnosticArray(status=[status])
-        array.header.stamp = self.node.get_clock().now().to_msg()
+        if self.now_ns is None:
+            array.header.stamp = self.node.get_clock().now().to_msg()
+        else:
+            array.header.stamp.sec, array.header.stamp.nanosec = divmod(self.now_ns(),
+                                                                        1_000_000_000)
         self.publisher.publish(array)

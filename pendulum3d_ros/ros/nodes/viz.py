@@ -93,6 +93,7 @@ class Viz(PolledReaders, FinalReportFile, Node, SetNode):
         self.every_frame = values['every_frame']
         self.next_ns = 0
         self.drawn = self.dropped = 0
+        self.drawn_ns = 0             # the sim time of the last frame drawn
         self.tables = {name: {} for name in _READ}      # topic -> {stamp ns: message}
         # Messages as bytes from templates (wire.py): building a MarkerArray each time took
         # more of the node's time than anything else.
@@ -106,7 +107,9 @@ class Viz(PolledReaders, FinalReportFile, Node, SetNode):
                 qos.LISTENER if self.every_frame else qos.VIEWER, raw=True)
         if self.every_frame:
             self.init_progress(('attitude_mrp',))       # the loop waits for the view
-        self.health = diagnostics.Health(self, self.view_health, timer=False)
+        # Its clock is the wall's (it follows no /clock): its status is stamped in sim time.
+        self.health = diagnostics.Health(self, self.view_health, timer=False,
+                                         now_ns=lambda: self.drawn_ns)
         # The first frame, at the first state (t = 0): a bag or a live view has the world
         # frame and the scene from its first instant (transient local: also a late reader).
         p0 = euler123_to_mrp(tuple(math.radians(a) for a in values['initial.euler123_deg']))
@@ -159,6 +162,7 @@ class Viz(PolledReaders, FinalReportFile, Node, SetNode):
         self.body.publish(self.transform.write(stamp + mrp_to_quat(p)))
         self.next_ns = ns - ns % self.period_ns + self.period_ns
         self.drawn += 1
+        self.drawn_ns = ns
 
     def view_health(self) -> tuple:
         """Return the view's health for /diagnostics: frames drawn and dropped."""
