@@ -26,6 +26,7 @@ from pendulum3d_ros import bag
 from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros import final_report
+from pendulum3d_ros.ros.convert import torque_bytes, vector_bytes
 from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.processes import node_pids
 import pytest
@@ -228,6 +229,27 @@ def write_bag(path, count=20, **options):
                 writer.write(topic, data, log_time, publish_time)
                 written.append((topic, msg, data, log_time, publish_time))
     return written
+
+
+def write_decaying_run(path, steps: int, ratio: float, T_c: str) -> Path:
+    """
+    Write a bag of `steps` control steps for `bag metrics`; return `path`.
+
+    /x1, /s and /torque decay by `ratio` a step (dt 1 ms); the custom_data is an upright GPTSMC
+    run's, with `T_c`.
+    """
+    qos = bag.dump_qos_profiles([bag.qos_profile_dict(history='keep_last', depth=10)])
+    with bag.BagWriter(path, custom_data={'scenario': 'upright', 'controller': 'gptsmc',
+                                          'dt': '0.001', 'T_c': T_c}) as writer:
+        for name in ('x1', 's'):
+            writer.add_topic(f'/{name}', 'geometry_msgs/msg/Vector3Stamped', qos)
+        writer.add_topic('/torque', 'geometry_msgs/msg/WrenchStamped', qos)
+        for k in range(steps):
+            ns, decay = k * 1_000_000, ratio ** k
+            writer.write('/x1', vector_bytes(ns, (0.1 * decay, 0.0, 0.0)), ns + 1, ns)
+            writer.write('/s', vector_bytes(ns, (decay, 0.0, 0.0)), ns + 1, ns)
+            writer.write('/torque', torque_bytes(ns, (-decay, 0.0, 0.0)), ns + 1, ns)
+    return path
 
 
 def rosbags_messages(bag_dir):

@@ -11,8 +11,7 @@ from pathlib import Path
 import subprocess
 import sys
 
-from pendulum3d_ros import bag
-from pendulum3d_ros.ros.convert import torque_bytes, vector_bytes
+from helpers import write_decaying_run
 import pytest
 
 HEAVY = ('rclpy', 'matplotlib', 'numpy', 'mcap', 'pendulum3d_ros.analysis.study')
@@ -42,19 +41,7 @@ def loaded_by(argv, preamble='', cwd=None) -> set:
 @pytest.fixture(scope='module')
 def run_bag(tmp_path_factory) -> Path:
     """Return a bag of 20 control steps: /x1, /s (Vector3Stamped) and /torque."""
-    path = tmp_path_factory.mktemp('cli') / 'run'
-    qos = bag.dump_qos_profiles([bag.qos_profile_dict(history='keep_last', depth=10)])
-    with bag.BagWriter(path, custom_data={'scenario': 'upright', 'controller': 'gptsmc',
-                                          'dt': '0.001', 'T_c': '0.01'}) as writer:
-        for name in ('x1', 's'):
-            writer.add_topic(f'/{name}', 'geometry_msgs/msg/Vector3Stamped', qos)
-        writer.add_topic('/torque', 'geometry_msgs/msg/WrenchStamped', qos)
-        for k in range(20):
-            ns, decay = k * 1_000_000, 0.5 ** k
-            writer.write('/x1', vector_bytes(ns, (0.1 * decay, 0.0, 0.0)), ns + 1, ns)
-            writer.write('/s', vector_bytes(ns, (decay, 0.0, 0.0)), ns + 1, ns)
-            writer.write('/torque', torque_bytes(ns, (-decay, 0.0, 0.0)), ns + 1, ns)
-    return path
+    return write_decaying_run(tmp_path_factory.mktemp('cli') / 'run', 20, 0.5, '0.01')
 
 
 @pytest.mark.parametrize('argv, allowed', [

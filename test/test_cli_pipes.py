@@ -10,9 +10,8 @@ cut off) or 0, and nothing on stderr: no traceback, no "Exception ignored" at ex
 import os
 import subprocess
 
-from pendulum3d_ros import bag
+from helpers import write_decaying_run
 from pendulum3d_ros.cli.main import CLOSED_PIPE
-from pendulum3d_ros.ros.convert import torque_bytes, vector_bytes
 from pendulum3d_ros.ros.environment import executable
 import pytest
 
@@ -20,19 +19,7 @@ import pytest
 @pytest.fixture(scope='module')
 def run_bag(tmp_path_factory):
     """Return a bag of 200 control steps: /x1, /s and /torque, enough for `bag metrics`."""
-    path = tmp_path_factory.mktemp('pipes') / 'run'
-    qos = bag.dump_qos_profiles([bag.qos_profile_dict(history='keep_last', depth=10)])
-    with bag.BagWriter(path, custom_data={'scenario': 'upright', 'controller': 'gptsmc',
-                                          'dt': '0.001', 'T_c': '0.1'}) as writer:
-        for name in ('x1', 's'):
-            writer.add_topic(f'/{name}', 'geometry_msgs/msg/Vector3Stamped', qos)
-        writer.add_topic('/torque', 'geometry_msgs/msg/WrenchStamped', qos)
-        for k in range(200):
-            ns, decay = k * 1_000_000, 0.97 ** k
-            writer.write('/x1', vector_bytes(ns, (0.1 * decay, 0.0, 0.0)), ns + 1, ns)
-            writer.write('/s', vector_bytes(ns, (decay, 0.0, 0.0)), ns + 1, ns)
-            writer.write('/torque', torque_bytes(ns, (-decay, 0.0, 0.0)), ns + 1, ns)
-    return path
+    return write_decaying_run(tmp_path_factory.mktemp('pipes') / 'run', 200, 0.97, '0.1')
 
 
 def _into_closed_pipe(argv, *, stderr_too=False):
