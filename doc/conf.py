@@ -104,24 +104,24 @@ def _api_pages(app) -> None:
 
 def _repository_beside(app) -> None:
     """
-    Under rosdoc2, put the README and docs/ beside the copy of doc/, as in the repository.
+    Under rosdoc2, put the README and results/ beside the copy of doc/, as in the repository.
 
-    The pages' figures (../docs/...) and readme.md's ../README.md then resolve there too.
+    The pages' figures (../results/...) and readme.md's ../README.md then resolve there too.
     """
     parent = Path(app.srcdir).parent
     if parent != ROOT:
         shutil.copyfile(ROOT / 'README.md', parent / 'README.md')
-        shutil.copytree(ROOT / 'docs', parent / 'docs', dirs_exist_ok=True)
+        shutil.copytree(ROOT / 'results', parent / 'results', dirs_exist_ok=True)
 
 
 def _readme_links(app, relative_path, parent_docname, content) -> None:
     """
-    Point the README's links and images (GitHub's: doc/PAGE.md, docs/figures/...) at the site.
+    Point the README's links and images (GitHub's: doc/PAGE.md, results/figures/...) at the site.
 
-    readme.md (this folder) includes it: doc/ is this site, and docs/ is beside it.
+    readme.md (this folder) includes it: doc/ is this site, and results/ is beside it.
     """
     if Path(relative_path).name == 'README.md':
-        content[0] = content[0].replace('](doc/', '](').replace('](docs/', '](../docs/')
+        content[0] = content[0].replace('](doc/', '](').replace('](results/', '](../results/')
 
 
 def setup(app):

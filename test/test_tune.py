@@ -21,7 +21,7 @@ from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 import pytest
 from scipy.spatial.transform import Rotation
 
-STUDY = Path(__file__).resolve().parents[1] / 'docs' / 'study'
+STUDY = Path(__file__).resolve().parents[1] / 'results' / 'study'
 # The paper's gains, in the first population, settle these starts within 3 s: feasible.
 TINY = ['study', 'tune', '--controller', 'gptsmc', '--settle-within', '3.0', '--saturation',
         '400', '--n', '3', '--search-n', '2', '--generations', '1', '--popsize', '1',

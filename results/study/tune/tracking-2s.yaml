@@ -1,4 +1,4 @@
-# Tuned by: pendulum3d study tune --controller gptsmc --scenario tracking --settle-within 2 --saturation 200 --fraction 1 --n 1000 --search-n 64 --generations 6 --popsize 5 --seed 0 --workers 1 --no-progress --json docs/study/tune-tracking-2s-u200.json --out docs/study/tune/tracking-2s-u200.yaml
+# Tuned by: pendulum3d study tune --controller gptsmc --scenario tracking --settle-within 2 --fraction 1 --n 1000 --search-n 64 --generations 6 --popsize 5 --seed 0 --workers 1 --no-progress --json results/study/tune-tracking-2s.json --out results/study/tune/tracking-2s.yaml
 # 1.000 of 1000 seeded starts settle within 2 s (with the gains of the scenario file: 0.147).
 /**:
   ros__parameters:
@@ -25,13 +25,13 @@ plant:
       amplitude: [0.1, 0.1, 0.1]
       frequency: 0.5
       phase: [0.0, 0.0, 0.0]
-    perturbation: {inertia_about: pivot, saturation: 200.0}
+    perturbation: {inertia_about: pivot}
 controller:
   ros__parameters:
     controller: gptsmc
-    gptsmc: {T_c: 0.9052262732044377, p1: 0.4637493313291688, T: 0.5665109529605435,
-      kappa: 3.220624235677175, epsilon: 0.0005976747766923136, variant: consistent,
-      delta: 1.1939908905442159e-08}
+    gptsmc: {T_c: 0.780892712950162, p1: 0.054085158222607926, T: 0.09732336471104132,
+      kappa: 2.643237084282598, epsilon: 0.003947091803115651, variant: consistent,
+      delta: 1.0711442033302083e-07}
     gsmc: {c: 1.5, lam: 2.5, kappa: 0.2232, epsilon: 0.001}
     gfntsmc: {k1: 1.0, k2: 1.0, gamma1: 2.0, gamma2: 1.5, lam: 2.5, kappa: 0.2232,
       epsilon: 0.001}

@@ -1,4 +1,4 @@
-# Tuned by: pendulum3d study tune --controller gptsmc --scenario upright --settle-within 4 --saturation 60 --fraction 0.445 --n 1000 --search-n 64 --generations 8 --popsize 5 --seed 0 --workers 1 --no-progress --json docs/study/tune-upright-u60.json --out docs/study/tune/upright-u60.yaml
+# Tuned by: pendulum3d study tune --controller gptsmc --scenario upright --settle-within 4 --saturation 60 --fraction 0.445 --n 1000 --search-n 64 --generations 8 --popsize 5 --seed 0 --workers 1 --no-progress --json results/study/tune-upright-u60.json --out results/study/tune/upright-u60.yaml
 # 0.662 of 1000 seeded starts settle within 4 s (the scenario's own gains: 0.445).
 /**:
   ros__parameters:

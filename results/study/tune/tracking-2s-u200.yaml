@@ -1,4 +1,4 @@
-# Tuned by: pendulum3d study tune --controller gptsmc --scenario tracking --settle-within 2 --saturation 200 --tv-max 50 --fraction 1 --n 1000 --search-n 64 --generations 6 --popsize 5 --seed 0 --workers 1 --no-progress --json docs/study/tune-tracking-2s-u200-tv50.json --out docs/study/tune/tracking-2s-u200-tv50.yaml
+# Tuned by: pendulum3d study tune --controller gptsmc --scenario tracking --settle-within 2 --saturation 200 --fraction 1 --n 1000 --search-n 64 --generations 6 --popsize 5 --seed 0 --workers 1 --no-progress --json results/study/tune-tracking-2s-u200.json --out results/study/tune/tracking-2s-u200.yaml
 # 1.000 of 1000 seeded starts settle within 2 s (with the gains of the scenario file: 0.147).
 /**:
   ros__parameters:
@@ -29,9 +29,9 @@ plant:
 controller:
   ros__parameters:
     controller: gptsmc
-    gptsmc: {T_c: 1.3900502709449676, p1: 0.18436587292897993, T: 0.7710766588178954,
-      kappa: 2.958169676773085, epsilon: 0.011610265595485697, variant: consistent,
-      delta: 1.4546194792722108e-06}
+    gptsmc: {T_c: 0.9052262732044377, p1: 0.4637493313291688, T: 0.5665109529605435,
+      kappa: 3.220624235677175, epsilon: 0.0005976747766923136, variant: consistent,
+      delta: 1.1939908905442159e-08}
     gsmc: {c: 1.5, lam: 2.5, kappa: 0.2232, epsilon: 0.001}
     gfntsmc: {k1: 1.0, k2: 1.0, gamma1: 2.0, gamma2: 1.5, lam: 2.5, kappa: 0.2232,
       epsilon: 0.001}
