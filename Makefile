@@ -75,11 +75,13 @@ lint: $(STAMP)
 docs: $(STAMP)
 	$(PY) -m sphinx -W --keep-going -b html doc build/doc/html
 
+# The speed of the loop over DDS and of the batch engine (doc/performance.md lists the rest:
+# each script runs as `$(PY) -m benchmarks.<job>.<script>`).
 bench: $(STAMP)
-	$(PY) benchmarks/lockstep.py
+	$(PY) -m benchmarks.speed.lockstep
 
 bench-batch: $(STAMP)
-	$(PY) benchmarks/batch.py
+	$(PY) -m benchmarks.speed.batch
 
 clean:
 	rm -rf $(VENV) build install log runs *.egg-info

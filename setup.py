@@ -22,7 +22,7 @@ EXTRAS = {
 setup(
     name=package_name,
     version='0.1.0',
-    packages=find_packages(exclude=['test']),
+    packages=find_packages(include=['pendulum3d_ros', 'pendulum3d_ros.*']),
     package_data={'pendulum3d_ros.ros': ['loopback_profile.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),

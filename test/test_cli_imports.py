@@ -3,7 +3,7 @@ What each `pendulum3d` command imports: the ROS-free ones never load rclpy.
 
 Each command runs in a fresh interpreter through a wrapper that calls the CLI's `main` and
 then reports, as the last line of stderr, which of the heavy modules ended up in
-``sys.modules``. Start times are measured by benchmarks/cli_start.py, not here.
+``sys.modules``. Start times are measured by benchmarks/speed/cli_start.py, not here.
 """
 
 import json

@@ -1,5 +1,5 @@
 """
-The fault campaign in its quick form (`benchmarks/faults.py --quick`), as `make test` runs it.
+The fault campaign in its quick form (`python -m benchmarks.fault_campaign --quick`).
 
 Every family over real DDS: no crash, no hang, nothing lost without a word, every outcome the
 expected one.
@@ -16,17 +16,18 @@ import pytest
 
 pytestmark = pytest.mark.dds
 
-SCRIPT = Path(__file__).resolve().parents[1] / 'benchmarks' / 'faults.py'
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_quick_campaign_has_no_crash_hang_or_silent_loss(tmp_path):
     out = tmp_path / 'faults.json'
     # The campaign takes one domain per run (about 15) from `first` on.
     first = claim_domains(20)
-    result = subprocess.run([sys.executable, str(SCRIPT), '--quick', '--json', str(out),
-                             '--domain-id', str(first), '--keep', str(tmp_path / 'runs')],
-                            env=ros_environment(first), capture_output=True, text=True,
-                            timeout=900)
+    result = subprocess.run([sys.executable, '-m', 'benchmarks.fault_campaign', '--quick',
+                             '--json', str(out), '--domain-id', str(first),
+                             '--keep', str(tmp_path / 'runs')],
+                            cwd=ROOT, env=ros_environment(first), capture_output=True,
+                            text=True, timeout=900)
     assert out.exists(), f'the campaign wrote no table:\n{result.stderr[-4000:]}'
     families = {f['name']: f for f in json.loads(out.read_text())['families']}
     assert list(families) == ['parameters', 'messages', 'processes', 'storage', 'soak']

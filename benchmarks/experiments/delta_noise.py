@@ -9,7 +9,7 @@ variation that grows with sigma; a law whose slope blows up near x1 = 0 multipli
 median final |x1| (true attitude), and the ratio of each delta's variation to the first
 delta's at the same sigma.
 
-    .venv/bin/python benchmarks/delta_noise.py [--n 50] [--deltas 1e-6,1e-4,1e-2]
+    .venv/bin/python -m benchmarks.experiments.delta_noise [--n 50] [--deltas 1e-6,1e-4,1e-2]
         [--sigmas 0,1e-4,1e-3,1e-2] [--epsilon 1e-3] [--json FILE]
 """
 

@@ -1,13 +1,13 @@
 """
 Real time with `pendulum3d run`'s output into a pipe nobody reads, against one that is read.
 
-A caller that reads the output only at the end (the fault campaign's soaks did) lets the pipe
-fill; before the progress line had a thread of its own (`progress.ProgressLine`), the launcher
-then blocked in its write, and with it the run monitor, a reader of the loop's per-step
-topics. The pipe is shrunk to 4 KiB so that it fills within seconds, not nine minutes.
-Prints the fraction of steps on time in each 10 s window, unread first, then read.
+A caller that reads the output only at the end lets the pipe fill; the launcher's progress
+line writes from a thread of its own (`progress.ProgressLine`), so that a full pipe must not
+hold up the run monitor, which reads the loop's topics. The pipe is shrunk to 4 KiB so that
+it fills within seconds. Prints the fraction of steps on time in each 10 s window, unread
+first, then read (doc/decisions/0014-progress-line-thread.md).
 
-    .venv/bin/python benchmarks/unread_output.py [--seconds 90] [--domain-id 78]
+    .venv/bin/python -m benchmarks.experiments.unread_output [--seconds 90] [--domain-id 78]
 """
 
 import argparse

@@ -1,5 +1,5 @@
 """
-The fault campaign (issue 10): each family of faults tried N times on a real node set over DDS.
+The fault campaign: each family of faults tried N times on a real node set over DDS.
 
 - parameters: random bad sets through the parameter services; each must be refused with a
   reason naming parameter, value and bound, and the loop must equal an undisturbed run.
@@ -14,14 +14,14 @@ The fault campaign (issue 10): each family of faults tried N times on a real nod
 - storage: the recorder writing into a full tmpfs and into a folder that disappears; a clear
   error, the bag up to then readable.
 - soak: `pendulum3d run --mode realtime --record` for `--soak-minutes`; RSS of every process
-  (benchmarks/memory.py), the Fast DDS shared memory the set maps, the step rate per window.
+  (`benchmarks.procfs`), the Fast DDS shared memory the set maps, the step rate per window.
 
 Prints one table (family, trials, outcome counts, crashes, hangs, lost); `--json FILE` writes
 {"families": [{"name", "trials", "crashes", "hangs", "lost", "outcomes", ...}]}. Exit code 1
 if anything crashed, hung, was lost or came out unexpected. Every run uses a ROS_DOMAIN_ID of its
 own from `--domain-id` on, on loopback.
 
-    .venv/bin/python benchmarks/faults.py [--quick] [--json FILE] [--only soak,...]
+    .venv/bin/python -m benchmarks.fault_campaign [--quick] [--json FILE] [--only soak,...]
         [--soak-minutes 30] [--domain-id 150] [--seed 1]
 """
 
@@ -35,11 +35,9 @@ import sys
 import tempfile
 import time
 
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fault_inputs import messages, parameters  # noqa: E402, I100
-from fault_processes import processes_family, soak, storage  # noqa: E402, I100
-from fault_runs import Family  # noqa: E402, I100
+from benchmarks.fault_campaign.inputs import messages, parameters
+from benchmarks.fault_campaign.processes import processes_family, soak, storage
+from benchmarks.fault_campaign.runs import Family
 
 FAMILIES = ('parameters', 'messages', 'processes', 'storage', 'soak')
 
@@ -60,7 +58,8 @@ def format_table(families) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser = argparse.ArgumentParser(prog='python -m benchmarks.fault_campaign',
+                                     description=__doc__.strip().splitlines()[0])
     parser.add_argument('--quick', action='store_true',
                         help='few trials per family and a short soak (the test suite form)')
     parser.add_argument('--json', metavar='FILE', help='write the families as JSON')

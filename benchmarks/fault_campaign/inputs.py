@@ -1,5 +1,5 @@
 """
-The campaign's faults through the set's interfaces (benchmarks/faults.py).
+The campaign's faults through the set's interfaces.
 
 Bad parameter sets through the parameter services; hostile messages from a second publisher.
 """
@@ -7,10 +7,11 @@ Bad parameter sets through the parameter services; hostile messages from a secon
 from collections import Counter
 import math
 from pathlib import Path
-import sys
 import threading
 import time
 
+from benchmarks.checks import summary_problems
+from benchmarks.fault_campaign.runs import DT_NS, Family, missing_states, tracebacks
 from pendulum3d_ros.bag import read_messages
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.error_dynamics import Command
@@ -23,10 +24,6 @@ from pendulum3d_ros.ros.params import value_texts
 from pendulum3d_ros.ros.processes import reports as final_reports
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fault_runs import DT_NS, Family, missing_states, tracebacks  # noqa: E402, I100
-from lockstep import summary_problems  # noqa: E402, I100
 
 # --- parameters ------------------------------------------------------------------------
 

@@ -1,5 +1,5 @@
 """
-The campaign's faults of processes and storage, and its soak (benchmarks/faults.py).
+The campaign's faults of processes and storage, and its soak.
 
 Killed or stopped nodes; a full or vanished bag folder; a long real-time run.
 """
@@ -10,16 +10,13 @@ import re
 import shutil
 import signal
 import subprocess
-import sys
 import time
 
+from benchmarks.fault_campaign.runs import DT_NS, end_run, Family, gone, missing_states
+from benchmarks.fault_campaign.runs import pendulum3d_run, topic_count, tracebacks, wait_for
+from benchmarks.procfs import processes, rss_kib
 from pendulum3d_ros.bag import reindex, summarize
 from pendulum3d_ros.ros.processes import reports as final_reports
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fault_runs import DT_NS, end_run, Family, gone, missing_states  # noqa: E402, I100
-from fault_runs import pendulum3d_run, topic_count, tracebacks, wait_for  # noqa: E402, I100
-from memory import processes, rss_kib  # noqa: E402, I100
 
 _REPORT_LINE = re.compile(r'\[INFO\] \[(\d+\.\d+)\] \[plant\]: t = [\d.]+ s, (\d+) steps')
 

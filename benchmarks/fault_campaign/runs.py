@@ -1,7 +1,7 @@
 """
-Running the node set under fault, for the campaign (benchmarks/faults.py).
+Running the node set under fault: starting and ending `pendulum3d run`, what its bag lost.
 
-What a family of faults produced, starting and ending `pendulum3d run`, what its bag lost.
+What a family of faults produced (`Family`), and the checks every family shares.
 """
 
 from collections import Counter
@@ -49,9 +49,8 @@ def pendulum3d_run(domain: int, *args) -> subprocess.Popen:
     """
     Start `pendulum3d run`; its output goes to a file (`run.output`), read by `end_run`.
 
-    Not a pipe read only at the end: once its 64 KiB were full, the run's progress line
-    blocked, and with it the monitor (the soaks' loop fell from 74 % on time to 8 % after
-    nine minutes).
+    A file, not a pipe read only at the end: a full pipe would block the run's writes
+    (doc/decisions/0014-progress-line-thread.md).
     """
     output = tempfile.TemporaryFile('w+')
     run = subprocess.Popen([str(executable('pendulum3d')), 'run', *args],

@@ -7,7 +7,7 @@ the second half of the run (from a closed chunk to a closed chunk), with the fil
 allocations grew most. At 1 kHz, 60 000 steps
 are a minute of a recording.
 
-    .venv/bin/python benchmarks/bag_memory.py [--steps 40000]
+    .venv/bin/python -m benchmarks.memory.bag_writer [--steps 40000]
 """
 
 import argparse

@@ -1,44 +1,26 @@
 """
-Resident memory of every process of a running set over time (flat memory, issue 7 goal 4).
+Resident memory of every process of a running set over time: whether it stays flat.
 
 Starts `pendulum3d run --duration 0 --record` (lockstep until stopped, recorder on), samples
 the RSS of the launcher (with its run monitor) and of every node every 5 s, stops it with
 SIGINT after `--seconds`, and prints the RSS at 15 s, at the end and the growth in between.
 
-    .venv/bin/python benchmarks/memory.py [--seconds 600] [--domain-id N]
+    .venv/bin/python -m benchmarks.memory.node_set [--seconds 600] [--domain-id N]
 """
 
 import argparse
-from pathlib import Path
 import signal
 import subprocess
 import sys
 import tempfile
 import time
 
+from benchmarks.procfs import processes, rss_kib
 from pendulum3d_ros.ros.environment import executable, ros_environment
-from pendulum3d_ros.ros.processes import node_pids
-
-
-def rss_kib(pid: int) -> int:
-    """Return the resident set of process `pid` [KiB], 0 once it is gone."""
-    try:
-        status = Path(f'/proc/{pid}/status').read_text()
-    except OSError:
-        return 0
-    for line in status.splitlines():
-        if line.startswith('VmRSS:'):
-            return int(line.split()[1])
-    return 0
 
 
 def rss_mib(pid: int) -> int:
     return rss_kib(pid) // 1024
-
-
-def processes(launcher: int, logs: str) -> dict:
-    """Return {name: pid} of the launcher and the nodes it started (`processes.node_pids`)."""
-    return {'run + monitor': launcher, **node_pids(logs)}
 
 
 def main(argv=None) -> int:

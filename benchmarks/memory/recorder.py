@@ -10,7 +10,7 @@ when the load starves the recorder) for each of ``--stalls`` seconds, at the sam
 and print their RSS every second. Prints, per recorder, the RSS before the first stall, some
 seconds after each stall, and at the end.
 
-    .venv/bin/python benchmarks/recorder_memory.py [--stalls 1,2,4,8] [--domain-id 140]
+    .venv/bin/python -m benchmarks.memory.recorder [--stalls 1,2,4,8] [--domain-id 140]
 """
 
 import argparse
@@ -22,8 +22,7 @@ import sys
 import tempfile
 import time
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from memory import rss_kib  # noqa: E402, I100
+from benchmarks.procfs import rss_kib
 
 WARM_UP = 15.0     # [s] before the first stall
 AFTER = 12.0       # [s] of recording after each stall
@@ -94,7 +93,7 @@ def main(argv=None) -> int:
             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(3.0)
         recorders = {name: subprocess.Popen(
-            [sys.executable, __file__, '--stalls', args.stalls, '--child',
+            [sys.executable, '-m', __spec__.name, '--stalls', args.stalls, '--child',
              str(Path(tmp, name)), fixed], env=env, stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL, text=True)
             for name, fixed in (('as recorded', '1'), ('baseline', '0'))}

@@ -1,7 +1,7 @@
 """
 Reading bags at scale: peak RSS and messages per second of `pendulum3d bag` against rosbags.
 
-``python benchmarks/bags.py [--messages 10000000] [--dir DIR] [--max-bag-size BYTES]``
+``python -m benchmarks.speed.bags [--messages 10000000] [--dir DIR] [--max-bag-size BYTES]``
 
 Writes a synthetic recording with `BagWriter` (a 1 kHz run: per control step /x1, /x2, /s,
 /attitude_mrp, /command_mrp, /error_norm as Vector3Stamped, /torque as WrenchStamped and
@@ -224,8 +224,8 @@ def child(name: str, bag_dir: str, scratch: str) -> None:
 
 
 def run_child(name: str, bag_dir: Path, scratch: Path) -> dict:
-    completed = subprocess.run([sys.executable, __file__, '--child', name, str(bag_dir),
-                                str(scratch)], capture_output=True, text=True)
+    completed = subprocess.run([sys.executable, '-m', __spec__.name, '--child', name,
+                                str(bag_dir), str(scratch)], capture_output=True, text=True)
     if completed.returncode != 0:
         raise SystemExit(f'{name} failed:\n{completed.stderr}')
     return json.loads(completed.stdout.strip().splitlines()[-1])

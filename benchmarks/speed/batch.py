@@ -11,7 +11,7 @@ A round only counts if the engine computed what it is timed on: the first three 
 of the batch must equal the scalar core's from the same starts, every state to 1e-9; a
 failed check is printed and makes the exit code 1. One process: no pool, no Dask.
 
-    .venv/bin/python benchmarks/batch.py [--n 1000 4000] [--sim-seconds 2] [--repeat 3]
+    .venv/bin/python -m benchmarks.speed.batch [--n 1000 4000] [--sim-seconds 2] [--repeat 3]
 """
 
 import argparse

@@ -1,7 +1,7 @@
 """
 How long `pendulum3d SUBCOMMAND --help` takes to start, against importing the core.
 
-``python benchmarks/cli_start.py [--repeat 7]``
+``python -m benchmarks.speed.cli_start [--repeat 7]``
 
 Each command runs in a fresh interpreter (``python -m pendulum3d_ros.cli ... --help``,
 output discarded), ``--repeat`` times, interleaved with the reference ``python -c 'import

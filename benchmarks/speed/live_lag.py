@@ -16,7 +16,7 @@ wall time, what the plant's pacing reported) and the CPU time the client itself 
 the machine with the loop, as a browser would). A measurement, not a check: nothing is
 asserted.
 
-    .venv/bin/python benchmarks/live_lag.py [--sim-seconds 30] [--rate 1] [--domain-id 150]
+    .venv/bin/python -m benchmarks.speed.live_lag [--sim-seconds 30] [--rate 1] [--domain-id 150]
         [--json FILE]
 """
 
@@ -160,8 +160,9 @@ def main(argv=None) -> int:
         s.bind(('127.0.0.1', 0))
         port = s.getsockname()[1]
     load = os.getloadavg()[0]
-    probe_proc = subprocess.Popen([sys.executable, __file__, '--probe', str(work / 'probe.json'),
-                                   '--domain-id', str(args.domain_id)], env=env)
+    probe_proc = subprocess.Popen([sys.executable, '-m', __spec__.name, '--probe',
+                                   str(work / 'probe.json'), '--domain-id', str(args.domain_id)],
+                                  env=env)
     time.sleep(3.0)            # the probe discovered before the plant starts
     run = subprocess.Popen(
         [sys.executable, '-m', 'pendulum3d_ros.cli.main', 'run', '--duration',

@@ -35,7 +35,7 @@ A run only counts if it did what it is for: its summary equals the offline simul
 holds every step of the per-step topics and its `bag metrics` equal the run's summary. A failed
 check is printed and makes the exit code 1. `--json FILE` writes the keys the README quotes.
 
-    .venv/bin/python benchmarks/lockstep.py [--sim-seconds 5] [--repeat 3]
+    .venv/bin/python -m benchmarks.speed.lockstep [--sim-seconds 5] [--repeat 3]
         [--realtime-seconds 60] [--json FILE]
 """
 
@@ -52,6 +52,8 @@ import tempfile
 import time
 from unittest import mock
 
+from benchmarks.checks import summary_problems
+from benchmarks.speed.pingpong import format_paced, measure_paced, measure_round_trips
 from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.core.config import load_scenario, scenario_path
 from pendulum3d_ros.core.run_spec import RunSpec
@@ -62,9 +64,6 @@ from pendulum3d_ros.ros.environment import REALTIME_PRIORITY
 from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.processes import reports
 import yaml
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from pingpong import format_paced, measure_paced, measure_round_trips  # noqa: E402, I100
 
 SCENARIO = 'upright'
 PATIENT = {'torque_timeout': 120.0}     # a stall on the shared machine must not change the run
@@ -107,12 +106,6 @@ def machine() -> dict:
 
 def _offline(sim_seconds: float) -> dict:
     return simulate(load_scenario(SCENARIO, duration=sim_seconds)).summary
-
-
-def summary_problems(summary: dict, offline: dict) -> list:
-    """Return the metrics in which a run over DDS differs from the offline simulator."""
-    return [f'{key}: {summary[key]!r} over DDS, {offline[key]!r} offline' for key in offline
-            if key not in ('wall_time_s', 'realtime') and summary[key] != offline[key]]
 
 
 def _timeouts(plant_log: Path) -> list:

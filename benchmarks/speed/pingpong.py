@@ -31,7 +31,7 @@ there when the next step is taken), *late* when it came after, *missing* when it
 Raw bytes paced at 1 kHz are the physical limit of real time on the host: a loop with no
 physics, no control and one reader per topic.
 
-Usage: `python benchmarks/pingpong.py --n 2000 [--executor all] [--messages loop]`, or
+Usage: `python -m benchmarks.speed.pingpong --n 2000 [--executor all] [--messages loop]`, or
 `--rate 1000 --seconds 60 --executor nodes --messages raw`. Another benchmark imports
 `measure_round_trips(n, domain_id)` / `measure_paced(seconds, rate, domain_id)` and prints
 their numbers beside its own.
@@ -41,7 +41,6 @@ import argparse
 import contextlib
 import math
 import os
-from pathlib import Path
 import selectors
 import statistics
 import subprocess
@@ -199,8 +198,8 @@ def run_pong(domain_id, executor: str, messages: str = 'vector') -> None:
         _wait_matched(publisher, subscription, STARTUP_TIMEOUT)
         print('ready', flush=True)
         if spinner is not None:
-            # spin_once in a loop, not spin(): rclpy 7.1.6's EventsExecutor.spin() ran no
-            # callback here (observed), and the loop costs the single executor nothing.
+            # spin_once in a loop, not spin(): rclpy 7.1.6's EventsExecutor.spin() runs no
+            # callback (node_main.make_executor), and the loop costs the single executor nothing.
             while context.ok():
                 spinner.spin_once(timeout_sec=1.0)
         else:
@@ -220,7 +219,7 @@ def _start_pong(domain_id: int, executor: str, messages: str) -> subprocess.Pope
     from pendulum3d_ros.ros.environment import ros_environment
 
     process = subprocess.Popen(
-        [sys.executable, str(Path(__file__).resolve()), '--role', 'pong',
+        [sys.executable, '-m', __spec__.name, '--role', 'pong',
          '--domain-id', str(domain_id), '--executor', executor, '--messages', messages],
         stdout=subprocess.PIPE, text=True, env=ros_environment(domain_id))
     with selectors.DefaultSelector() as selector:

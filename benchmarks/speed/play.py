@@ -3,10 +3,10 @@
 
 Records a closed-loop run at 1 kHz (upright, GPTSMC, lockstep, `--duration` s of sim time,
 the plant's /clock every step, so that the recorder's log times, the last /clock received,
-are 1 ms apart: about 5 800 messages per second of log time on 13 topics, five or six due
-each millisecond), or takes `--bag`, then plays it into a recorder (a real subscriber of every
-topic, in its own process; `--no-recorder`: none, so DDS sends nothing) at each of `--rates`
-(``max``: as fast as possible), the player in this process. For each rate it prints how late
+are 1 ms apart; the bag's messages per second of log time are printed), or takes `--bag`,
+then plays it into a recorder (a real subscriber of every topic, in its own process;
+`--no-recorder`: none, so DDS sends nothing) at each of `--rates` (``max``: as fast as
+possible), the player in this process. For each rate it prints how late
 the messages went out against their absolute deadlines (p50, p99, max, ms), the rate achieved
 (bag time over wall time) and messages per second; at the end, how many messages the recorder
 got of those played. Before each rate it runs the floor: the same deadlines (the bag's distinct
@@ -15,7 +15,7 @@ log times at that rate), waited for as the player waits (sleep, then spin the la
 moment, the limit the player's lateness is to be read against. Numbers only: nothing here
 passes or fails.
 
-    .venv/bin/python benchmarks/play.py [--duration 10] [--rates 1,2,5,10,max]
+    .venv/bin/python -m benchmarks.speed.play [--duration 10] [--rates 1,2,5,10,max]
         [--bag BAG] [--no-recorder] [--realtime-priority 10] [--quiet-below 0.5]
         [--domain-id 131] [--json FILE]
 """

@@ -9,7 +9,7 @@ message object built from the numbers (and of one built beforehand, its lower bo
 `--number` calls. Then the builds of the templates the nodes use, the first in a fresh
 process (as a node starts). The bytes of all three are checked equal before timing.
 
-    .venv/bin/python benchmarks/wire.py [--number 20000] [--repeat 5]
+    .venv/bin/python -m benchmarks.speed.wire [--number 20000] [--repeat 5]
 """
 
 import argparse

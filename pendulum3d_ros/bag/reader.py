@@ -13,7 +13,7 @@ is cut off (EndOfFile) or damaged (a CRC, a decompression error): everything bef
 kept. Hand-written here: the loop over the message records inside a decompressed chunk
 (`_chunk_records`), an order of magnitude faster than ``mcap.stream_reader.breakup_chunk`` and
 checked against it by the tests; and the log-time merge of the chunks (`_ordered`), since
-mcap's own ordering queue is several times slower than rosbags' reader (benchmarks/bags.py).
+mcap's own ordering queue is several times slower than rosbags' reader (benchmarks/speed/bags.py).
 
 Memory: a chunk's messages at a time, plus those of chunks whose log times overlap it; across
 files the same, by a merge that only holds one message per file.

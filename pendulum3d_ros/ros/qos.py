@@ -14,7 +14,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 #: for its listeners before it is `flow` window (500 steps) ahead, well inside this; in real
 #: time, where the loop never waits, it is what lets a listener starved for about three
 #: seconds at 1 kHz catch up (the profile's 0.1 s heartbeat tells it what it missed). The
-#: memory it costs is measured by benchmarks/recorder_memory.py.
+#: memory it costs is measured by benchmarks/memory/recorder.py.
 HISTORY = 3000
 
 # state, torque: one round trip per lockstep step; nothing may be dropped.

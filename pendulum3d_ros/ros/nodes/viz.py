@@ -22,7 +22,8 @@ Off the critical path. Its process runs under SCHED_IDLE (`background`): only on
 the loop leaves, so its wake-ups never preempt the loop's processes (doc/decisions/0007). A
 live view of paced lockstep (`pendulum3d run --foxglove`) runs it at normal scheduling instead
 (`background` false): there the CPU it takes changes the loop's pace, never its result, and
-under SCHED_IDLE a busy machine leaves the 3D view far behind the loop (benchmarks/live_lag.py).
+under SCHED_IDLE a busy machine leaves the 3D view far behind the loop
+(benchmarks/speed/live_lag.py).
 Every reader a writer has costs its `publish`, so it reads only plot-rate topics
 (one step in `plot_period`; the rate shown is at most theirs), the torque too: the plant's
 applied_torque rather than the per-step torque. The readers are newest-only and best effort
