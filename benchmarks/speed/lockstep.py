@@ -221,6 +221,11 @@ def on_time_fraction(rt: dict):
     return rt['on_time'] / max(rt['steps'], 1) if rt else None
 
 
+def _latency(ms) -> str:
+    # None: past the plant's histogram (its report holds no infinity).
+    return 'beyond the histogram' if ms is None else f'{ms:.3f} ms'
+
+
 def realtime_line(run: dict) -> str:
     """Return one line of a real-time run's figures (or why there are none)."""
     rt = run['realtime']
@@ -228,7 +233,7 @@ def realtime_line(run: dict) -> str:
         return 'no final report from the plant'
     return (f"on time {on_time_fraction(rt):.2%} ({rt['on_time']} of "
             f"{rt['steps']}), late {rt['late']}, missing {rt['missing']}; latency p50 "
-            f"{rt['latency_p50_ms']:.3f} ms, p99 {rt['latency_p99_ms']:.3f} ms; "
+            f"{_latency(rt['latency_p50_ms'])}, p99 {_latency(rt['latency_p99_ms'])}; "
             f"{rt['steps_per_s_wall']:.0f} steps/s wall, {rt['scheduling']}; settle "
             f"{run['summary']['settling_time_s']} s, max |s| "
             f"{run['summary']['max_sliding_norm']:.2e}")
