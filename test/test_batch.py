@@ -57,12 +57,12 @@ import sys
 from typing import Dict, Tuple
 
 import numpy as np
-from pendulum3d_ros.core import attitude, batch
+from pendulum3d_ros.core import attitude, batch, vec3
 from pendulum3d_ros.core.config import load_scenario
-from pendulum3d_ros.core.controllers import ControllerKind
+from pendulum3d_ros.core.controllers import apply_delta, ControllerKind
 from pendulum3d_ros.core.error_dynamics import Command, df1_dx1, error_state, ErrorState, lift_mrp
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.plant import angular_acceleration, dynamics
+from pendulum3d_ros.core.plant import angular_acceleration
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.core.summary import summarize_series
 import pytest
@@ -280,24 +280,61 @@ def random_components(rng, n=50, scale=1.0):
     return tuple(rng.normal(size=n) * scale for _ in range(3))
 
 
-def test_fast_forms_equal_the_generic_functions_bit_for_bit():
+def textbook(scenario):
+    """Return D(p), Sigma(p), df1/dx1 and dw/dt composed of vec3's matrix products."""
+    def dcm(p):
+        px, pp = attitude.skew(p), vec3.dot(p, p)
+        k = 1.0 / ((1.0 + pp) * (1.0 + pp))
+        return vec3.mat_add(vec3.IDENTITY,
+                            vec3.mat_add(vec3.mat_scale(8.0 * k, vec3.matmul(px, px)),
+                                         vec3.mat_scale(-4.0 * (1.0 - pp) * k, px)))
+
+    def sigma(p):
+        return vec3.mat_add(vec3.mat_add(vec3.mat_scale(1.0 - vec3.dot(p, p), vec3.IDENTITY),
+                                         vec3.mat_scale(2.0, attitude.skew(p))),
+                            vec3.mat_scale(2.0, vec3.outer(p, p)))
+
+    def d_f1(x1, x2):
+        m = vec3.mat_add(
+            vec3.mat_add(vec3.mat_scale(-2.0, vec3.outer(x2, x1)),
+                         vec3.mat_scale(-2.0, attitude.skew(x2))),
+            vec3.mat_add(vec3.mat_scale(2.0 * vec3.dot(x1, x2), vec3.IDENTITY),
+                         vec3.mat_scale(2.0, vec3.outer(x1, x2))))
+        return vec3.mat_scale(0.25, m)
+
+    def w_dot(p, w, torque):
+        params = scenario.plant
+        d = dcm(p)
+        gravity = vec3.scale(-params.mass * params.gravity,
+                             vec3.cross(params.r_cm, (d[0][2], d[1][2], d[2][2])))
+        total = vec3.add(vec3.sub(gravity, vec3.cross(w, vec3.matvec(params.inertia, w))), torque)
+        return vec3.matvec(params.inertia_inv, total)
+
+    return dcm, sigma, d_f1, w_dot
+
+
+def test_the_written_out_forms_equal_the_textbook_products_bit_for_bit():
+    """The core's D(p), Sigma(p), df1/dx1, J w skip products by zeros; nothing else moves."""
     rng = np.random.default_rng(3)
     scenario = load_scenario('upright')
-    fast = batch.FastPlant(scenario.plant)
+    dcm, sigma, d_f1, w_dot = textbook(scenario)
     for scale in (1e-9, 0.1, 1.0, 3.0):
         p, w, u = (random_components(rng, scale=scale) for _ in range(3))
-        np.testing.assert_array_equal(batch.fast_mrp_to_dcm(p), attitude.mrp_to_dcm(p))
-        np.testing.assert_array_equal(batch.fast_up_in_body(p),
-                                      np.array(attitude.mrp_to_dcm(p))[:, 2])
-        np.testing.assert_array_equal(batch.fast_sigma(p), attitude.sigma(p))
-        np.testing.assert_array_equal(batch.fast_sigma_inverse(p, attitude.sigma(p)),
-                                      attitude.sigma_inverse(p))
-        np.testing.assert_array_equal(batch.fast_df1_dx1(p, w), df1_dx1(p, w))
-        np.testing.assert_array_equal(fast.drift(p, w),
-                                      angular_acceleration(p, w, (0.0, 0.0, 0.0),
-                                                           scenario.plant))
-        np.testing.assert_array_equal(fast.dynamics(0.3, (p, w), u),
-                                      dynamics(0.3, (p, w), u, scenario.plant))
+        np.testing.assert_array_equal(attitude.mrp_to_dcm(p), dcm(p))
+        np.testing.assert_array_equal(attitude.up_in_body(p), np.array(dcm(p))[:, 2])
+        np.testing.assert_array_equal(attitude.sigma(p), sigma(p))
+        np.testing.assert_array_equal(attitude.sigma_inverse(p),
+                                      vec3.mat_scale(1.0 / (1.0 + vec3.dot(p, p)) ** 2,
+                                                     vec3.transpose(sigma(p))))
+        np.testing.assert_array_equal(df1_dx1(p, w), d_f1(p, w))
+        np.testing.assert_array_equal(angular_acceleration(p, w, u, scenario.plant),
+                                      w_dot(p, w, u))
+        for i in (0, 1):                # the same functions on floats
+            row = [tuple(float(c[i]) for c in v) for v in (p, w, u)]
+            assert attitude.mrp_to_dcm(row[0]) == dcm(row[0])
+            assert attitude.sigma(row[0]) == sigma(row[0])
+            assert df1_dx1(row[0], row[1]) == d_f1(row[0], row[1])
+            assert angular_acceleration(*row, scenario.plant) == w_dot(*row)
 
 
 def test_shepperd_route_and_lift_equal_the_scalar_functions():
@@ -309,14 +346,15 @@ def test_shepperd_route_and_lift_equal_the_scalar_functions():
                                    * rng.uniform(np.pi - 0.2, np.pi, (100, 1)))
     p = np.vstack([rotations.as_mrp(), near_pi.as_mrp()])
     comps = batch.to_components(p)
-    d = batch.fast_mrp_to_dcm(comps)
-    got = batch.from_components(batch.batch_dcm_to_mrp(d))
+    d = attitude.mrp_to_dcm(comps)
+    got = batch.from_components(attitude.dcm_to_mrp(d, batch.ArrayMath))
     rows = [tuple(tuple(float(d[r][c][i]) for c in range(3)) for r in range(3))
             for i in range(len(p))]
     np.testing.assert_array_equal(got, [attitude.dcm_to_mrp(row) for row in rows])
     previous = batch.to_components(-p * rng.uniform(0.5, 1.5, (len(p), 1)))
     for limit in (None, 1.5, 3.0):
-        x1, crossed, reanchor = batch.batch_lift_mrp(comps, previous, limit)
+        x1, crossed, reanchor = lift_mrp(comps, previous, limit, batch.ArrayMath)
+        reanchor = np.broadcast_to(reanchor, crossed.shape)      # False: no row re-anchors
         for i in range(len(p)):
             ref = lift_mrp(tuple(p[i]), tuple(c[i] for c in previous), limit)
             assert tuple(c[i] for c in x1) == ref[0]
@@ -362,7 +400,7 @@ def test_the_laws_on_a_batch_equal_the_scalar_functions(kind, parameters):
     law.anchor(t_a, stacked(rows))
     batch.anchor_rows(law, t_b, stacked(later), mask)
     v, s = law.control(t, stacked(rows))
-    u = batch.FastPlant(scenario.plant).apply_delta(stacked(rows), v)
+    u = apply_delta(stacked(rows), scenario.plant, v)
     for i in range(n):
         scalar = scenario.controller.make_law()
         scalar.anchor(t_a, rows[i])

@@ -16,10 +16,11 @@ Conventions (the paper's, after Schaub and Junkins):
 from __future__ import annotations
 
 import math
+from typing import Optional, Tuple
 
 from pendulum3d_ros.core.exceptions import BadMessage
-from pendulum3d_ros.core.vec3 import (dot, IDENTITY, Mat, mat_add, mat_scale, matmul, outer, scale,
-                                      trace, transpose, Vec)
+from pendulum3d_ros.core.vec3 import (dot, FloatMath, Mat, mat_scale, matmul, scale, trace,
+                                      transpose, Vec)
 
 # Below this value of trace(D) + 1 = zeta^2 (principal angle above about 174 degrees) eq. (10)
 # loses digits (its error grows like eps / zeta^2) and the quaternion route takes over.
@@ -35,17 +36,24 @@ def skew(a: Vec) -> Mat:
 
 def sigma(p: Vec) -> Mat:
     """Return Sigma(p) = (1 - p'p) I + 2 [p x] + 2 p p' of the MRP kinematics (eq. 4, 5)."""
-    pp = dot(p, p)
-    return mat_add(mat_add(mat_scale(1.0 - pp, IDENTITY), mat_scale(2.0, skew(p))),
-                   mat_scale(2.0, outer(p, p)))
+    # Written out without the zeros of I and [p x] (y + 0 = y): the same numbers, a third of
+    # the work, on floats and on a batch alike. Squares are products here and below: x * x is
+    # correctly rounded, libm's pow(x, 2) is not always, and numpy squares.
+    p0, p1, p2 = p
+    a = 1.0 - (p0 * p0 + p1 * p1 + p2 * p2)
+    t01, t02, t12 = 2.0 * (p0 * p1), 2.0 * (p0 * p2), 2.0 * (p1 * p2)
+    q0, q1, q2 = 2.0 * p0, 2.0 * p1, 2.0 * p2
+    return ((a + 2.0 * (p0 * p0), t01 - q2, t02 + q1),
+            (t01 + q2, a + 2.0 * (p1 * p1), t12 - q0),
+            (t02 - q1, t12 + q0, a + 2.0 * (p2 * p2)))
 
 
-def sigma_inverse(p: Vec) -> Mat:
+def sigma_inverse(p: Vec, sigma_p: Optional[Mat] = None) -> Mat:
     """Return Sigma(p)^-1 = Sigma(p)' / (1 + p'p)^2 (Sigma' Sigma = (1 + p'p)^2 I)."""
-    # Squares are products here and below: x * x is correctly rounded, libm's pow(x, 2) is
-    # not always, and numpy (the batch engine runs these functions on arrays) squares.
+    if sigma_p is None:
+        sigma_p = sigma(p)
     q = 1.0 + dot(p, p)
-    return mat_scale(1.0 / (q * q), transpose(sigma(p)))
+    return mat_scale(1.0 / (q * q), transpose(sigma_p))
 
 
 def mrp_rate(p: Vec, w: Vec) -> Vec:
@@ -63,22 +71,44 @@ def shadow(p: Vec) -> Vec:
     return scale(-1.0 / dot(p, p), p)
 
 
-def short_mrp(p: Vec) -> Vec:
+def short_mrp(p: Vec, xp=FloatMath) -> Vec:
     """Return p or its shadow, whichever has |p| <= 1."""
-    return shadow(p) if dot(p, p) > 1.0 else p
+    pp = dot(p, p)
+    far = pp > 1.0
+    if not xp.any_of(far):
+        return p
+    return scale(xp.where(far, -1.0 / xp.where(far, pp, 1.0), 1.0), p)
+
+
+def _dcm_factors(p: Vec) -> Tuple[float, float]:
+    """Return (8 k, -4 (1 - p'p) k), k = 1 / (1 + p'p)^2: the factors of D(p)."""
+    pp = dot(p, p)
+    q = 1.0 + pp
+    k = 1.0 / (q * q)
+    return 8.0 * k, -4.0 * (1.0 - pp) * k
 
 
 def mrp_to_dcm(p: Vec) -> Mat:
     """Return D(p) = I + (8 [p x]^2 - 4 (1 - p'p) [p x]) / (1 + p'p)^2."""
-    pp = dot(p, p)
-    px = skew(p)
-    q = 1.0 + pp
-    k = 1.0 / (q * q)
-    return mat_add(IDENTITY, mat_add(mat_scale(8.0 * k, matmul(px, px)),
-                                     mat_scale(-4.0 * (1.0 - pp) * k, px)))
+    # Written out without the zeros of I and [p x] (y + 0 = y), as sigma is.
+    p0, p1, p2 = p
+    k8, c = _dcm_factors(p)
+    s00, s11, s22 = p0 * p0, p1 * p1, p2 * p2
+    s01, s02, s12 = p0 * p1, p0 * p2, p1 * p2
+    return ((1.0 + k8 * (-s22 - s11), k8 * s01 - c * p2, k8 * s02 + c * p1),
+            (k8 * s01 + c * p2, 1.0 + k8 * (-s22 - s00), k8 * s12 - c * p0),
+            (k8 * s02 - c * p1, k8 * s12 + c * p0, 1.0 + k8 * (-s11 - s00)))
 
 
-def dcm_to_mrp(d: Mat) -> Vec:
+def up_in_body(p: Vec) -> Vec:
+    """Return D(p) e3, the inertial up axis n3 in body components (mrp_to_dcm's third column)."""
+    p0, p1, p2 = p
+    k8, c = _dcm_factors(p)
+    return (k8 * (p0 * p2) + c * p1, k8 * (p1 * p2) - c * p0,
+            1.0 + k8 * (-(p1 * p1) - p0 * p0))
+
+
+def dcm_to_mrp(d: Mat, xp=FloatMath) -> Vec:
     """
     Return the short MRP (|p| <= 1) of the attitude matrix `d`.
 
@@ -87,14 +117,18 @@ def dcm_to_mrp(d: Mat) -> Vec:
     (trace(D) -> -1, zeta -> 0) it goes through Shepperd's quaternion extraction instead.
     """
     zeta_squared = trace(d) + 1.0
-    if zeta_squared > EQ10_MIN_ZETA_SQUARED:
-        zeta = math.sqrt(zeta_squared)
-        k = 1.0 / (zeta * (zeta + 2.0))
-        return (k * (d[1][2] - d[2][1]), k * (d[2][0] - d[0][2]), k * (d[0][1] - d[1][0]))
-    return quat_to_mrp(dcm_to_quat(d))
+    well = zeta_squared > EQ10_MIN_ZETA_SQUARED
+    zeta = xp.sqrt(xp.where(well, zeta_squared, 1.0))
+    k = 1.0 / (zeta * (zeta + 2.0))                                      # eq. (10)
+    p = (k * (d[1][2] - d[2][1]), k * (d[2][0] - d[0][2]), k * (d[0][1] - d[1][0]))
+    return xp.unless(well, p, _mrp_by_quaternion, d)
 
 
-def dcm_to_quat(d: Mat) -> tuple:
+def _mrp_by_quaternion(d: Mat, xp) -> Vec:
+    return quat_to_mrp(dcm_to_quat(d, xp), xp)
+
+
+def dcm_to_quat(d: Mat, xp=FloatMath) -> tuple:
     """
     Return the quaternion (w, x, y, z), w >= 0, of `d` by Shepperd's method.
 
@@ -102,27 +136,39 @@ def dcm_to_quat(d: Mat) -> tuple:
     division is always by a number of at least 1/2.
     """
     tr = trace(d)
-    # D = R', and R = I + 2 w [v x] + 2 [v x]^2 for q = (w, v): hence the signs below.
-    candidates = (tr, d[0][0], d[1][1], d[2][2])
-    i = max(range(4), key=candidates.__getitem__)
-    if i == 0:
-        r = math.sqrt(1.0 + tr)
-        w = 0.5 * r
-        f = 0.5 / r
-        q = (w, f * (d[1][2] - d[2][1]), f * (d[2][0] - d[0][2]), f * (d[0][1] - d[1][0]))
-    elif i == 1:
-        r = math.sqrt(1.0 + 2.0 * d[0][0] - tr)
-        f = 0.5 / r
-        q = (f * (d[1][2] - d[2][1]), 0.5 * r, f * (d[0][1] + d[1][0]), f * (d[0][2] + d[2][0]))
-    elif i == 2:
-        r = math.sqrt(1.0 + 2.0 * d[1][1] - tr)
-        f = 0.5 / r
-        q = (f * (d[2][0] - d[0][2]), f * (d[0][1] + d[1][0]), 0.5 * r, f * (d[1][2] + d[2][1]))
-    else:
-        r = math.sqrt(1.0 + 2.0 * d[2][2] - tr)
-        f = 0.5 / r
-        q = (f * (d[0][1] - d[1][0]), f * (d[0][2] + d[2][0]), f * (d[1][2] + d[2][1]), 0.5 * r)
-    return q if q[0] >= 0.0 else tuple(-c for c in q)
+    i = xp.argmax((tr, d[0][0], d[1][1], d[2][2]))
+    q = xp.choose(i, _SHEPPERD, d, tr)
+    positive = q[0] >= 0.0
+    return tuple(xp.where(positive, c, -c) for c in q)
+
+
+# D = R', and R = I + 2 w [v x] + 2 [v x]^2 for q = (w, v): hence the signs below.
+
+def _shepperd_w(d: Mat, tr: float, xp) -> tuple:
+    r = xp.sqrt(1.0 + tr)
+    f = 0.5 / r
+    return (0.5 * r, f * (d[1][2] - d[2][1]), f * (d[2][0] - d[0][2]), f * (d[0][1] - d[1][0]))
+
+
+def _shepperd_x(d: Mat, tr: float, xp) -> tuple:
+    r = xp.sqrt(1.0 + 2.0 * d[0][0] - tr)
+    f = 0.5 / r
+    return (f * (d[1][2] - d[2][1]), 0.5 * r, f * (d[0][1] + d[1][0]), f * (d[0][2] + d[2][0]))
+
+
+def _shepperd_y(d: Mat, tr: float, xp) -> tuple:
+    r = xp.sqrt(1.0 + 2.0 * d[1][1] - tr)
+    f = 0.5 / r
+    return (f * (d[2][0] - d[0][2]), f * (d[0][1] + d[1][0]), 0.5 * r, f * (d[1][2] + d[2][1]))
+
+
+def _shepperd_z(d: Mat, tr: float, xp) -> tuple:
+    r = xp.sqrt(1.0 + 2.0 * d[2][2] - tr)
+    f = 0.5 / r
+    return (f * (d[0][1] - d[1][0]), f * (d[0][2] + d[2][0]), f * (d[1][2] + d[2][1]), 0.5 * r)
+
+
+_SHEPPERD = (_shepperd_w, _shepperd_x, _shepperd_y, _shepperd_z)
 
 
 def mrp_to_quat(p: Vec) -> tuple:
@@ -148,19 +194,18 @@ def checked_quat_to_mrp(q, what: str) -> Vec:
     return quat_to_mrp(q)
 
 
-def quat_to_mrp(q) -> Vec:
+def quat_to_mrp(q, xp=FloatMath) -> Vec:
     """Return the short MRP (x, y, z) / (1 + w) of the quaternion (w, x, y, z), any sign."""
     w, x, y, z = q
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    if w < 0.0:
-        n = -n
+    n = xp.sqrt(w * w + x * x + y * y + z * z)
+    n = xp.where(w < 0.0, -n, n)
     k = 1.0 / (n + w)
     return (k * x, k * y, k * z)
 
 
-def via_quaternion(p: Vec) -> Vec:
+def via_quaternion(p: Vec, xp=FloatMath) -> Vec:
     """Return p after the trip MRP -> quaternion -> MRP that every ROS message makes it take."""
-    return quat_to_mrp(mrp_to_quat(p))
+    return quat_to_mrp(mrp_to_quat(p), xp)
 
 
 def euler123_to_mrp(angles_rad: Vec) -> Vec:
@@ -192,6 +237,14 @@ def quat_multiply(a, b) -> tuple:
             aw * bz + ax * by - ay * bx + az * bw)
 
 
-def mrp_error(p: Vec, p_command: Vec) -> Vec:
+def error_dcm(p: Vec, p_command: Vec) -> Mat:
+    """Return D~ = D(p) D(p_command)' (eq. 9); `p_command` is one attitude (floats)."""
+    d = mrp_to_dcm(p)
+    if p_command[0] == 0.0 and p_command[1] == 0.0 and p_command[2] == 0.0:
+        return d                                                         # D(0) = I
+    return matmul(d, transpose(mrp_to_dcm(p_command)))
+
+
+def mrp_error(p: Vec, p_command: Vec, xp=FloatMath) -> Vec:
     """Return x1, the MRP of the attitude error D~ = D(p) D(p_command)' (eq. 9, 10)."""
-    return dcm_to_mrp(matmul(mrp_to_dcm(p), transpose(mrp_to_dcm(p_command))))
+    return dcm_to_mrp(error_dcm(p, p_command), xp)

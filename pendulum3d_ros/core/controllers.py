@@ -15,8 +15,7 @@ sign(s) ~ s / (|s| + epsilon).
 Each law is one piece of code for both paths: `xp` (a law's field, see `vec3`) supplies sqrt,
 exp, powers and branches, so the controller node evaluates it on floats (`vec3.FloatMath`) and
 the batch engine on vectors whose components are arrays of N trajectories (`batch.ArrayMath`).
-`control` returns (v, s) with u = -Delta v; `output` applies Delta (the batch engine applies
-its own exact fast form of it).
+`control` returns (v, s) with u = -Delta v; `output` applies Delta (`apply_delta`).
 """
 
 from __future__ import annotations
@@ -76,9 +75,9 @@ def _sat(s: Vec, epsilon: float, xp=FloatMath) -> Vec:
     return scale(1.0 / (xp.sqrt(dot(s, s)) + epsilon), s)
 
 
-def _apply_delta(e: ErrorState, params: PlantParams, v: Vec) -> Vec:
+def apply_delta(e: ErrorState, params: PlantParams, v: Vec) -> Vec:
     """Return -Delta v = -4 J Sigma(x1)^-1 v (eq. 33)."""
-    return scale(-4.0, matvec(params.inertia, matvec(sigma_inverse(e.x1), v)))
+    return scale(-4.0, params.inertia_times(matvec(sigma_inverse(e.x1, e.sigma), v)))
 
 
 def x2_drift_in_x1(e: ErrorState) -> Vec:
@@ -202,7 +201,7 @@ class _Law:
         if self.t0 is None:
             self.anchor(t, e)
         v, s = self.control(t, e)
-        return ControlOutput(u=_apply_delta(e, params, v), s=s, x1=e.x1, x2=e.x2)
+        return ControlOutput(u=apply_delta(e, params, v), s=s, x1=e.x1, x2=e.x2)
 
 
 class _SigmaAnchored(_Law):

@@ -25,10 +25,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
-from pendulum3d_ros.core.attitude import dcm_to_mrp, mrp_rate, mrp_to_dcm, sigma, skew
+from pendulum3d_ros.core.attitude import dcm_to_mrp, error_dcm, mrp_rate, sigma
 from pendulum3d_ros.core.plant import angular_acceleration, PlantParams
-from pendulum3d_ros.core.vec3 import (add, cross, dot, IDENTITY, Mat, mat_add, mat_scale, matmul,
-                                      matvec, outer, scale, sub, transpose, Vec, ZERO)
+from pendulum3d_ros.core.vec3 import (add, cross, dot, FloatMath, Mat, matvec, scale, sub, Vec,
+                                      ZERO)
 
 # |x1| beyond which the continuous lift falls back to the short MRP and the law re-anchors:
 # an error of 4 atan(3) = 287 degrees, never reached from rest or from |w| <= 3 rad/s.
@@ -58,8 +58,8 @@ class ErrorState:
     reanchor: bool = False   # the lift fell back to the short MRP: re-anchor the law here
 
 
-def lift_mrp(q: Vec, previous: Optional[Vec],
-             limit: Optional[float]) -> Tuple[Vec, bool, bool]:
+def lift_mrp(q: Vec, previous: Optional[Vec], limit: Optional[float],
+             xp=FloatMath) -> Tuple[Vec, bool, bool]:
     """
     Return (x1, crossed, reanchor) for the short error MRP `q` of eq. (10).
 
@@ -72,34 +72,44 @@ def lift_mrp(q: Vec, previous: Optional[Vec],
     if previous is None:
         return q, False, False
     qq = dot(q, q)
-    if qq == 0.0:
-        return q, (limit is not None and dot(previous, previous) > 1.0), False
-    shadow = scale(-1.0 / qq, q)
+    nonzero = qq != 0.0                          # q = 0 has no shadow: x1 = q
+    f = -1.0 / xp.where(nonzero, qq, 1.0)
+    shadow = scale(f, q)
     d_short, d_shadow = sub(q, previous), sub(shadow, previous)
-    closer = dot(d_shadow, d_shadow) < dot(d_short, d_short)
+    closer = (dot(d_shadow, d_shadow) < dot(d_short, d_short)) & nonzero
     if limit is None:
         return q, closer, False
-    too_far = closer and 1.0 / qq > limit * limit
-    x1 = shadow if closer and not too_far else q
+    too_far = closer & (-f > limit * limit)
+    take = closer & (-f <= limit * limit)
+    x1 = (xp.where(take, shadow[0], q[0]), xp.where(take, shadow[1], q[1]),
+          xp.where(take, shadow[2], q[2]))
     return x1, (dot(x1, x1) > 1.0) != (dot(previous, previous) > 1.0), too_far
 
 
+def _is_zero(v: Vec) -> bool:
+    return v[0] == 0.0 and v[1] == 0.0 and v[2] == 0.0
+
+
 def error_state(p: Vec, w: Vec, command: Command, params: PlantParams,
-                previous: Optional[Vec] = None, lift_limit: Optional[float] = None
-                ) -> ErrorState:
+                previous: Optional[Vec] = None, lift_limit: Optional[float] = None,
+                xp=FloatMath) -> ErrorState:
     """
     Return the regular-form error state of the plant (p, w) against `command`.
 
     `previous` and `lift_limit` select the 180 degree handling of `lift_mrp` (by default none:
-    x1 is eq. (10)'s short MRP).
+    x1 is eq. (10)'s short MRP). `command` is one command (floats), on a batch too; a zero
+    command rate and acceleration skip their products.
     """
-    d_error = matmul(mrp_to_dcm(p), transpose(mrp_to_dcm(command.p)))   # eq. (9)
-    x1, crossed, reanchor = lift_mrp(dcm_to_mrp(d_error), previous,     # eq. (10)
-                                     lift_limit)
-    w_c_body = matvec(d_error, command.w)
-    x2 = sub(w, w_c_body)                                                # eq. (11)
+    d_error = error_dcm(p, command.p)                                    # eq. (9)
+    x1, crossed, reanchor = lift_mrp(dcm_to_mrp(d_error, xp), previous,  # eq. (10)
+                                     lift_limit, xp)
     drift = angular_acceleration(p, w, ZERO, params)     # J^-1 (-w x J w + l_b)
-    f2 = add(drift, sub(cross(x2, w_c_body), matvec(d_error, command.w_dot)))   # eq. (18)
+    if _is_zero(command.w) and _is_zero(command.w_dot):
+        x2, f2 = w, drift
+    else:
+        w_c_body = matvec(d_error, command.w)
+        x2 = sub(w, w_c_body)                                            # eq. (11)
+        f2 = add(drift, sub(cross(x2, w_c_body), matvec(d_error, command.w_dot)))  # eq. (18)
     return ErrorState(x1=x1, x2=x2, f1=mrp_rate(x1, x2), f2=f2, sigma=sigma(x1),
                       df1_dx1=df1_dx1(x1, x2), crossed=crossed, reanchor=reanchor)
 
@@ -109,8 +119,15 @@ def df1_dx1(x1: Vec, x2: Vec) -> Mat:
     Return d/dx1 of f1 = 1/4 Sigma(x1) x2.
 
     With Sigma(p) w = (1 - p'p) w + 2 p x w + 2 p (p'w):
-    d/dp = -2 w p' - 2 [w x] + 2 (p'w) I + 2 p w'.
+    d/dp = 1/4 (-2 w p' - 2 [w x] + 2 (p'w) I + 2 p w').
     """
-    m = mat_add(mat_add(mat_scale(-2.0, outer(x2, x1)), mat_scale(-2.0, skew(x2))),
-                mat_add(mat_scale(2.0 * dot(x1, x2), IDENTITY), mat_scale(2.0, outer(x1, x2))))
-    return mat_scale(0.25, m)
+    # Written out without the zeros of [w x] and I (y + 0 = y), as attitude.sigma is.
+    d2 = 2.0 * dot(x1, x2)
+    a = [[-2.0 * (x2[i] * x1[j]) for j in range(3)] for i in range(3)]     # -2 w p'
+    b = [[2.0 * (x1[i] * x2[j]) for j in range(3)] for i in range(3)]      # 2 p w'
+    return ((0.25 * (a[0][0] + (d2 + b[0][0])), 0.25 * ((a[0][1] + -2.0 * -x2[2]) + b[0][1]),
+             0.25 * ((a[0][2] + -2.0 * x2[1]) + b[0][2])),
+            (0.25 * ((a[1][0] + -2.0 * x2[2]) + b[1][0]), 0.25 * (a[1][1] + (d2 + b[1][1])),
+             0.25 * ((a[1][2] + -2.0 * -x2[0]) + b[1][2])),
+            (0.25 * ((a[2][0] + -2.0 * -x2[1]) + b[2][0]),
+             0.25 * ((a[2][1] + -2.0 * x2[0]) + b[2][1]), 0.25 * (a[2][2] + (d2 + b[2][2]))))

@@ -16,10 +16,11 @@ from typing import Callable, Optional, Tuple
 import warnings
 
 from pendulum3d_ros.core import checks
-from pendulum3d_ros.core.attitude import mrp_rate, mrp_to_dcm, short_mrp
+from pendulum3d_ros.core.attitude import mrp_rate, mrp_to_dcm, short_mrp, up_in_body
 from pendulum3d_ros.core.exceptions import NotABodyWarning, ParameterError
 from pendulum3d_ros.core.param import described
-from pendulum3d_ros.core.vec3 import add, cross, inverse, Mat, mat, matvec, scale, sub, Vec
+from pendulum3d_ros.core.vec3 import (add, cross, FloatMath, inverse, Mat, mat, matvec, scale, sub,
+                                      Vec)
 
 State = Tuple[Vec, Vec]
 
@@ -87,11 +88,33 @@ class PlantParams:
         object.__setattr__(self, 'r_cm', checks.finite_vector('r_cm', self.r_cm))
         object.__setattr__(self, 'inertia', check_inertia(self.inertia))
         object.__setattr__(self, 'inertia_inverse', inverse(self.inertia))
+        object.__setattr__(self, 'diagonal', _diagonal(self.inertia, self.inertia_inverse))
 
     @property
     def inertia_inv(self) -> Mat:
         """B = J^-1 (eq. 16)."""
         return self.inertia_inverse  # type: ignore[attr-defined]
+
+    def inertia_times(self, w: Vec) -> Vec:
+        """Return J w (without the products by zeros of a diagonal J: the same numbers)."""
+        if self.diagonal is None:  # type: ignore[attr-defined]
+            return matvec(self.inertia, w)
+        j = self.diagonal[0]  # type: ignore[attr-defined]
+        return (j[0] * w[0], j[1] * w[1], j[2] * w[2])
+
+    def inertia_inv_times(self, v: Vec) -> Vec:
+        """Return J^-1 v, as inertia_times."""
+        if self.diagonal is None:  # type: ignore[attr-defined]
+            return matvec(self.inertia_inverse, v)  # type: ignore[attr-defined]
+        j = self.diagonal[1]  # type: ignore[attr-defined]
+        return (j[0] * v[0], j[1] * v[1], j[2] * v[2])
+
+
+def _diagonal(j: Mat, j_inv: Mat) -> Optional[Tuple[Vec, Vec]]:
+    """Return the diagonals of J and J^-1 if every other entry of both is zero, else None."""
+    if all(m[i][k] == 0.0 for m in (j, j_inv) for i in range(3) for k in range(3) if i != k):
+        return (j[0][0], j[1][1], j[2][2]), (j_inv[0][0], j_inv[1][1], j_inv[2][2])
+    return None
 
 
 def check_inertia(value) -> Mat:
@@ -184,16 +207,13 @@ def plain_matrix(j: Mat) -> str:
 
 def gravity_torque(p: Vec, params: PlantParams) -> Vec:
     """Return l_b = -m g r_cm x D(p) e3 [N m] (eq. 8), r_cm in body components."""
-    d = mrp_to_dcm(p)
-    up_in_body = (d[0][2], d[1][2], d[2][2])       # D e3
-    return scale(-params.mass * params.gravity, cross(params.r_cm, up_in_body))
+    return scale(-params.mass * params.gravity, cross(params.r_cm, up_in_body(p)))
 
 
 def angular_acceleration(p: Vec, w: Vec, torque: Vec, params: PlantParams) -> Vec:
     """Return dw/dt = J^-1 (-w x J w + l_b + torque) (eq. 8); `torque` is u_b + d_b."""
-    jw = matvec(params.inertia, w)
-    total = add(sub(gravity_torque(p, params), cross(w, jw)), torque)
-    return matvec(params.inertia_inv, total)
+    total = add(sub(gravity_torque(p, params), cross(w, params.inertia_times(w))), torque)
+    return params.inertia_inv_times(total)
 
 
 def dynamics(t: float, x: State, u: Vec, params: PlantParams) -> State:
@@ -224,7 +244,7 @@ STEPPERS = {Integrator.EULER: _euler, Integrator.RK4: _rk4}
 
 
 def step(t: float, x: State, u: Vec, dt: float, params: PlantParams,
-         integrator: Integrator = Integrator.EULER, f: Callable = dynamics) -> State:
+         integrator: Integrator = Integrator.EULER, f: Callable = dynamics, xp=FloatMath) -> State:
     """
     Advance x from t to t + dt with u held constant; return the short-MRP state.
 
@@ -232,7 +252,7 @@ def step(t: float, x: State, u: Vec, dt: float, params: PlantParams,
     `f(t, x, u, params)` defaults to the pendulum; tests pass other vector fields.
     """
     p, w = STEPPERS[integrator](lambda s, y: f(s, y, u, params), t, x, dt)
-    return short_mrp(p), w
+    return short_mrp(p, xp), w
 
 
 def kinetic_energy(w: Vec, params: PlantParams) -> float:

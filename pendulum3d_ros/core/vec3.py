@@ -8,7 +8,8 @@ a vector is ``(x, y, z)`` and a matrix is a tuple of three row tuples.
 The functions here use only indexing, +, - and *, so they run unchanged on a batch whose
 components are numpy arrays of shape (N,) (`batch`). What a formula needs beyond that (sqrt,
 exp, powers, a branch) it takes from a namespace `xp`: `FloatMath` on floats, `batch.ArrayMath`
-on arrays; the control laws and the run summary are written once that way.
+on arrays; the attitude math, the error state, the plant, the control laws and the run summary
+are written once that way.
 """
 
 from __future__ import annotations
@@ -34,10 +35,27 @@ class FloatMath:
     power = staticmethod(operator.pow)        # x ** a
     maximum = staticmethod(max)
 
+    any_of = staticmethod(bool)
+
     @staticmethod
     def where(condition, a, b):
         """Return a if condition else b (numpy.where's order)."""
         return a if condition else b
+
+    @staticmethod
+    def argmax(values) -> int:
+        """Return the index of the first largest of `values`."""
+        return max(range(len(values)), key=values.__getitem__)
+
+    @staticmethod
+    def choose(index: int, cases, *args):
+        """Return cases[index](*args, FloatMath): only the case taken is evaluated."""
+        return cases[index](*args, FloatMath)
+
+    @staticmethod
+    def unless(ok, value, route, arg):
+        """Return value if ok, else route(arg, FloatMath): a fallback for ill-posed inputs."""
+        return value if ok else route(arg, FloatMath)
 
 
 def vec(values) -> Vec:
@@ -72,8 +90,8 @@ def cross(a: Vec, b: Vec) -> Vec:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def norm(a: Vec) -> float:
-    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+def norm(a: Vec, xp=FloatMath) -> float:
+    return xp.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
 
 
 def hadamard(a: Vec, b: Vec) -> Vec:
