@@ -11,6 +11,9 @@ Conventions (the paper's, after Schaub and Junkins):
 * Quaternions are ``(w, x, y, z)`` with w = cos(phi / 2), the orientation of the body in the
   inertial frame: the same numbers as a ROS ``geometry_msgs/Quaternion`` and scipy's
   ``as_quat(scalar_first=True)``.
+
+Each function runs on floats and on a batch (components that are arrays of N, see `vec3`);
+those that branch per value take the branch from `xp`.
 """
 
 from __future__ import annotations
@@ -19,8 +22,8 @@ import math
 from typing import Optional, Tuple
 
 from pendulum3d_ros.core.exceptions import BadMessage
-from pendulum3d_ros.core.vec3 import (dot, FloatMath, Mat, mat_scale, matmul, scale, trace,
-                                      transpose, Vec)
+from pendulum3d_ros.core.vec3 import (dot, FloatMath, is_zero, Mat, mat_scale, matmul, scale,
+                                      trace, transpose, Vec)
 
 # Below this value of trace(D) + 1 = zeta^2 (principal angle above about 174 degrees) eq. (10)
 # loses digits (its error grows like eps / zeta^2) and the quaternion route takes over.
@@ -36,9 +39,9 @@ def skew(a: Vec) -> Mat:
 
 def sigma(p: Vec) -> Mat:
     """Return Sigma(p) = (1 - p'p) I + 2 [p x] + 2 p p' of the MRP kinematics (eq. 4, 5)."""
-    # Written out without the zeros of I and [p x] (y + 0 = y): the same numbers, a third of
-    # the work, on floats and on a batch alike. Squares are products here and below: x * x is
-    # correctly rounded, libm's pow(x, 2) is not always, and numpy squares.
+    # Written out without the zeros of I and [p x] (y + 0 = y): the same numbers for less
+    # work. Squares are products here and below: x * x is correctly rounded, libm's
+    # pow(x, 2) is not always, and numpy squares.
     p0, p1, p2 = p
     a = 1.0 - (p0 * p0 + p1 * p1 + p2 * p2)
     t01, t02, t12 = 2.0 * (p0 * p1), 2.0 * (p0 * p2), 2.0 * (p1 * p2)
@@ -240,7 +243,7 @@ def quat_multiply(a, b) -> tuple:
 def error_dcm(p: Vec, p_command: Vec) -> Mat:
     """Return D~ = D(p) D(p_command)' (eq. 9); `p_command` is one attitude (floats)."""
     d = mrp_to_dcm(p)
-    if p_command[0] == 0.0 and p_command[1] == 0.0 and p_command[2] == 0.0:
+    if is_zero(p_command):
         return d                                                         # D(0) = I
     return matmul(d, transpose(mrp_to_dcm(p_command)))
 

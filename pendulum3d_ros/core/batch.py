@@ -10,8 +10,8 @@ per-row branches) where the scalar core takes `vec3.FloatMath`. Only the per-row
 of a law is the batch's own.
 
 The results equal the scalar core's bit for bit where numpy's exp and power round as the C
-library's, and not always elsewhere: with AVX-512 numpy dispatches its own, one ulp off in
-about one result in twenty, and the laws that are not Lipschitz (GFNTSMC's |xi'|^(1/2), the
+library's, and not always elsewhere: with AVX-512 numpy dispatches its own, which can be one
+ulp off, and the laws that are not Lipschitz (GFNTSMC's |xi'|^(1/2), the
 exact GPTSMC's |x1|^-p1 once converged) amplify that bit. `test/test_batch.py` checks every
 series of full runs of all three laws and both integrators against the scalar core, to 1e-10
 of its scale while the law is Lipschitz and within bounds measured for the other regimes, and
@@ -67,8 +67,8 @@ def power(x: np.ndarray, a: float) -> np.ndarray:
     numpy computes ``x ** 0.5`` (and a stride-0 exponent) as a square root, which can differ
     from pow() in the last bit; through a fractional power near zero (GFNTSMC's
     |xi'|^(2 - gamma2)) that bit would grow. An exponent array of x's own shape takes the C
-    library's pow, except where numpy dispatches a SIMD pow of its own (AVX-512), which is
-    one ulp off in about one result in twenty.
+    library's pow, except where numpy dispatches a SIMD pow of its own (AVX-512), which can
+    be one ulp off.
     """
     key = (x.shape, a)
     exponent = _EXPONENTS.get(key)
@@ -100,12 +100,12 @@ class ArrayMath:
     power = staticmethod(power)
     maximum = staticmethod(np.maximum)
     where = staticmethod(np.where)
-    any_of = staticmethod(np.any)
+    any_of = staticmethod(np.ndarray.any)
 
     @staticmethod
     def argmax(values) -> np.ndarray:
-        """Return per row the index of the first largest of `values`."""
-        return np.argmax(np.stack(np.broadcast_arrays(*values)), axis=0)
+        """Return per row the index of the first largest of `values` (arrays of one shape)."""
+        return np.argmax(np.stack(values), axis=0)
 
     @staticmethod
     def choose(index: np.ndarray, cases, *args):
@@ -121,7 +121,8 @@ class ArrayMath:
         if not len(rows):
             return value
         patch = route(_rows(arg, rows, ok.shape[0]), ArrayMath)
-        out = tuple(np.array(np.broadcast_to(c, ok.shape), dtype=float) for c in value)
+        out = tuple(c.copy() if np.shape(c) == ok.shape else np.full(ok.shape, c)
+                    for c in value)
         for c, p in zip(out, patch):
             c[rows] = p
         return out
@@ -239,8 +240,7 @@ def simulate_batch(scenario: Scenario, p0, w0, settle_tol: float = SETTLE_TOL,
         if at_mark is None and mark_time is not None and t >= mark_time - 1e-12:
             at_mark = norm(e.x1, ArrayMath)
         if record:
-            # Component by component: stacking the three arrays (from_components) costs five
-            # times as much, 7 % of a recorded run of a small batch (N = 2).
+            # Component by component: cheaper than stacking the three arrays (from_components).
             for name, value in (('p', x[0]), ('w', x[1]), ('x1', e.x1), ('x2', e.x2),
                                 ('s', s), ('u', u_law), ('u_applied', u)):
                 row = series[name][k]

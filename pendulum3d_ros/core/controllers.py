@@ -177,8 +177,8 @@ def g_p_jacobian(x: Vec, T_c: float, p: float, delta: float = 0.0, xp=FloatMath)
     k = xp.where(zero, 0.0, xp.exp(rp) / (T_c * p))
     inv_rp = 1.0 / rp
     c = p * (1.0 - inv_rp) / (rho * rho)
-    # k (rp^-1 I + c x x') without the identity's zeros (y + 0 = y): a third of the work on
-    # a batch, the same numbers.
+    # k (rp^-1 I + c x x') without the identity's zeros (y + 0 = y): the same numbers for
+    # less work.
     x0, x1, x2 = x
     m01, m02, m12 = k * (c * (x0 * x1)), k * (c * (x0 * x2)), k * (c * (x1 * x2))
     return ((k * (inv_rp + c * (x0 * x0)), m01, m02),

@@ -27,8 +27,8 @@ from typing import Optional, Tuple
 
 from pendulum3d_ros.core.attitude import dcm_to_mrp, error_dcm, mrp_rate, sigma
 from pendulum3d_ros.core.plant import angular_acceleration, PlantParams
-from pendulum3d_ros.core.vec3 import (add, cross, dot, FloatMath, Mat, matvec, scale, sub, Vec,
-                                      ZERO)
+from pendulum3d_ros.core.vec3 import (add, cross, dot, FloatMath, is_zero, Mat, matvec, scale,
+                                      sub, Vec, ZERO)
 
 # |x1| beyond which the continuous lift falls back to the short MRP and the law re-anchors:
 # an error of 4 atan(3) = 287 degrees, never reached from rest or from |w| <= 3 rad/s.
@@ -54,6 +54,7 @@ class ErrorState:
     f2: Vec          # drift of x2 (eq. 18) [rad/s^2]
     sigma: Mat       # Sigma(x1): df1/dx2 = Sigma(x1) / 4
     df1_dx1: Mat     # d f1 / d x1 (derived below)
+    # On a batch x1 ... df1_dx1 hold arrays of N, and the flags False or a bool array of N.
     crossed: bool = False    # x1 passed 180 degrees since the previous step (see lift_mrp)
     reanchor: bool = False   # the lift fell back to the short MRP: re-anchor the law here
 
@@ -86,10 +87,6 @@ def lift_mrp(q: Vec, previous: Optional[Vec], limit: Optional[float],
     return x1, (dot(x1, x1) > 1.0) != (dot(previous, previous) > 1.0), too_far
 
 
-def _is_zero(v: Vec) -> bool:
-    return v[0] == 0.0 and v[1] == 0.0 and v[2] == 0.0
-
-
 def error_state(p: Vec, w: Vec, command: Command, params: PlantParams,
                 previous: Optional[Vec] = None, lift_limit: Optional[float] = None,
                 xp=FloatMath) -> ErrorState:
@@ -104,7 +101,7 @@ def error_state(p: Vec, w: Vec, command: Command, params: PlantParams,
     x1, crossed, reanchor = lift_mrp(dcm_to_mrp(d_error, xp), previous,  # eq. (10)
                                      lift_limit, xp)
     drift = angular_acceleration(p, w, ZERO, params)     # J^-1 (-w x J w + l_b)
-    if _is_zero(command.w) and _is_zero(command.w_dot):
+    if is_zero(command.w) and is_zero(command.w_dot):
         x2, f2 = w, drift
     else:
         w_c_body = matvec(d_error, command.w)

@@ -131,6 +131,11 @@ def diag(a: Vec) -> Mat:
     return ((a[0], 0.0, 0.0), (0.0, a[1], 0.0), (0.0, 0.0, a[2]))
 
 
+def is_zero(a: Vec) -> bool:
+    """Return whether every component of the float vector `a` is zero."""
+    return a[0] == 0.0 and a[1] == 0.0 and a[2] == 0.0
+
+
 def trace(m: Mat) -> float:
     return m[0][0] + m[1][1] + m[2][2]
 
