@@ -25,6 +25,7 @@ import numpy as np
 from pendulum3d_ros import bag
 from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.simulation import simulate
+from pendulum3d_ros.core.summary import RunSummary
 from pendulum3d_ros.ros import final_report
 from pendulum3d_ros.ros.convert import torque_bytes, vector_bytes
 from pendulum3d_ros.ros.environment import executable
@@ -591,3 +592,11 @@ def offline_states(scenario, switches=None):
     result = simulate(scenario, switches=switches)
     dt_ns = dt_nanoseconds(scenario.dt)
     return {k * dt_ns: (p, w) for k, (p, w) in enumerate(zip(result.series.p, result.series.w))}
+
+
+def summarize_series(t, x1, s, u, T_c: float, settle_tol: float = 1e-3) -> dict:
+    """Return the metrics of whole series: a `RunSummary` fed every sample."""
+    summary = RunSummary(T_c, settle_tol)
+    for sample in zip(t, x1, s, u):
+        summary.add(*sample)
+    return summary.metrics()

@@ -232,15 +232,15 @@ def test_flush_period_writes_chunks_out_before_close(tmp_path):
         data = serialize_message(make_message('/x1', 0))
         for i in range(3):
             writer.write('/x1', data, i)
-        assert list(bag.read_messages(writer.mcap_path)) == []  # still in the open chunk
+        assert list(bag.read_messages(writer.files[0])) == []  # still in the open chunk
         now[0] = 0.6
         writer.write('/x1', data, 3)  # due: the chunk is closed and written
-        assert len(list(bag.read_messages(writer.mcap_path))) == 4
+        assert len(list(bag.read_messages(writer.files[0]))) == 4
         writer.write('/x1', data, 4)
         now[0] = 1.2
         writer.maybe_flush()  # a timer does this when no message comes
-        assert [m.log_time for m in bag.read_messages(writer.mcap_path)] == [0, 1, 2, 3, 4]
-        assert not bag.McapFile.read(writer.mcap_path).complete
+        assert [m.log_time for m in bag.read_messages(writer.files[0])] == [0, 1, 2, 3, 4]
+        assert not bag.McapFile.read(writer.files[0]).complete
 
 
 def _chunks(mcap_path: Path) -> list:

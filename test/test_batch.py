@@ -56,6 +56,7 @@ import subprocess
 import sys
 from typing import Dict, Tuple
 
+from helpers import summarize_series
 import numpy as np
 from pendulum3d_ros.core import attitude, batch
 from pendulum3d_ros.core.config import load_scenario
@@ -64,7 +65,6 @@ from pendulum3d_ros.core.error_dynamics import Command, df1_dx1, error_state, Er
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.plant import angular_acceleration, dynamics
 from pendulum3d_ros.core.simulation import simulate
-from pendulum3d_ros.core.summary import summarize_series
 import pytest
 from scipy.spatial.transform import Rotation
 

@@ -44,4 +44,3 @@ def test_stamped_vector3_and_what_it_leaves_to_a_decoder(frame_id):
     assert cdr.stamped_vector3(data[:end - 1], 0) is None              # cut off
     assert cdr.stamped_vector3(data, 1) is None                        # past the end
     assert cdr.stamped_vector3(b'\x00\x07' + data[2:], 0) is None      # XCDR2
-    assert cdr.byte_order(data) == '<' and cdr.byte_order(b'\x00\x00\x00\x00') == '>'

@@ -1,23 +1,50 @@
-"""No dead code: vulture finds no function, method, property or class that nothing uses."""
+"""
+No dead code: vulture finds no function, method, property or class that nothing uses.
+
+Twice: over the code alone (a definition only a test calls is dead code, the test with it),
+then with the tests (a test helper nothing calls is dead too).
+"""
 
 from pathlib import Path
 import subprocess
 import sys
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
-# Called by a library by name, not by this code: foxglove-sdk's ServerListener.
-CALLED_BY_NAME = ('on_subscribe',)
+CODE = ('pendulum3d_ros', 'launch', 'benchmarks', 'doc/conf.py')
+# Called by name from outside this code, with who calls them.
+CALLED_BY_NAME = {
+    'on_subscribe': "foxglove-sdk's ServerListener",
+    'generate_launch_description': '`ros2 launch`, in a launch file',
+    # Eq. (37) as each law is built to produce it: the ground truth test_controllers holds
+    # the closed loop's numerical s' to; it reads the law's own gains and terms.
+    'designed_s_rate': 'test_controllers, as the specification of the laws',
+}
 KINDS = ('unused function', 'unused method', 'unused class', 'unused property')
 
 
-def test_vulture_finds_no_unused_function_method_class_or_property():
+def unused(paths, ignore=CALLED_BY_NAME) -> list:
+    """Return vulture's unused functions, methods, classes and properties in `paths`."""
     # Attributes and variables are left out: dataclass fields and ROS message fields are read
     # by name (asdict, the CDR serializer), which vulture cannot see.
     found = subprocess.run(
-        [sys.executable, '-m', 'vulture', 'pendulum3d_ros', 'launch', 'benchmarks', 'test',
-         'doc/conf.py', '--min-confidence', '60', '--ignore-names', ','.join(CALLED_BY_NAME),
-         '--ignore-decorators', '@pytest.fixture'],
+        [sys.executable, '-m', 'vulture', *paths, '--min-confidence', '60',
+         '--ignore-names', ','.join(ignore), '--ignore-decorators', '@pytest.fixture'],
         cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert found.returncode in (0, 3), found.stderr          # 3: vulture found something
-    dead = [line for line in found.stdout.splitlines() if any(k in line for k in KINDS)]
-    assert dead == []
+    return [line for line in found.stdout.splitlines() if any(k in line for k in KINDS)]
+
+
+@pytest.mark.parametrize('paths', [CODE, CODE + ('test',)], ids=['code', 'code and tests'])
+def test_vulture_finds_no_unused_function_method_class_or_property(paths):
+    assert unused(paths) == []
+
+
+def test_a_function_only_a_test_calls_is_found(tmp_path):
+    (tmp_path / 'code.py').write_text('def live():\n    pass\n\n\ndef dead():\n    pass\n\n\n'
+                                      'live()\n')
+    (tmp_path / 'test_code.py').write_text('from code import dead\n\ndead()\n')
+    assert [line.split(': ', 1)[1] for line in unused([str(tmp_path / 'code.py')])] == [
+        "unused function 'dead' (60% confidence)"]
+    assert unused([str(tmp_path)]) == []

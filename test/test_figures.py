@@ -18,7 +18,7 @@ import time
 
 from geometry_msgs.msg import Vector3Stamped
 from geometry_msgs.msg import WrenchStamped
-from helpers import claim_domains
+from helpers import claim_domains, summarize_series
 from matplotlib.image import imread
 import numpy as np
 from pendulum3d_ros import bag
@@ -32,7 +32,7 @@ from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.core.simulation import simulate
-from pendulum3d_ros.core.summary import summarize_series, SUMMARY_KEYS, unjoined_steps
+from pendulum3d_ros.core.summary import SUMMARY_KEYS, unjoined_steps
 from pendulum3d_ros.ros.environment import executable, ros_environment
 from pendulum3d_ros.ros.nodes.recorder import parse_custom_data
 import pytest
@@ -502,7 +502,7 @@ def test_series_buffer_is_exact_up_to_capacity_then_keeps_extremes():
     for k in range(100):
         exact.add(k, tuple(rng.standard_normal(3)))
     exact.add(50, (9.0, 9.0, 9.0))                   # a stamp again: the last one wins
-    assert not exact.decimating and len(exact.samples()) == 100
+    assert len(exact.samples()) == 100
     assert exact.samples()[50] == (9.0, 9.0, 9.0)
     n = 200_000
     values = rng.standard_normal((n, 3))
@@ -513,7 +513,7 @@ def test_series_buffer_is_exact_up_to_capacity_then_keeps_extremes():
     for k in range(n):
         buffer.add(k * 1000, tuple(values[k]))
     kept = buffer.samples()
-    assert buffer.decimating and len(buffer) == n
+    assert len(buffer) == n
     assert len(kept) <= 4 * 500
     stamps = sorted(kept)
     assert (stamps[0], stamps[-1]) == (0, (n - 1) * 1000)
@@ -543,8 +543,7 @@ def test_plot_reads_a_long_bag_in_bounded_memory(tmp_path):
     read = recording.read_recording(
         bag_dir, ['s', 'x1', 'x2', 'torque'], note=lambda _: None, norms=True)
     for name in ('s', 'x1', 'x2', 'torque', 'norms'):
-        assert read.series[name].decimating, name
-        assert len(read.series[name].samples()) <= 4 * recording.MAX_PLOT_POINTS
+        assert len(read.series[name].samples()) <= 4 * recording.MAX_PLOT_POINTS, name
         assert len(read.series[name]) == steps
     t, s = read.arrays('s')
     assert s.max() == 0.9 and s.min() == -0.8 and t[0] == 0.0

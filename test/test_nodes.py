@@ -32,7 +32,7 @@ from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.environment import REALTIME_PRIORITY
 from pendulum3d_ros.ros.final_report import read, REPORTS_ENV
 from pendulum3d_ros.ros.launch import run_closed_loop
-from pendulum3d_ros.ros.param_client import ParameterClient, set_parameters
+from pendulum3d_ros.ros.param_client import ParameterClient
 from pendulum3d_ros.ros.processes import node_pids, reports
 import pytest
 
@@ -223,9 +223,9 @@ def test_refused_parameters_and_bad_messages_leave_the_loop_untouched(domain_id,
             results['cli'] = param_set(domain_id, '/controller', 'gptsmc.T_c', '0.5')
 
         def api():
-            results['api'] = set_parameters('/controller', {
-                'controller': 'pid', 'gptsmc.p1': 0.7, 'model.mass': 10.0},
-                domain_id=domain_id, timeout=60.0)
+            with ParameterClient('/controller', timeout=60.0, domain_id=domain_id) as client:
+                results['api'] = client.set_values({
+                    'controller': 'pid', 'gptsmc.p1': 0.7, 'model.mass': 10.0})
         results['thread'] = [threading.Thread(target=cli), threading.Thread(target=api)]
         for thread in results['thread']:
             thread.start()

@@ -187,19 +187,18 @@ def test_console_script(node_name):
 def test_python_api(node_name):
     from pendulum3d_ros.ros import param_client as param_cli
 
-    results = param_cli.set_parameters(
-        node_name, {'gain': 3, 'count': 9}, timeout=TIMEOUT, domain_id=DOMAIN_ID)
-    assert all(r.successful for r in results.values()), results
-    values = param_cli.get_parameters(
-        node_name, ['gain', 'count'], timeout=TIMEOUT, domain_id=DOMAIN_ID)
-    assert values == {'gain': 3.0, 'count': 9}
-    assert isinstance(values['gain'], float)
-    refused = param_cli.set_parameters(
-        node_name, {'gain': REFUSED_GAIN}, timeout=TIMEOUT, domain_id=DOMAIN_ID)['gain']
-    assert (refused.successful, refused.reason) == (False, REFUSAL_REASON)
-    assert 'gain' in param_cli.list_parameters(node_name, timeout=TIMEOUT, domain_id=DOMAIN_ID)
-    with pytest.raises(param_cli.ParameterServiceTimeout, match='did not appear'):
-        param_cli.get_parameters('no_such_node_here', ['gain'], timeout=0.2, domain_id=DOMAIN_ID)
+    with param_cli.ParameterClient(node_name, TIMEOUT, DOMAIN_ID) as client:
+        results = client.set_values({'gain': 3, 'count': 9})
+        assert all(r.successful for r in results.values()), results
+        values = client.get(['gain', 'count'])
+        assert values == {'gain': 3.0, 'count': 9}
+        assert isinstance(values['gain'], float)
+        refused = client.set_values({'gain': REFUSED_GAIN})['gain']
+        assert (refused.successful, refused.reason) == (False, REFUSAL_REASON)
+        assert 'gain' in client.list_names()
+    with param_cli.ParameterClient('no_such_node_here', 0.2, DOMAIN_ID) as client:
+        with pytest.raises(param_cli.ParameterServiceTimeout, match='did not appear'):
+            client.get(['gain'])
 
 
 if __name__ == '__main__':

@@ -3,11 +3,10 @@
 import math
 
 import numpy as np
-from pendulum3d_ros.core.attitude import euler123_to_mrp
+from pendulum3d_ros.core.attitude import euler123_to_mrp, mrp_to_dcm
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.plant import (Disturbance, dynamics, gravity_torque, inertial_momentum,
-                                       Integrator, kinetic_energy, PlantParams, potential_energy,
-                                       step)
+from pendulum3d_ros.core.plant import Disturbance, dynamics, gravity_torque, Integrator
+from pendulum3d_ros.core.plant import PlantParams, step
 import pytest
 
 QUIET = Disturbance(amplitude=(0.0, 0.0, 0.0))
@@ -15,6 +14,22 @@ FREE = PlantParams(gravity=0.0, disturbance=QUIET)
 HEAVY = PlantParams(disturbance=QUIET)
 X0 = (euler123_to_mrp((0.3, -0.2, 0.5)), (0.4, -0.7, 1.1))
 ZERO = (0.0, 0.0, 0.0)
+
+
+def kinetic_energy(w, params):
+    """Return 1/2 w' J w [J]."""
+    return 0.5 * float(np.dot(w, np.array(params.inertia) @ w))
+
+
+def potential_energy(p, params):
+    """Return m g (r_cm in inertial components) . n3 [J]; n3 points up."""
+    height = (np.array(mrp_to_dcm(p)).T @ params.r_cm)[2]       # (D' r_cm) . e3
+    return params.mass * params.gravity * height
+
+
+def inertial_momentum(x, params):
+    """Return h_n = D' J w, the angular momentum about the pivot in inertial components."""
+    return np.array(mrp_to_dcm(x[0])).T @ (np.array(params.inertia) @ x[1])
 
 
 def run(params, x, dt, duration, integrator):

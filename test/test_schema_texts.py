@@ -127,7 +127,7 @@ def test_bag_writer_stores_the_hand_built_text_and_hash(tmp_path):
     with BagWriter(tmp_path / 'bag') as writer:
         for topic, type_name in topics.items():
             writer.add_topic(topic, type_name, '', '')      # '': the installed hash
-        mcap_path = writer.mcap_path
+        mcap_path = writer.files[0]
     with open(mcap_path, 'rb') as stream:
         summary = make_reader(stream).get_summary()
     schemas = {schema.id: schema for schema in summary.schemas.values()}

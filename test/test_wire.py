@@ -50,6 +50,15 @@ TEMPLATES = {'state': convert.state_template, 'torque': convert.torque_template,
              'viz markers': lambda: viz.scene_template(R_CM), 'viz body': viz.body_template}
 
 
+def vector_msg(ns: int, v, frame: str = 'body') -> Vector3Stamped:
+    """Return the Vector3Stamped that `convert.vector_bytes(ns, v, frame)` must serialize."""
+    msg = Vector3Stamped()
+    msg.header.stamp = convert.ns_to_stamp(ns)
+    msg.header.frame_id = frame
+    msg.vector.x, msg.vector.y, msg.vector.z = v
+    return msg
+
+
 def rosbags_bytes(msg) -> bytes:
     """Return rosbags' CDR serialization of the rclpy message `msg` (its own type store)."""
     return bytes(STORE.serialize_cdr(_rosbags_message(msg), _type_name(type(msg))))
@@ -107,8 +116,8 @@ def test_rclpy_reads_each_per_step_message_as_the_message_object(trial):
     pairs = [
         (convert.state_bytes(ns, p, w), convert.state_to_msg(ns, p, w)),
         (convert.torque_bytes(ns, u), convert.torque_msg(ns, u)),
-        (convert.vector_bytes(ns, u), convert.vector_msg(ns, u)),
-        (convert.vector_bytes(ns, p, 'world'), convert.vector_msg(ns, p, 'world')),
+        (convert.vector_bytes(ns, u), vector_msg(ns, u)),
+        (convert.vector_bytes(ns, p, 'world'), vector_msg(ns, p, 'world')),
         (convert.command_bytes(ns, commands, dt_ns),
          convert.command_to_msg(ns, commands, dt_ns)),
         (convert.clock_bytes(ns), Clock(clock=convert.ns_to_stamp(ns))),
@@ -129,7 +138,7 @@ def test_reading_rclpys_bytes_gives_the_values_back(trial):
     assert state[0] == ns and max(abs(a - b) for a, b in zip(state[1], p)) < 1e-12
     assert convert.torque_from_bytes(bytes(serialize_message(convert.torque_msg(ns, u)))) == (
         ns, u)
-    assert convert.vector_from_bytes(bytes(serialize_message(convert.vector_msg(ns, u)))) == (
+    assert convert.vector_from_bytes(bytes(serialize_message(vector_msg(ns, u)))) == (
         ns, u)
     msg = convert.command_to_msg(ns, commands, dt_ns)
     convert.command_template(len(commands))          # as the nodes learn theirs
@@ -155,7 +164,7 @@ def test_a_command_of_a_length_not_learned_is_decoded_by_rclpy_and_an_empty_one_
 
 
 def test_another_layout_is_decoded_by_rclpy_and_a_wrong_frame_refused():
-    msg = convert.vector_msg(5 * NS + 7, (1.0, 2.0, 3.0))
+    msg = vector_msg(5 * NS + 7, (1.0, 2.0, 3.0))
     msg.header.frame_id = 'a_much_longer_frame_name'            # another length
     with pytest.raises(ValueError, match="frame_id is 'a_much_longer_frame_name'") as error:
         convert.vector_from_bytes(bytes(serialize_message(msg)))
@@ -260,7 +269,7 @@ def test_the_per_step_bytes_are_rosbags_bytes(trial):
     assert convert.torque_bytes(ns, u) == rosbags_bytes(convert.torque_msg(ns, u))
     for frame in ('body', 'world'):
         assert convert.vector_bytes(ns, u, frame) == rosbags_bytes(
-            convert.vector_msg(ns, u, frame))
+            vector_msg(ns, u, frame))
     assert convert.command_bytes(ns, commands, dt_ns) == rosbags_bytes(
         convert.command_to_msg(ns, commands, dt_ns))
     assert convert.clock_bytes(ns) == rosbags_bytes(Clock(clock=convert.ns_to_stamp(ns)))
@@ -334,7 +343,7 @@ def test_importing_convert_builds_no_template():
 def test_a_layout_rclpy_reads_otherwise_is_refused(monkeypatch):
     monkeypatch.setitem(wire._CODES, 'int32', 'q')          # a stamp's sec 8 bytes long
     with pytest.raises(ValueError, match='not the one rclpy reads'):
-        Template(convert.vector_msg(NS, (1.0, 2.0, 3.0)), [])
+        Template(vector_msg(NS, (1.0, 2.0, 3.0)), [])
 
 
 def test_big_endian_bytes_are_left_to_rclpy():

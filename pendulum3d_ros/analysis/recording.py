@@ -97,11 +97,6 @@ class SeriesBuffer:
         self._open = None          # the bucket being filled, and how many samples it has
         self._open_count = 0
 
-    @property
-    def decimating(self) -> bool:
-        """Tell whether the series outgrew ``capacity`` and is kept per bucket."""
-        return self._buckets is not None
-
     def add(self, stamp: int, values) -> None:
         """Take one sample (stamp ns, (x, y, z))."""
         self.count += 1

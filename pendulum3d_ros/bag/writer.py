@@ -211,11 +211,6 @@ class BagWriter:
         return self._path / f'{self._path.name}_{number}.mcap'
 
     @property
-    def mcap_path(self) -> Path:
-        """Return the bag's first MCAP file (see `files` for all)."""
-        return self._file_path(0)
-
-    @property
     def files(self) -> list:
         """Return the paths of the MCAP files started so far, in order."""
         count = len(self._files) + (self._bag is not None)

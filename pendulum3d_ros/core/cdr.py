@@ -13,7 +13,7 @@ then the frame_id string.
 from __future__ import annotations
 
 import struct
-from typing import Optional, Tuple
+from typing import Tuple
 
 #: CDR_LE, no options: the encapsulation header rclpy writes on a little-endian host.
 HEADER = b'\x00\x01\x00\x00'
@@ -48,13 +48,6 @@ def string_bytes(text: str) -> bytes:
     return COUNT.pack(len(encoded)) + encoded
 
 
-def byte_order(data: bytes) -> Optional[str]:
-    """Return the struct byte order of plain CDR ``data`` ('<' or '>'), None for another."""
-    if len(data) < HEADER_SIZE or data[0] != 0 or data[1] not in (0, 1):
-        return None
-    return '<' if data[1] else '>'
-
-
 def leading_stamp(data: bytes) -> Tuple[int, int]:
     """
     Return (sec, nanosec) of the stamp a CDR message begins with (a Header's, a Clock's).
@@ -76,7 +69,7 @@ def stamped_vector3(data: bytes, skip: int):
     None for bytes of another encapsulation or too short for the layout, for the caller to
     decode another way.
     """
-    # `byte_order` inline: this runs once per message of a long bag.
+    # Plain CDR only (encapsulation 0 or 1): its second byte is the byte order.
     if len(data) < HEADER_SIZE + 12 or data[0] != 0 or data[1] not in (0, 1):
         return None
     order = '<' if data[1] else '>'

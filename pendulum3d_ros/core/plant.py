@@ -233,22 +233,3 @@ def step(t: float, x: State, u: Vec, dt: float, params: PlantParams,
     """
     p, w = STEPPERS[integrator](lambda s, y: f(s, y, u, params), t, x, dt)
     return short_mrp(p), w
-
-
-def kinetic_energy(w: Vec, params: PlantParams) -> float:
-    """Return 1/2 w' J w [J]."""
-    return 0.5 * sum(wi * ji for wi, ji in zip(w, matvec(params.inertia, w)))
-
-
-def potential_energy(p: Vec, params: PlantParams) -> float:
-    """Return m g (r_cm in inertial components) . n3 [J]; n3 points up."""
-    d = mrp_to_dcm(p)
-    height = sum(d[k][2] * params.r_cm[k] for k in range(3))     # (D' r_cm) . e3
-    return params.mass * params.gravity * height
-
-
-def inertial_momentum(x: State, params: PlantParams) -> Vec:
-    """Return h_n = D' J w, the angular momentum about the pivot in inertial components."""
-    d = mrp_to_dcm(x[0])
-    h_b = matvec(params.inertia, x[1])
-    return tuple(sum(d[k][i] * h_b[k] for k in range(3)) for i in range(3))

@@ -16,7 +16,7 @@ from collections import Counter
 import heapq
 import math
 import time
-from typing import Callable, Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterable, List, Optional, Tuple
 
 from pendulum3d_ros.core.vec3 import dot, FloatMath, sub, Vec, ZERO
 
@@ -242,15 +242,6 @@ def explain_unjoined(unjoined: dict, steps: int) -> List[str]:
     why = unjoined.get('why') or {}
     return [head + ':'] + [f'{count} {reason}: {why.get(reason, UNJOINED_WHY["lost"])}'
                            for reason, count in reasons.items()]
-
-
-def summarize_series(t: Sequence[float], x1: Sequence, s: Sequence, u: Sequence, T_c: float,
-                     settle_tol: float = SETTLE_TOL) -> dict:
-    """Return the `METRIC_KEYS` of whole series (a `RunSummary` fed every sample)."""
-    summary = RunSummary(T_c, settle_tol)
-    for sample in zip(t, x1, s, u):
-        summary.add(*sample)
-    return summary.metrics()
 
 
 class StampJoin:

@@ -109,10 +109,6 @@ def outer(a: Vec, b: Vec) -> Mat:
     return (scale(a[0], b), scale(a[1], b), scale(a[2], b))
 
 
-def diag(a: Vec) -> Mat:
-    return ((a[0], 0.0, 0.0), (0.0, a[1], 0.0), (0.0, 0.0, a[2]))
-
-
 def trace(m: Mat) -> float:
     return m[0][0] + m[1][1] + m[2][2]
 

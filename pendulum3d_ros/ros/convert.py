@@ -50,14 +50,6 @@ def state_to_msg(ns: int, p, w) -> Odometry:
     return msg
 
 
-def vector_msg(ns: int, v, frame: str = BODY_FRAME) -> Vector3Stamped:
-    msg = Vector3Stamped()
-    msg.header.stamp = ns_to_stamp(ns)
-    msg.header.frame_id = frame
-    msg.vector.x, msg.vector.y, msg.vector.z = v
-    return msg
-
-
 def torque_msg(ns: int, u) -> WrenchStamped:
     msg = WrenchStamped()
     msg.header.stamp = ns_to_stamp(ns)
@@ -134,7 +126,7 @@ def torque_template() -> Template:
 
 @functools.lru_cache(maxsize=None)
 def vector_template(frame: str) -> Template:
-    """Return the template of `vector_msg` in `frame`: stamp, vector."""
+    """Return the template of a Vector3Stamped in `frame`: stamp, vector."""
     return Template(_prototype(Vector3Stamped(), **{'header.frame_id': frame}),
                     _STAMP + tuple(f'vector.{c}' for c in _XYZ))
 
@@ -202,7 +194,7 @@ def clock_bytes(ns: int) -> bytes:
 
 
 def vector_bytes(ns: int, v, frame: str = BODY_FRAME) -> bytes:
-    """Return the serialized `vector_msg(ns, v, frame)` (frame: body or world)."""
+    """Return a serialized Vector3Stamped of v at ns in `frame` (body or world)."""
     return vector_template(frame).write((*split_ns(ns), *v))
 
 

@@ -13,10 +13,9 @@ becomes a double for a double parameter, an integer array a double array, an emp
 declared array type, and any text a string for a string parameter. Everything else is sent as
 parsed, and the node's own checks (type, FloatingPointRange, on-set callback) decide.
 
-The service calls live in `ParameterClient` and the functions `set_parameters`,
-`get_parameters` and `list_parameters`, which other tools and tests call
-directly; each uses a private rclpy context, so it works whether or not the caller has
-initialised rclpy itself.
+The service calls live in `ParameterClient`, which other tools and tests call directly; it
+uses a private rclpy context, so it works whether or not the caller has initialised rclpy
+itself.
 """
 
 import os
@@ -328,29 +327,3 @@ class ParameterClient:
                 if name not in result.reason:
                     result.reason += f' ({name!r} is not declared by {self.node_name})'
         return results
-
-
-def set_parameters(node_name: str, values: dict, timeout: float = DEFAULT_TIMEOUT,
-                   domain_id=None, coerce: bool = True, from_text: bool = False) -> dict:
-    """
-    Set parameters of a running node; return {name: SetParametersResult}.
-
-    Refusals are returned, not raised: check `result.successful` and `result.reason`.
-    See `ParameterClient.set_values` for `coerce` and `from_text`.
-    """
-    with ParameterClient(node_name, timeout, domain_id) as client:
-        return client.set_values(values, coerce=coerce, from_text=from_text)
-
-
-def get_parameters(node_name: str, names, timeout: float = DEFAULT_TIMEOUT,
-                   domain_id=None) -> dict:
-    """Return {name: Python value} of a running node's parameters ({} if one is undeclared)."""
-    with ParameterClient(node_name, timeout, domain_id) as client:
-        return client.get(names)
-
-
-def list_parameters(node_name: str, prefixes=(), timeout: float = DEFAULT_TIMEOUT,
-                    domain_id=None) -> list:
-    """Return the sorted parameter names of a running node."""
-    with ParameterClient(node_name, timeout, domain_id) as client:
-        return client.list_names(prefixes)
