@@ -1,0 +1,142 @@
+"""
+Comments and docstrings explain the code: no issue number, date or measurement in them.
+
+Those belong to the decision records (doc/decisions/). Flagged: an issue or pull request
+number, a date (ISO, or with the month's name); a number with a unit of time, memory, rate or
+share close to a word that tells a measurement or a story (measured, took, was, became, fell,
+the 2-core machine, ...); an approximate one (a tilde); a ratio of speeds ("N times faster").
+The test's own cases show each. Units of the model (kg, a parameter in s, a rate in kHz) and
+bounds ("within", "at most") pass.
+"""
+
+import ast
+import io
+from pathlib import Path
+import re
+import tokenize
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FOLDERS = ('pendulum3d_ros', 'benchmarks', 'launch', 'test')
+FILES = ('setup.py', 'doc/conf.py')
+
+_MONTH = r'(?:jan|feb|mar|apr|may|jun|jul|aug|sep|oct|nov|dec)[a-z]*\.?'
+_NUMBER = r'(?<![\w.])[+-]?\d[\d_,]*(?:\.\d+)?(?:\s?-\s?\d+(?:\.\d+)?)?'
+_UNIT = (r'(?:ns|µs|us|ms|s|sec|seconds?|min|minutes?|h|hours?|%|[KMG]iB|[kKMG]B|[kKMG]B/s'
+         r'|k?Hz|steps/s|msg/s|messages/s)(?![\w^/])')
+# A verb of a story comes before its number ("the dispatch was N %", "fell N s behind"); the
+# setting of a measurement may come on either side ("N s on the quiet 2-core machine").
+_STORY = (r'\b(?:measurements?|took|had taken|taking|was|were|became|fell|cost|made|gave|lost'
+          r'|saved|dropped|rose|grew|used to|now takes)\b')
+_SETTING = r'\b(?:\d-core|cores? here|soak|under load|in a run of)\b'
+NEAR = 50          # characters between such a word and the number
+_RATIO_WORD = r'(?:faster|slower|quicker|cheaper|more|less|fewer|longer|shorter|the step)'
+PATTERNS = {
+    'an issue number': re.compile(r'\b(?:issues?|PR|pull request)\s+#?\d+|(?<![\w&#/])#\d+\b',
+                                  re.I),
+    'a date': re.compile(rf'\b(?:19|20)\d\d-[01]\d(?:-[0-3]\d)?\b|\b{_MONTH}\s+(?:[0-3]?\d,?\s+)?'
+                         rf'(?:19|20)\d\d\b|\b[0-3]?\d\s+{_MONTH}\s+(?:19|20)\d\d\b', re.I),
+    'an approximate measurement': re.compile(rf'~\s?{_NUMBER}\s?{_UNIT}'),
+    'a measured number': re.compile(rf'\bmeasured\b[^.;]{{0,12}}?{_NUMBER}\s?{_UNIT}', re.I),
+    'a ratio': re.compile(rf'(?:\b\d+(?:\.\d+)?\s?[x×]|[x×]\s?\d+(?:\.\d+)?\b|\b(?:two|three|four'
+                          rf'|five|ten|\d+) times)\s+(?:as fast|{_RATIO_WORD})', re.I),
+}
+MEASURE = re.compile(rf'{_NUMBER}\s?{_UNIT}')
+ZERO = re.compile(r'[+-]?0(?:\.0*)?\s?\D*$')
+STORY = re.compile(_STORY, re.I)
+SETTING = re.compile(_SETTING, re.I)
+
+
+def texts(source: str):
+    """Yield (line, text) of the comment blocks and the docstrings of a module's source."""
+    block, start, last = [], 0, -1
+    for token in tokenize.generate_tokens(io.StringIO(source).readline):
+        if token.type == tokenize.COMMENT and not token.line.lstrip().startswith('#'):
+            yield token.start[0], token.string.lstrip('#:').strip()        # after code
+        elif token.type == tokenize.COMMENT:
+            if token.start[0] != last + 1 and block:
+                yield start, ' '.join(block)
+                block = []
+            start = start if block else token.start[0]
+            block.append(token.string.lstrip('#:').strip())
+            last = token.start[0]
+    if block:
+        yield start, ' '.join(block)
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            doc = ast.get_docstring(node, clean=False)
+            if doc:
+                yield getattr(node, 'lineno', 1), ' '.join(doc.split())
+
+
+def problems(text: str) -> list:
+    """Return what `text` holds that a comment must not: [(what, the words)]."""
+    found = [(what, m.group(0)) for what, pattern in PATTERNS.items()
+             for m in pattern.finditer(text)]
+    for sentence in re.split(r'(?<=[.;!?])\s+', text):
+        verbs = [m.end() for m in STORY.finditer(sentence)]
+        settings = [m.span() for m in SETTING.finditer(sentence)]
+        found += [('a measurement', m.group(0).strip()) for m in MEASURE.finditer(sentence)
+                  if not ZERO.match(m.group(0).strip()) and (
+                      any(0 <= m.start() - end <= NEAR for end in verbs)
+                      or any(a - NEAR <= m.end() and m.start() <= b + NEAR for a, b in settings))]
+    return found
+
+
+def offenders(paths) -> list:
+    """Return 'path:line: what (words)' for each problem in the modules `paths`."""
+    out = []
+    for path in paths:
+        for line, text in texts(path.read_text(encoding='utf-8')):
+            out += [f'{path.relative_to(ROOT)}:{line}: {what} ({words!r})'
+                    for what, words in problems(text)]
+    return out
+
+
+def modules() -> list:
+    return sorted([p for folder in FOLDERS for p in (ROOT / folder).rglob('*.py')]
+                  + [ROOT / f for f in FILES])
+
+
+def test_no_comment_or_docstring_holds_an_issue_number_a_date_or_a_measurement():
+    assert offenders(modules()) == []
+
+
+@pytest.mark.parametrize('text', [
+    'The fault campaign (issue 10): each family tried N times.',
+    'Flat memory, issue 7 goal 4.',
+    'See #12 for the reason.',
+    'Measured on 2026-12-24 on the build machine.',
+    'As of December 2026 the reader is threaded.',
+    'The dispatch was 61 % of its time.',
+    'A monitor took 0.5 ms per message and the loop fell behind.',
+    'The round trip, measured: 0.21 ms.',
+    'A key function made a full table cost ~0.2 ms per message.',
+    'Hand-written: 12 times faster than the library.',
+    'Batching made the recorder 3x faster.',
+    'A monitor taking three times the step left the loop behind.',
+    '+2.6, +3.5, +8 MiB after lags of 1, 2, 4 s on the quiet 2-core machine.',
+])
+def test_a_planted_history_is_found(text):
+    assert problems(text), text
+
+
+@pytest.mark.parametrize('text', [
+    'Return x1 from eq. (12) and (37).',
+    'J = diag(5.3, 9.5, 14.5) kg m^2, m = 30.5 kg about the pivot.',
+    'T_c = 4 s, p1 = 0.45, T = 0.8 s (the paper, section 4).',
+    'Its peak |u| is the GPTSMC\'s within 1 %.',
+    'The loop runs at most 0.1 s of sim time ahead of it, at 1 kHz.',
+    'Every 10 steps; a timer polls every 0.5 s.',
+    'Yang and Yang (2011), IEEE Trans. Automatic Control 56(11), 2011.',
+    'At most about 4 x capacity samples are held.',
+    'msg #: the index of the message, 3 in all.',
+    '-1 ns (sec -1, nanosec 999999999) when nothing was taken yet: before t = 0.',
+    'The raw ping-pong measured just before, paced at 1 kHz; in ms per step against 1 ms.',
+    'Without its report (it was killed) the names the monitor saw, the first from 0 s.',
+    'Two recordings of one 5 s run with the viz node, beside more processes than the machine'
+    ' has cores: each bag holds one frame per 1/rate of sim time (50 Hz: 250).',
+])
+def test_a_legitimate_comment_passes(text):
+    assert problems(text) == [], problems(text)
