@@ -126,7 +126,7 @@ def test_a_planted_history_is_found(text):
     'Return x1 from eq. (12) and (37).',
     'J = diag(5.3, 9.5, 14.5) kg m^2, m = 30.5 kg about the pivot.',
     'T_c = 4 s, p1 = 0.45, T = 0.8 s (the paper, section 4).',
-    'Its peak |u| is the GPTSMC\'s within 1 %.',
+    "Its peak |u| is the GPTSMC's within 1 %.",
     'The loop runs at most 0.1 s of sim time ahead of it, at 1 kHz.',
     'Every 10 steps; a timer polls every 0.5 s.',
     'Yang and Yang (2011), IEEE Trans. Automatic Control 56(11), 2011.',

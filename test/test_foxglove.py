@@ -157,9 +157,9 @@ def test_live_topics_reach_a_websocket_client(domain_id, tmp_path):
             applied.append(np.zeros(3))
         assert min(np.abs(arrow - a).max() for a in applied) < 1e-12, k
         shown.append(k)
-    # Under SCHED_IDLE (as fast as possible lockstep leaves little idle CPU) the viz drew 58-67
-    # of the 150 frames of 3 s at 50 Hz on the quiet 2-core machine; paced at rate 1 and at
-    # normal scheduling, more. Enough of them, and over most of the run, not only its start.
+    # Under SCHED_IDLE (as fast as possible lockstep leaves little idle CPU) the viz draws only
+    # some of the frames; paced at rate 1 and at normal scheduling, more. Enough of them, and
+    # over most of the run, not only its start.
     assert len(shown) >= 20 and max(shown) - min(shown) >= 0.5 * DURATION * 1000, shown
 
 

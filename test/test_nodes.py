@@ -309,7 +309,7 @@ def test_signal_ends_every_node_with_exit_code_0(domain_id, tmp_path, signum, st
 def test_missing_torque_falls_back_to_zero_and_never_hangs(domain_id, tmp_path, start_node):
     env = environment.ros_environment(domain_id)
     overrides = tmp_path / 'short.yaml'
-    # Long enough that the controller dies mid-run however fast the loop runs (~1000 steps/s).
+    # Long enough that the controller dies mid-run however fast the loop runs (2000 steps).
     overrides.write_text('plant:\n  ros__parameters:\n    duration: 2.0\n'
                          '    torque_timeout: 0.01\n')
     controller = start_node('controller', env, open(tmp_path / 'controller.log', 'w'))

@@ -52,7 +52,7 @@ def test_sim_time_never_runs_ahead_of_rate_times_wall_time():
     rate, pacer = 2.0, Pacer(2.0, DT_NS)
     now, start = 5.0, 5.0
     for k in range(3000):
-        # A loop 3 times faster than the rate, stalled now and then.
+        # A loop that steps in a third of the paced time, stalled now and then.
         now += 0.25 if k % 700 == 699 else 0.5e-3 / rate / 3
         now = max(now, pacer.due(k, now))
         assert k * DT_NS * 1e-9 <= rate * (now - start) + 1e-12

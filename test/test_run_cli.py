@@ -152,8 +152,8 @@ def test_a_progress_line_stuck_in_a_full_pipe_holds_nothing_up():
     """
     A progress line blocked in its write holds up neither the monitor nor the run's end.
 
-    The monitor reads the loop's per-step topics: waiting on a pipe nobody read (the soaks'),
-    it had taken real time from 74 % of the steps on time to 1 %. Off a terminal: whole lines.
+    A launcher waiting on a pipe nobody reads (the soaks' once) would stop taking its readers
+    (doc/decisions/0014). Off a terminal: whole lines.
     """
     read_end, write_end = os.pipe()
     fcntl.fcntl(write_end, fcntl.F_SETPIPE_SZ, 4096)

@@ -165,7 +165,8 @@ def _chunk_records(chunk: Chunk, offset: int, validate_crc: bool = True, wanted=
 
     ``order`` is the file offset of the chunk times 2**32 plus the record's position in it,
     mcap's tie-break for equal log times. Only messages of the channel ids in ``wanted`` are
-    kept (default all). Hand-written: 12 times faster than breakup_chunk.
+    kept (default all). Hand-written, for speed: mcap's breakup_chunk builds an object per
+    record (doc/recording.md, reading speed).
     """
     if chunk.compression == 'zstd':
         data = zstandard.ZstdDecompressor().decompress(

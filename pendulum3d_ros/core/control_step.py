@@ -115,8 +115,8 @@ class ControlStep:
         table[ns] = value
         if len(table) <= self.max_waiting:
             return False
-        # The entry farthest in time from ns is the oldest or the newest: two scans at C speed
-        # (a key function over the table made a full one cost ~0.2 ms per message).
+        # The entry farthest in time from ns is the oldest or the newest: two scans of the
+        # keys at C speed (min, max), no Python key function called per entry.
         oldest, newest = min(table), max(table)
         del table[oldest if ns - oldest >= newest - ns else newest]
         return True

@@ -106,10 +106,9 @@ class GptsmcGains:
 
     T_c = 4 s, p1 = 0.45, T = 0.8 s and kappa = |d| + 0.05 with |d| = |(0.1, 0.1, 0.1)| are the
     paper's; epsilon = 0.001 is its boundary layer. delta = 1e-6 (not in the paper; 0 gives
-    its exact law) was chosen by measurement, upright, Euler at 1 ms, 20 s: the torque's total
-    variation after settling is 965 N m/s at delta = 0, 209 at 1e-8 and 0.46 from 1e-7 to
-    1e-3; the settling time stays 2.641 s up to 1e-4 (2.650 s at 1e-3); the final |x1| is
-    2.6e-9 at 1e-6 and passes 1e-6 on tracking at 1e-3. 1e-6 sits a decade inside both edges.
+    its exact law) removes the chattering after convergence and sits a decade inside both
+    edges of the range where the settling time and the final error keep their targets
+    (doc/decisions/0002, the sweep in doc/theory.md).
     """
 
     # Closed ranges rclpy enforces; the open bounds and cross-field rules are __post_init__'s.

@@ -52,10 +52,10 @@ def free_reader_memory(env: dict) -> None:
 
     rmw_fastrtps otherwise preallocates each reader's history and grows it in place: a reader
     that lags (the recorder starved by the load) keeps the memory of its longest backlog until
-    the process ends (+2.6, +3.5, +8 MiB after lags of 1, 2, 4 s, never given back, even with
-    malloc_trim). RMW_FASTRTPS_USE_QOS_FROM_XML=1 makes the rmw take the history memory
-    policies, the publish mode and data sharing from the profile, which gives them the rmw's
-    own values but for the readers; only with the package's profile loaded.
+    the process ends, even with malloc_trim (doc/decisions/0012).
+    RMW_FASTRTPS_USE_QOS_FROM_XML=1 makes the rmw take the history memory policies, the publish
+    mode and data sharing from the profile, which gives them the rmw's own values but for the
+    readers; only with the package's profile loaded.
     `benchmarks/recorder_memory.py` measures it, with `node_main.return_free_memory`.
     """
     if env.get('FASTRTPS_DEFAULT_PROFILES_FILE') == str(LOOPBACK_PROFILE):

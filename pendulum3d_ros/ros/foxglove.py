@@ -11,10 +11,10 @@ runs with the simulation. Foxglove app: Open connection â†’ Foxglove WebSocket â
 
 The readers are emptied in batches (`take`, between the launcher's turns, as the run monitor's
 are), /clock last so that the server's time never runs ahead of what it has sent; a callback
-per message would forward one message per turn of the launcher, which fell 0.5 s behind the
+per message would forward one message per turn of the launcher, too few to keep up with the
 loop under load. After each batch the bridge reports its progress on the per-step topics like
 the recorder: a lockstep plant holds the loop within `listener_window` steps of what the live
-view has been sent (`run_closed_loop` sets that to `launch.LIVE_WINDOW_S`, 0.1 s of sim time).
+view has been sent (`node_set` sets that from `node_set.LIVE_WINDOW_S` of sim time).
 
 `subscribed()` says whether a client has subscribed to a channel yet (the SDK's
 `ServerListener.on_subscribe`): `pendulum3d run --wait-for-viewer` starts the set only then,

@@ -274,7 +274,7 @@ class Prefetch:
     """
 
     BATCH = 256
-    #: Message data held ahead of the playback (a 1 kHz run of this package logs ~1.1 MB/s).
+    #: Message data held ahead of the playback: a minute of a 1 kHz run of this package.
     AHEAD_BYTES = 64 << 20
     #: [s] the interpreter's thread switch interval while prefetching (Python's is 5 ms).
     SWITCH_INTERVAL = 0.0002

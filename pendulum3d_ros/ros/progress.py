@@ -20,8 +20,8 @@ class ProgressLine:
 
     On a terminal one line redrawn every 0.5 s; otherwise (a log file, a pipe) a line every
     30 s. A write that blocks (a pipe nobody reads) stalls this thread only, never the
-    monitor: the monitor reads the loop's per-step topics, and a monitor stuck in a write
-    had taken real time from 74 % of the steps on time to 1 %.
+    launcher's executor: its run monitor reads the controller's summaries, and with
+    keep_samples the per-step topics a lockstep plant then waits for (doc/decisions/0014).
     """
 
     def __init__(self, stream=sys.stderr, period: Optional[float] = None):

@@ -47,10 +47,9 @@ DIAGNOSTICS = LOOP
 
 # A listener that must see every sample of the topics above (the launcher's monitor; the
 # recorder has its own, the same): keep all. A reliable keep-last reader that falls more than
-# `depth` samples behind loses the oldest from its queue, and the writer does not wait for it:
-# a monitor taking 0.5 ms per message (three times the step) left the loop's rate as it was
-# and lost over half the samples with keep last 100, none of those it had time to take with
-# keep all. Writers stay keep-last: in lockstep the loop waits for its listeners' progress
+# `depth` samples behind loses the oldest from its queue, and the writer does not wait for it;
+# keep all loses none of those the reader has time to take (doc/decisions/0022). Writers
+# stay keep-last: in lockstep the loop waits for its listeners' progress
 # (core.flow), so a stuck listener holds it back only while it is on the graph.
 LISTENER = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)

@@ -5,7 +5,8 @@ The run summary is the controller's (`core.summary.AnswerSummary`, kept by the n
 x1, s and u of every step): the monitor holds the newest one the controller sent on the hidden
 latched `_run_summary` (every plot_period steps), whose newest stamp is the progress line's;
 the complete one comes in the controller's final report. It also follows the law names on
-`active_controller`. So it reads no per-step topic: nine deliveries a step became six.
+`active_controller`. So it reads no per-step topic: each reader of one is a delivery the
+loop's writers make every step (doc/decisions/0021).
 
 With `keep_samples` (the tests and the benchmark, which compare every sample with the offline
 simulator) it also keeps every sample of the `WATCHED` topics keyed by stamp. Those readers

@@ -18,16 +18,15 @@ part starting with ``_``) are left out unless named in ``topics``.
 How: one subscription per topic with ``raw=True``, so messages stay CDR bytes and nothing is
 decoded on the hot path, and no executor dispatches them: every ``POLL_PERIOD`` the spin loop
 takes every message waiting in every reader (`Recorder.take`), so the recorder wakes a hundred
-times a second instead of once per message (the executor's per-message dispatch was 61 % of its
-time); the executor runs its timers and parameter services. A subscription's QoS follows the
+times a second instead of once per message (doc/decisions/0008); the executor runs its timers
+and parameter services. A subscription's QoS follows the
 publishers' offers as rosbag2's ``adapt_request_to_offers`` does: reliable when every publisher
 offers reliable (else best effort), transient local when every publisher offers it (so a
 latched topic such as ``active_controller`` is received even if published before the recorder
 started). Unlike
 rosbag2 (keep last 10) the history keeps all by default (``queue_depth`` 0): messages from
-reliable publishers queue up in a lagging recorder's reader instead of being replaced (a burst
-of 15 000 at 5 000 per second was recorded whole; with keep last 1000 about a tenth was lost);
-``queue_depth`` N keeps the last N.
+reliable publishers queue up in a lagging recorder's reader instead of being replaced, so a
+burst longer than the depth is recorded whole; ``queue_depth`` N keeps the last N.
 The offers and the publishers' type hash go into the channel metadata. A recorder that did not
 run for longer than ``STALL`` (stopped, or starved by the machine's load) says so and counts
 it. After each take it reports on ``_progress`` the newest step it holds on every per-step
@@ -42,9 +41,9 @@ that appears later and could not match the subscription (best effort, or volatil
 reliable or transient local one) is found at the next look: the topic is subscribed again
 with the weaker QoS, said in the log and counted in the final report.
 
-Scheduling: normal. Its main thread under SCHED_IDLE gave the loop more in short runs (20 s
-of real time: 92-93 % on time against 74-75 %) but lost most of a 30-minute soak (1.1 million
-states, counted): starved, it fell behind, and what its readers could not hold was dropped.
+Scheduling: normal. Under SCHED_IDLE it gives the loop more CPU, but in a long run under load
+it is starved, falls behind, and what its readers cannot hold is dropped
+(doc/decisions/0015).
 
 Health: every second on /diagnostics (`ros.diagnostics`): messages written, lost, the longest
 wait of a message in the readers since the last look (lag), stalls.
