@@ -3,10 +3,10 @@ Comments and docstrings explain the code: no issue number, date or measurement i
 
 Those belong to the decision records (doc/decisions/). Flagged: an issue or pull request
 number, a date (ISO, or with the month's name); a number with a unit of time, memory, rate or
-share close to a word that tells a measurement or a story (measured, took, was, became, fell,
-the 2-core machine, ...); an approximate one (a tilde); a ratio of speeds ("N times faster").
-The test's own cases show each. Units of the model (kg, a parameter in s, a rate in kHz) and
-bounds ("within", "at most") pass.
+share close to a word that tells a measurement or a story (measured, took, was, fell, the
+2-core machine, ...); an approximate one (a tilde); a ratio of speeds ("N times faster"); a
+count before and after ("N became M"). The test's own cases show each. Units of the model
+(kg, a parameter in s, a rate in kHz) and bounds ("within", "at most") pass.
 """
 
 import ast
@@ -20,6 +20,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = ('pendulum3d_ros', 'benchmarks', 'launch', 'test')
 FILES = ('setup.py', 'doc/conf.py')
+# Files whose comments are the text after a '#' (the parameter files, the Makefile).
+HASH_COMMENTED = ('config/*.yaml', 'Makefile', 'setup.cfg')
+HASH_COMMENT = re.compile(r'(?:^|\s)#+:?(.*)$')
 
 _MONTH = r'(?:jan|feb|mar|apr|may|jun|jul|aug|sep|oct|nov|dec)[a-z]*\.?'
 _NUMBER = r'(?<![\w.])[+-]?\d[\d_,]*(?:\.\d+)?(?:\s?-\s?\d+(?:\.\d+)?)?'
@@ -31,6 +34,7 @@ _STORY = (r'\b(?:measurements?|took|had taken|taking|was|were|became|fell|cost|m
           r'|saved|dropped|rose|grew|used to|now takes)\b')
 _SETTING = r'\b(?:\d-core|cores? here|soak|under load|in a run of)\b'
 NEAR = 50          # characters between such a word and the number
+_COUNT = r'(?:\d[\d.,]*|one|two|three|four|five|six|seven|eight|nine|ten|eleven|twelve|half)'
 _RATIO_WORD = r'(?:faster|slower|quicker|cheaper|more|less|fewer|longer|shorter|the step)'
 PATTERNS = {
     'an issue number': re.compile(r'\b(?:issues?|PR|pull request)\s+#?\d+|(?<![\w&#/])#\d+\b',
@@ -38,6 +42,8 @@ PATTERNS = {
     'a date': re.compile(rf'\b(?:19|20)\d\d-[01]\d(?:-[0-3]\d)?\b|\b{_MONTH}\s+(?:[0-3]?\d,?\s+)?'
                          rf'(?:19|20)\d\d\b|\b[0-3]?\d\s+{_MONTH}\s+(?:19|20)\d\d\b', re.I),
     'an approximate measurement': re.compile(rf'~\s?{_NUMBER}\s?{_UNIT}'),
+    'a before and after': re.compile(rf'\b{_COUNT}\b[^.;]{{0,40}}\b(?:became|went (?:down|up) to'
+                                     rf'|dropped to|fell to|rose to)\s+{_COUNT}\b', re.I),
     'a measured number': re.compile(rf'\bmeasured\b[^.;]{{0,12}}?{_NUMBER}\s?{_UNIT}', re.I),
     'a ratio': re.compile(rf'(?:\b\d+(?:\.\d+)?\s?[x×]|[x×]\s?\d+(?:\.\d+)?\b|\b(?:two|three|four'
                           rf'|five|ten|\d+) times)\s+(?:as fast|{_RATIO_WORD})', re.I),
@@ -84,23 +90,48 @@ def problems(text: str) -> list:
     return found
 
 
+def hash_comments(source: str):
+    """Yield (line, text) of each '#' comment of a file that is not Python."""
+    for number, line in enumerate(source.splitlines(), 1):
+        comment = HASH_COMMENT.search(line)
+        if comment:
+            yield number, comment.group(1).strip()
+
+
 def offenders(paths) -> list:
-    """Return 'path:line: what (words)' for each problem in the modules `paths`."""
+    """Return 'path:line: what (words)' for each problem in the files `paths`."""
     out = []
     for path in paths:
-        for line, text in texts(path.read_text(encoding='utf-8')):
-            out += [f'{path.relative_to(ROOT)}:{line}: {what} ({words!r})'
+        source = path.read_text(encoding='utf-8')
+        for line, text in texts(source) if path.suffix == '.py' else hash_comments(source):
+            out += [f'{_shown(path)}:{line}: {what} ({words!r})'
                     for what, words in problems(text)]
     return out
 
 
+def _shown(path: Path) -> str:
+    return str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path.name)
+
+
 def modules() -> list:
+    """Return the files scanned: the Python of the tree, the parameter files, the Makefile."""
     return sorted([p for folder in FOLDERS for p in (ROOT / folder).rglob('*.py')]
-                  + [ROOT / f for f in FILES])
+                  + [ROOT / f for f in FILES]
+                  + [p for pattern in HASH_COMMENTED for p in ROOT.glob(pattern)])
 
 
 def test_no_comment_or_docstring_holds_an_issue_number_a_date_or_a_measurement():
-    assert offenders(modules()) == []
+    found = offenders(modules())
+    assert not found, 'move these to doc/decisions/:\n' + '\n'.join(found)
+
+
+def test_a_planted_comment_in_a_file_is_found(tmp_path):
+    module = tmp_path / 'planted.py'
+    module.write_text('"""A module."""\n\nX = 1  # the take was 61 % of its time\n')
+    params = tmp_path / 'planted.yaml'
+    params.write_text('dt: 0.001  # see issue 12\n')
+    assert offenders([module, params]) == [
+        "planted.py:3: a measurement ('61 %')", "planted.yaml:1: an issue number ('issue 12')"]
 
 
 @pytest.mark.parametrize('text', [
@@ -115,6 +146,8 @@ def test_no_comment_or_docstring_holds_an_issue_number_a_date_or_a_measurement()
     'A key function made a full table cost ~0.2 ms per message.',
     'Hand-written: 12 times faster than the library.',
     'Batching made the recorder 3x faster.',
+    'So it reads no per-step topic: nine deliveries a step became six.',
+    'The steps on time fell to 45 % after nine minutes.',
     'A monitor taking three times the step left the loop behind.',
     '+2.6, +3.5, +8 MiB after lags of 1, 2, 4 s on the quiet 2-core machine.',
 ])
@@ -132,6 +165,7 @@ def test_a_planted_history_is_found(text):
     'Yang and Yang (2011), IEEE Trans. Automatic Control 56(11), 2011.',
     'At most about 4 x capacity samples are held.',
     'msg #: the index of the message, 3 in all.',
+    'Return True if one was dropped to bound it.',
     '-1 ns (sec -1, nanosec 999999999) when nothing was taken yet: before t = 0.',
     'The raw ping-pong measured just before, paced at 1 kHz; in ms per step against 1 ms.',
     'Without its report (it was killed) the names the monitor saw, the first from 0 s.',

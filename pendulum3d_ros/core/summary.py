@@ -252,8 +252,8 @@ class StampJoin:
     in, and every older stamp that is still incomplete lost one of its samples (it is dropped
     and counted, as a step without all three does not count). Memory is bounded by the
     distance between the topics, not by the run; so is the work per sample, O(log) of it (the
-    pending stamps in a heap: a scan of them all made a reader that fell behind slower still,
-    and the run monitor took half a core in a soak).
+    pending stamps in a heap: a scan of them all would make a reader that falls behind slower
+    still).
     """
 
     PARTS = ('x1', 's', 'u')

@@ -15,8 +15,8 @@ LOOPBACK_PROFILE = Path(__file__).with_name('loopback_profile.xml')
 PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 FAST_DDS_RMWS = ('', 'rmw_fastrtps_cpp', 'rmw_fastrtps_dynamic_cpp')
 SHARED_MEMORY = Path('/dev/shm')
-# The SCHED_FIFO priority of plant and controller the README's real-time figures were measured
-# with (`--realtime-priority`; off by default, see Speed): below the kernel's threads (50).
+# The SCHED_FIFO priority of plant and controller with `--realtime-priority` (off by default,
+# see the README's Speed, whose real-time figures use it): below the kernel's threads (50).
 REALTIME_PRIORITY = 10
 #: Seconds to wait for a node's parameter service to appear and answer.
 DEFAULT_TIMEOUT = 5.0
