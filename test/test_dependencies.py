@@ -8,7 +8,7 @@ and the standard library left out) must map, through the tables below, to an ``e
 the key of at least one such import.
 
 The pip-only requirements are the packages the rosdep database has no key for; they are
-installed with `PIP_LINE` (versions from requirements.txt), which the README quotes.
+installed with `pip_line()` (versions from requirements.txt), which the README quotes.
 """
 
 import ast
@@ -38,7 +38,7 @@ ROSDEP_KEYS = {
 
 # Python packages rosdep/python.yaml has no key for (mcap, mcap_ros2, zstandard, foxglove-sdk,
 # imageio-ffmpeg), or whose key was not checked (dask, distributed, tqdm: the studies): import
-# name -> PyPI distribution. The one list of them; PIP_LINE (and the README) installs them at
+# name -> PyPI distribution. The one list of them; pip_line() (and the README) installs them at
 # the versions of requirements.txt.
 PIP_ONLY = {
     'dask': 'dask',
