@@ -25,7 +25,7 @@ import numpy as np
 from pendulum3d_ros import bag
 from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.simulation import simulate
-from pendulum3d_ros.core.summary import RunSummary
+from pendulum3d_ros.core.summary import METRIC_KEYS, RunSummary
 from pendulum3d_ros.ros import final_report
 from pendulum3d_ros.ros.convert import torque_bytes, vector_bytes
 from pendulum3d_ros.ros.environment import executable
@@ -592,6 +592,11 @@ def offline_states(scenario, switches=None):
     result = simulate(scenario, switches=switches)
     dt_ns = dt_nanoseconds(scenario.dt)
     return {k * dt_ns: (p, w) for k, (p, w) in enumerate(zip(result.series.p, result.series.w))}
+
+
+#: The keys of a run's whole summary, in order (`simulate --json`, `run --json`, `bag metrics`).
+SUMMARY_KEYS = ('scenario', 'controller', 'laws', 'integrator', 'dt', 'duration', 'steps',
+                'unjoined', 'wall_time_s') + METRIC_KEYS
 
 
 def summarize_series(t, x1, s, u, T_c: float, settle_tol: float = 1e-3) -> dict:

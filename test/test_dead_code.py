@@ -1,11 +1,12 @@
 """
-No dead code: vulture finds no function, method, property or class that nothing uses.
+No dead code: vulture finds no function, method, property, class or module constant unused.
 
 Twice: over the code alone (a definition only a test calls is dead code, the test with it),
 then with the tests (a test helper nothing calls is dead too).
 """
 
 from pathlib import Path
+import re
 import subprocess
 import sys
 
@@ -33,7 +34,18 @@ def unused(paths, ignore=CALLED_BY_NAME) -> list:
          '--ignore-names', ','.join(ignore), '--ignore-decorators', '@pytest.fixture'],
         cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert found.returncode in (0, 3), found.stderr          # 3: vulture found something
-    return [line for line in found.stdout.splitlines() if any(k in line for k in KINDS)]
+    return [line for line in found.stdout.splitlines()
+            if any(k in line for k in KINDS) or _module_constant(line)]
+
+
+def _module_constant(line: str) -> bool:
+    """Tell whether vulture's `line` is an unused constant of a module (not a class's)."""
+    found = re.match(r"(.+?):(\d+): unused variable '([A-Z][A-Z0-9_]*)'", line)
+    if not found:
+        return False
+    path, number, name = found.groups()
+    source = (ROOT / path).read_text(encoding='utf-8').splitlines()[int(number) - 1]
+    return source.startswith(name)
 
 
 @pytest.mark.parametrize('paths', [CODE, CODE + ('test',)], ids=['code', 'code and tests'])
@@ -43,8 +55,8 @@ def test_vulture_finds_no_unused_function_method_class_or_property(paths):
 
 def test_a_function_only_a_test_calls_is_found(tmp_path):
     (tmp_path / 'code.py').write_text('def live():\n    pass\n\n\ndef dead():\n    pass\n\n\n'
-                                      'live()\n')
-    (tmp_path / 'test_code.py').write_text('from code import dead\n\ndead()\n')
+                                      'DEAD = 1\nlive()\n')
+    (tmp_path / 'test_code.py').write_text('from code import dead, DEAD\n\ndead(DEAD)\n')
     assert [line.split(': ', 1)[1] for line in unused([str(tmp_path / 'code.py')])] == [
-        "unused function 'dead' (60% confidence)"]
+        "unused function 'dead' (60% confidence)", "unused variable 'DEAD' (60% confidence)"]
     assert unused([str(tmp_path)]) == []

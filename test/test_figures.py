@@ -18,7 +18,7 @@ import time
 
 from geometry_msgs.msg import Vector3Stamped
 from geometry_msgs.msg import WrenchStamped
-from helpers import claim_domains, summarize_series
+from helpers import claim_domains, summarize_series, SUMMARY_KEYS
 from matplotlib.image import imread
 import numpy as np
 from pendulum3d_ros import bag
@@ -32,7 +32,7 @@ from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.core.simulation import simulate
-from pendulum3d_ros.core.summary import SUMMARY_KEYS, unjoined_steps
+from pendulum3d_ros.core.summary import unjoined_steps
 from pendulum3d_ros.ros.environment import executable, ros_environment
 from pendulum3d_ros.ros.nodes.recorder import parse_custom_data
 import pytest

@@ -3,10 +3,10 @@
 import json
 import math
 
-from helpers import summarize_series
+from helpers import summarize_series, SUMMARY_KEYS
 from pendulum3d_ros.core.summary import (AnswerSummary, explain_unjoined, format_laws,
                                          LatencyHistogram, law_list, METRIC_KEYS, RunSummary,
-                                         StampJoin, SUMMARY_KEYS, summary_of, UNJOINED_WHY)
+                                         StampJoin, summary_of, UNJOINED_WHY)
 import pytest
 
 ZERO = (0.0, 0.0, 0.0)

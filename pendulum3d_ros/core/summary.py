@@ -29,10 +29,6 @@ METRIC_KEYS = ('settling_time_s', 'attitude_error_at_tc', 'final_attitude_error'
                'max_sliding_norm', 'peak_torque_norm', 'overshoot_pct',
                'torque_tv_after_settle')
 
-#: The keys of a run's whole summary (`simulate --json`, `run --json`, `bag metrics`).
-SUMMARY_KEYS = ('scenario', 'controller', 'laws', 'integrator', 'dt', 'duration', 'steps',
-                'unjoined', 'wall_time_s') + METRIC_KEYS
-
 #: Why a state of the plant has no step in the summary (the reasons of `StampJoin.unjoined`;
 #: 'no x1', 'no torque', 'no x1, s', ... name the parts a step lost).
 UNJOINED_WHY = {
@@ -145,7 +141,7 @@ class RunSummary:
 
     def summary(self, *, scenario, controller, integrator, dt, duration, wall_time_s,
                 laws: Optional[List[dict]] = None, unjoined: Optional[dict] = None) -> dict:
-        """Return the run's `SUMMARY_KEYS`: its description, its step count, `metrics()`."""
+        """Return the run's whole summary: its description, its step count, `metrics()`."""
         return summary_of(self.figures(), scenario=scenario, controller=controller,
                           integrator=integrator, dt=dt, duration=duration,
                           wall_time_s=wall_time_s, laws=laws, unjoined=unjoined)
@@ -158,7 +154,10 @@ class RunSummary:
 def summary_of(figures: dict, *, scenario, controller, integrator, dt, duration, wall_time_s,
                laws: Optional[List[dict]] = None, unjoined: Optional[dict] = None) -> dict:
     """
-    Return a run's `SUMMARY_KEYS` from `RunSummary.figures()` (kept here or sent by a node).
+    Return a run's whole summary from `RunSummary.figures()` (kept here or sent by a node).
+
+    The one of `simulate --json`, `run --json` and `bag metrics`: scenario, controller, laws,
+    integrator, dt, duration, steps, unjoined, wall_time_s, then the `METRIC_KEYS`.
 
     `laws` defaults to `controller` from 0 s; `unjoined` (`StampJoin.unjoined`) to none.
     """
