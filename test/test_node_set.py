@@ -22,21 +22,21 @@ import pytest
 import rclpy
 
 LAUNCH_FILE = Path(__file__).resolve().parents[1] / 'launch' / 'pendulum3d.launch.py'
-# The issue's command: ros2 launch pendulum3d_ros pendulum3d.launch.py scenario:=tracking
+# The README's command: ros2 launch pendulum3d_ros pendulum3d.launch.py scenario:=tracking
 # controller:=gsmc record:=B
-ISSUE = {'scenario': 'tracking', 'controller': 'gsmc', 'record': 'B'}
+README_ARGS = {'scenario': 'tracking', 'controller': 'gsmc', 'record': 'B'}
 
 
 def test_the_launch_arguments_reach_each_nodes_own_section(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    nodes = from_launch_arguments(ISSUE)
+    nodes = from_launch_arguments(README_ARGS)
     sections = nodes.overrides()
     assert sections['controller']['controller'] == 'gsmc'
     assert 'state_queue_depth' not in sections['controller']          # lockstep
     assert sections['plant']['wait_for_recorders'] == 1
     assert sections['plant']['wait_for_monitors'] == 0               # no run monitor here
     assert sections['plant']['wait_for_viewers'] == 1                # viz:=true by default
-    assert from_launch_arguments({**ISSUE, 'viz': 'false'}).overrides()['plant'][
+    assert from_launch_arguments({**README_ARGS, 'viz': 'false'}).overrides()['plant'][
         'wait_for_viewers'] == 0
     assert sections['recorder']['output'] == str(tmp_path / 'B')
     custom = dict(item.split('=', 1) for item in sections['recorder']['custom_data'])
@@ -160,11 +160,11 @@ def test_the_launch_file_gives_each_node_the_scenario_then_the_overrides(tmp_pat
     assert [(d.args[0], d.kwargs['default_value']) for d in declared] == [
         (name, default) for name, default, _ in LAUNCH_ARGUMENTS]
     configurations = {name: default for name, default, _ in LAUNCH_ARGUMENTS}
-    configurations.update(ISSUE)
+    configurations.update(README_ARGS)
     context = types.SimpleNamespace(launch_configurations=configurations, is_shutdown=False)
     actions = opaque.kwargs['function'](context)
     nodes, handlers = actions[0::2], actions[1::2]
-    expected = from_launch_arguments(ISSUE)
+    expected = from_launch_arguments(README_ARGS)
     overrides = tmp_path / 'log' / node_set.OVERRIDES
     assert overrides.read_text() == expected.overrides_text()
     assert [n.kwargs['executable'] for n in nodes] == list(expected.executables())
@@ -210,8 +210,8 @@ def context(domain_id):
 ])
 def test_rcl_gives_each_node_its_override_over_the_scenario_file(
         context, tmp_path, node, name, value):
-    nodes = from_launch_arguments({**ISSUE, 'record': str(tmp_path / 'B'), 'mode': 'realtime',
-                                   'dt': '0.002'})
+    nodes = from_launch_arguments({**README_ARGS, 'record': str(tmp_path / 'B'),
+                                   'mode': 'realtime', 'dt': '0.002'})
     files = nodes.params_files(nodes.write_overrides(tmp_path))
     arguments = ['--ros-args'] + [a for f in files for a in ('--params-file', f)]
     ros = rclpy.create_node(node, context=context, cli_args=arguments,

@@ -152,7 +152,7 @@ def test_a_progress_line_stuck_in_a_full_pipe_holds_nothing_up():
     """
     A progress line blocked in its write holds up neither the monitor nor the run's end.
 
-    A launcher waiting on a pipe nobody reads (the soaks' once) would stop taking its readers
+    A launcher waiting on a pipe nobody reads would stop taking its readers
     (doc/decisions/0014). Off a terminal: whole lines.
     """
     read_end, write_end = os.pipe()

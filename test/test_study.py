@@ -94,7 +94,7 @@ def test_chunking_process_pool_and_dask_give_the_same_numbers(tmp_path):
 
 
 def test_chattering_after_convergence_is_gone_with_the_default_delta():
-    """Issue targets: upright TV after settling <= 5 N m/s, settling within 0.02 s, |x1| small."""
+    """The targets: upright TV after settling <= 5 N m/s, settling within 0.02 s, |x1| small."""
     from pendulum3d_ros.core.config import load_scenario
 
     exact = simulate(load_scenario('upright', parameters={'gptsmc.delta': 0.0})).summary

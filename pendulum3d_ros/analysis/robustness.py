@@ -58,7 +58,7 @@ def as_parameter(name: str, value: float):
 
 
 def robustness_row(controller: str, value, outcome: dict, T_c: float, bound_sup: float) -> dict:
-    """Return the JSON row of one law and value (the issue's keys, and the Monte Carlo's)."""
+    """Return the JSON row of one law and value: shares settled, settling, final error, ..."""
     m = outcome['metrics']
     settling = np.nan_to_num(m['settling_time_s'], nan=np.inf)
     n = len(settling)
