@@ -30,7 +30,7 @@ _UNIT = (r'(?:ns|µs|us|ms|s|sec|seconds?|min|minutes?|h|hours?|%|[KMG]iB|[kKMG]
          r'|k?Hz|steps/s|msg/s|messages/s)(?![\w^/])')
 # A verb of a story comes before its number ("the dispatch was N %", "fell N s behind"); the
 # setting of a measurement may come on either side ("N s on the quiet 2-core machine").
-_STORY = (r'\b(?:measurements?|took|had taken|taking|was|were|became|fell|cost|made|gave|lost'
+_STORY = (r'\b(?:measurements?|took|had taken|taking|was|were|became|fell|costs?|made|gave|lost'
           r'|saved|dropped|rose|grew|used to|now takes)\b')
 _SETTING = r'\b(?:\d-core|cores? here|soak|under load|in a run of)\b'
 NEAR = 50          # characters between such a word and the number
@@ -45,8 +45,9 @@ PATTERNS = {
     'a before and after': re.compile(rf'\b{_COUNT}\b[^.;]{{0,40}}\b(?:became|went (?:down|up) to'
                                      rf'|dropped to|fell to|rose to)\s+{_COUNT}\b', re.I),
     'a measured number': re.compile(rf'\bmeasured\b[^.;]{{0,12}}?{_NUMBER}\s?{_UNIT}', re.I),
-    'a ratio': re.compile(rf'(?:\b\d+(?:\.\d+)?\s?[x×]|[x×]\s?\d+(?:\.\d+)?\b|\b(?:two|three|four'
-                          rf'|five|ten|\d+) times)\s+(?:as fast|{_RATIO_WORD})', re.I),
+    'a ratio': re.compile(rf'(?:\b\d+(?:\.\d+)?\s?[x×]|[x×]\s?\d+(?:\.\d+)?\b|\b(?:two|three'
+                          rf'|four|five|ten|\d+) times)\s+(?:as (?:fast|much|long)|{_RATIO_WORD})',
+                          re.I),
 }
 MEASURE = re.compile(rf'{_NUMBER}\s?{_UNIT}')
 ZERO = re.compile(r'[+-]?0(?:\.0*)?\s?\D*$')
@@ -146,6 +147,7 @@ def test_a_planted_comment_in_a_file_is_found(tmp_path):
     'A key function made a full table cost ~0.2 ms per message.',
     'Hand-written: 12 times faster than the library.',
     'Batching made the recorder 3x faster.',
+    'Stacking the three arrays costs five times as much, 7 % of a recorded run.',
     'So it reads no per-step topic: nine deliveries a step became six.',
     'The steps on time fell to 45 % after nine minutes.',
     'A monitor taking three times the step left the loop behind.',

@@ -12,12 +12,12 @@ and a recorder stores, it plays as it was.
 
 Pace: each message is due at an absolute wall deadline, ``t0 + (log_time - first) / rate``
 (`core.pace.Pace`); the player sleeps towards it (``time.sleep`` for all but the last
-`SPIN_NS`, which it spins, since a sleep overshoots by 50-100 us) and publishes at once every
-message whose deadline has passed, so a late message makes none after it later. A thread
-reads the messages ahead (`Prefetch`, up to 64 MiB before the clock starts), so that reading a
-chunk makes no message late. How late each
-message went out is kept (`core.pace.Lateness`); at rates above 1 the report gives the rate
-achieved (bag time played over wall time), which is what the machine could do.
+`SPIN_NS`, which it spins, since a sleep overshoots: doc/bag-workflow.md) and publishes at
+once every message whose deadline has passed, so a late message makes none after it later. A
+thread reads the messages ahead (`Prefetch`, up to 64 MiB before the clock starts), so that
+reading a chunk makes no message late. How late each message went out is kept
+(`core.pace.Lateness`); at rates above 1 the report gives the rate achieved (bag time played
+over wall time), which is what the machine could do.
 
 ``clock_hz`` publishes /clock at that wall rate with the bag's time (frozen while paused, never
 past the next message's log time), so that nodes with ``use_sim_time`` follow the playback;
