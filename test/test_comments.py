@@ -18,8 +18,8 @@ import tokenize
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-FOLDERS = ('pendulum3d_ros', 'benchmarks', 'launch', 'test')
-FILES = ('setup.py', 'doc/conf.py')
+# Every Python file of the tree but what is built or installed (wherever modules move to).
+LEFT_OUT = ('build', 'install', 'log')
 # Files whose comments are the text after a '#' (the parameter files, the Makefile).
 HASH_COMMENTED = ('config/*.yaml', 'Makefile', 'setup.cfg')
 HASH_COMMENT = re.compile(r'(?:^|\s)#+:?(.*)$')
@@ -116,9 +116,10 @@ def _shown(path: Path) -> str:
 
 def modules() -> list:
     """Return the files scanned: the Python of the tree, the parameter files, the Makefile."""
-    return sorted([p for folder in FOLDERS for p in (ROOT / folder).rglob('*.py')]
-                  + [ROOT / f for f in FILES]
-                  + [p for pattern in HASH_COMMENTED for p in ROOT.glob(pattern)])
+    python = [p for p in ROOT.rglob('*.py') if not any(
+        part.startswith('.') or part in LEFT_OUT or part.endswith('.egg-info')
+        for part in p.relative_to(ROOT).parts[:-1])]
+    return sorted(python + [p for pattern in HASH_COMMENTED for p in ROOT.glob(pattern)])
 
 
 def test_no_comment_or_docstring_holds_an_issue_number_a_date_or_a_measurement():
