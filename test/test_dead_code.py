@@ -13,7 +13,19 @@ import sys
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-CODE = ('pendulum3d_ros', 'launch', 'benchmarks', 'doc/conf.py')
+TESTS = 'test'
+
+
+def _code() -> tuple:
+    """Return the tree's Python outside the tests: its folders and top-level files."""
+    tops = {p.relative_to(ROOT).parts[0] for p in ROOT.glob('*/**/*.py')} | {
+        p.name for p in ROOT.glob('*.py')}
+    tops = {t for t in tops if not t.startswith('.') and not t.endswith('.egg-info')
+            and t not in ('build', 'install', 'log', TESTS, 'doc')}
+    return tuple(sorted(tops)) + ('doc/conf.py',)
+
+
+CODE = _code()
 # Called by name from outside this code, with who calls them.
 CALLED_BY_NAME = {
     'on_subscribe': "foxglove-sdk's ServerListener",
@@ -48,7 +60,7 @@ def _module_constant(line: str) -> bool:
     return source.startswith(name)
 
 
-@pytest.mark.parametrize('paths', [CODE, CODE + ('test',)], ids=['code', 'code and tests'])
+@pytest.mark.parametrize('paths', [CODE, CODE + (TESTS,)], ids=['code', 'code and tests'])
 def test_vulture_finds_no_unused_function_method_class_or_property(paths):
     assert unused(paths) == []
 
