@@ -14,7 +14,7 @@ are), /clock last so that the server's time never runs ahead of what it has sent
 per message would forward one message per turn of the launcher, too few to keep up with the
 loop under load. After each batch the bridge reports its progress on the per-step topics like
 the recorder: a lockstep plant holds the loop within `listener_window` steps of what the live
-view has been sent (`node_set` sets that from `node_set.LIVE_WINDOW_S` of sim time).
+view has been sent (the steps of `node_set.LIVE_WINDOW_S` of sim time).
 
 `subscribed()` says whether a client has subscribed to a channel yet (the SDK's
 `ServerListener.on_subscribe`): `pendulum3d run --wait-for-viewer` starts the set only then,
