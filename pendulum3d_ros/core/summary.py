@@ -16,7 +16,7 @@ from collections import Counter
 import heapq
 import math
 import time
-from typing import Callable, Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterable, List, Optional, Tuple
 
 from pendulum3d_ros.core.vec3 import dot, FloatMath, sub, Vec, ZERO
 
@@ -28,10 +28,6 @@ SETTLE_TOL = 1e-3
 METRIC_KEYS = ('settling_time_s', 'attitude_error_at_tc', 'final_attitude_error',
                'max_sliding_norm', 'peak_torque_norm', 'overshoot_pct',
                'torque_tv_after_settle')
-
-#: The keys of a run's whole summary (`simulate --json`, `run --json`, `bag metrics`).
-SUMMARY_KEYS = ('scenario', 'controller', 'laws', 'integrator', 'dt', 'duration', 'steps',
-                'unjoined', 'wall_time_s') + METRIC_KEYS
 
 #: Why a state of the plant has no step in the summary (the reasons of `StampJoin.unjoined`;
 #: 'no x1', 'no torque', 'no x1, s', ... name the parts a step lost).
@@ -145,7 +141,7 @@ class RunSummary:
 
     def summary(self, *, scenario, controller, integrator, dt, duration, wall_time_s,
                 laws: Optional[List[dict]] = None, unjoined: Optional[dict] = None) -> dict:
-        """Return the run's `SUMMARY_KEYS`: its description, its step count, `metrics()`."""
+        """Return the run's whole summary: its description, its step count, `metrics()`."""
         return summary_of(self.figures(), scenario=scenario, controller=controller,
                           integrator=integrator, dt=dt, duration=duration,
                           wall_time_s=wall_time_s, laws=laws, unjoined=unjoined)
@@ -158,7 +154,10 @@ class RunSummary:
 def summary_of(figures: dict, *, scenario, controller, integrator, dt, duration, wall_time_s,
                laws: Optional[List[dict]] = None, unjoined: Optional[dict] = None) -> dict:
     """
-    Return a run's `SUMMARY_KEYS` from `RunSummary.figures()` (kept here or sent by a node).
+    Return a run's whole summary from `RunSummary.figures()` (kept here or sent by a node).
+
+    The one of `simulate --json`, `run --json` and `bag metrics`: scenario, controller, laws,
+    integrator, dt, duration, steps, unjoined, wall_time_s, then the `METRIC_KEYS`.
 
     `laws` defaults to `controller` from 0 s; `unjoined` (`StampJoin.unjoined`) to none.
     """
@@ -244,15 +243,6 @@ def explain_unjoined(unjoined: dict, steps: int) -> List[str]:
                            for reason, count in reasons.items()]
 
 
-def summarize_series(t: Sequence[float], x1: Sequence, s: Sequence, u: Sequence, T_c: float,
-                     settle_tol: float = SETTLE_TOL) -> dict:
-    """Return the `METRIC_KEYS` of whole series (a `RunSummary` fed every sample)."""
-    summary = RunSummary(T_c, settle_tol)
-    for sample in zip(t, x1, s, u):
-        summary.add(*sample)
-    return summary.metrics()
-
-
 class StampJoin:
     """
     Joins x1, s and u that arrive on separate topics into control steps, in stamp order.
@@ -261,8 +251,8 @@ class StampJoin:
     in, and every older stamp that is still incomplete lost one of its samples (it is dropped
     and counted, as a step without all three does not count). Memory is bounded by the
     distance between the topics, not by the run; so is the work per sample, O(log) of it (the
-    pending stamps in a heap: a scan of them all made a reader that fell behind slower still,
-    and the run monitor took half a core in a soak).
+    pending stamps in a heap: a scan of them all would make a reader that falls behind slower
+    still).
     """
 
     PARTS = ('x1', 's', 'u')

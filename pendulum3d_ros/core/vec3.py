@@ -127,10 +127,6 @@ def outer(a: Vec, b: Vec) -> Mat:
     return (scale(a[0], b), scale(a[1], b), scale(a[2], b))
 
 
-def diag(a: Vec) -> Mat:
-    return ((a[0], 0.0, 0.0), (0.0, a[1], 0.0), (0.0, 0.0, a[2]))
-
-
 def is_zero(a: Vec) -> bool:
     """Return whether every component of the float vector `a` is zero."""
     return a[0] == 0.0 and a[1] == 0.0 and a[2] == 0.0
