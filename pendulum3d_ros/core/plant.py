@@ -16,7 +16,7 @@ from typing import Callable, Optional, Tuple
 import warnings
 
 from pendulum3d_ros.core import checks
-from pendulum3d_ros.core.attitude import mrp_rate, mrp_to_dcm, short_mrp, up_in_body
+from pendulum3d_ros.core.attitude import mrp_rate, short_mrp, up_in_body
 from pendulum3d_ros.core.exceptions import NotABodyWarning, ParameterError
 from pendulum3d_ros.core.param import described
 from pendulum3d_ros.core.vec3 import (add, cross, FloatMath, inverse, Mat, mat, matvec, scale, sub,
