@@ -34,12 +34,12 @@ and `run_due` (its spin loop). Wall time comes from `clock` (monotonic seconds).
 from __future__ import annotations
 
 from collections import Counter
-import enum
 import math
 import time
 from typing import Callable, Dict, Iterable, Optional, Tuple
 
 from pendulum3d_ros.core.attitude import quat_to_mrp
+from pendulum3d_ros.core.node_params import Mode
 from pendulum3d_ros.core.exceptions import BadMessage, ParameterError
 from pendulum3d_ros.core.flow import ProgressWindow
 from pendulum3d_ros.core.messages import reason
@@ -58,13 +58,6 @@ REALTIME_ON_TIME = 0.99          # below this fraction of on-time torques, the p
 # state's publish time is forgotten): they count in the histogram's overflow bin.
 LATENCY_WINDOW = 1000
 ZERO = (0.0, 0.0, 0.0)
-
-
-class Mode(enum.Enum):
-    """Timing mode of the plant."""
-
-    LOCKSTEP = 'lockstep'
-    REALTIME = 'realtime'
 
 
 class LoopIO:

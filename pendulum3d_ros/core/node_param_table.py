@@ -13,6 +13,7 @@ gaps from the same defaults and refuses a key or a type no node has.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import enum
 from typing import Dict, List, Tuple
 
 from pendulum3d_ros.core.controllers import (ControllerConfig, GfntsmcGains, GptsmcGains,
@@ -20,10 +21,16 @@ from pendulum3d_ros.core.controllers import (ControllerConfig, GfntsmcGains, Gpt
 from pendulum3d_ros.core.param import described, fields_of, Param
 from pendulum3d_ros.core.perturbation import Perturbation
 from pendulum3d_ros.core.plant import Disturbance, PlantParams
-from pendulum3d_ros.core.plant_loop import Mode
 from pendulum3d_ros.core.reference import ConstantReference, SinusoidReference
 from pendulum3d_ros.core.summary import SETTLE_TOL
 from pendulum3d_ros.core.vec3 import Vec, ZERO
+
+
+class Mode(enum.Enum):
+    """Timing mode of the plant: lockstep (sim time waits for each torque) or real time."""
+
+    LOCKSTEP = 'lockstep'
+    REALTIME = 'realtime'
 
 
 @dataclass(frozen=True)
