@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
 export MPLBACKEND := Agg
 
-.PHONY: setup demo test check lint docs bench bench-batch clean
+.PHONY: setup demo test check lint docs reference bench bench-batch clean
 
 setup: $(STAMP) $(AMENT)
 
@@ -74,6 +74,10 @@ lint: $(STAMP)
 # The docs site (doc/), as rosdoc2 builds it with Sphinx; test/test_docs.py builds it with -W.
 docs: $(STAMP)
 	$(PY) -m sphinx -W --keep-going -b html doc build/doc/html
+
+# The generated reference pages (parameters, topics, command line); test/test_docs.py checks them.
+reference: $(STAMP)
+	$(PY) doc/reference_pages.py --write doc/reference
 
 bench: $(STAMP)
 	$(PY) benchmarks/lockstep.py

@@ -14,12 +14,12 @@ import time
 from pendulum3d_ros.bag import read_messages
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.error_dynamics import Command
-from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import simulate
-from pendulum3d_ros.ros import convert, topics
+from pendulum3d_ros.plumbing.run_spec import RunSpec
+from pendulum3d_ros.ros import msg_convert, topics
 from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.param_client import ParameterClient, ParameterServiceError
-from pendulum3d_ros.ros.params import value_texts
+from pendulum3d_ros.ros.param_declaration import value_texts
 from pendulum3d_ros.ros.processes import reports as final_reports
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -184,10 +184,10 @@ def hostile(topic: str, kind: str, now: int):
     """Return the bytes of a hostile `topic` message of `kind`, stamps around `now` [ns]."""
     stamp = {'stale stamp': now - 200 * DT_NS, 'duplicate stamp': now,
              'future stamp': now + 1000 * 10 ** 9}.get(kind, now + 5 * DT_NS)
-    msg = {'state': lambda: convert.state_to_msg(stamp, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
-           'command': lambda: convert.command_to_msg(stamp, [Command(p=(0.0, 0.0, 0.0))],
-                                                     DT_NS),
-           'torque': lambda: convert.torque_msg(stamp, (1.0, 1.0, 1.0))}[topic]()
+    msg = {'state': lambda: msg_convert.state_to_msg(stamp, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+           'command': lambda: msg_convert.command_to_msg(stamp, [Command(p=(0.0, 0.0, 0.0))],
+                                                         DT_NS),
+           'torque': lambda: msg_convert.torque_msg(stamp, (1.0, 1.0, 1.0))}[topic]()
     numbers = _field(msg, _NUMBERS[topic])
     if kind in ('NaN', 'inf', '1e308'):
         target = numbers
@@ -245,8 +245,8 @@ def _hostile_run(family: Family, domain: int, tmp: Path, per_kind: int, burst: i
         elif index == len(plan):
             # Best effort, before the bursts: a reader swamped by them drops best-effort data.
             for i in range(best_effort_n):
-                state['x2'].publish(convert.vector_bytes(5000 * 10 ** 9 + i * DT_NS,
-                                                         (0.0, 0.0, 0.0)))
+                state['x2'].publish(msg_convert.vector_bytes(5000 * 10 ** 9 + i * DT_NS,
+                                                             (0.0, 0.0, 0.0)))
         else:
             for topic in pubs:                     # bursts of future stamps
                 data = hostile(topic, 'future stamp', now)

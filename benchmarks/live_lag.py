@@ -35,15 +35,15 @@ import sys
 import tempfile
 import time
 
-from pendulum3d_ros.core.topics import TOPICS
+from pendulum3d_ros.plumbing.topic_table import TOPICS
 
 SUBPROTOCOL = 'foxglove.sdk.v1'
 
 
 def probe(out: str) -> int:
     """Note (receive wall time ns, stamp ns) of every state until SIGINT; write them to `out`."""
-    from pendulum3d_ros.ros import convert, environment, topics
-    from pendulum3d_ros.ros.node_main import take_waiting
+    from pendulum3d_ros.ros import environment, msg_convert, topics
+    from pendulum3d_ros.ros.polled_readers import take_waiting
     import rclpy
     from rclpy.node import Node
 
@@ -56,7 +56,7 @@ def probe(out: str) -> int:
     try:
         while True:
             for msg, info in take_waiting(reader):
-                seen.append((info['received_timestamp'], convert.state_from_bytes(msg)[0]))
+                seen.append((info['received_timestamp'], msg_convert.state_from_bytes(msg)[0]))
             time.sleep(0.005)
     except BaseException as error:   # the signal that ends it, whichever way rclpy raises it
         print(f'probe: {len(seen)} states, ended by {type(error).__name__}', file=sys.stderr)

@@ -15,9 +15,9 @@ noisy: every round measures everything back to back, and the ratios are taken wi
     (the profile's effect; this process's monitor keeps the profile);
 (c) (b) / (a);
 (d) the loop with the recorder writing a bag, and the recorder's cost as the ratio of steps
-    per second with and without it; the cost of back-pressure (`core.flow`: the loop waits for
-    its listeners) as the recorded loop with / without it (`listener_window` 0), and how often
-    and how long it held; likewise the viz node's cost (with / without it, no recorder, the
+    per second with and without it; the cost of back-pressure (`plumbing.back_pressure`: the loop
+    waits for its listeners) as the recorded loop with / without it (`listener_window` 0), and how
+    often and how long it held; likewise the viz node's cost (with / without it, no recorder, the
     two runs back to back in each round);
 (e) real time at 1 kHz with the recorder and viz on for `--realtime-seconds`: the fraction of
     steps whose torque was on time, late and missing counts, the state -> torque latency p99;
@@ -54,9 +54,9 @@ from unittest import mock
 
 from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.core.config import load_scenario, scenario_path
-from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import simulate
-from pendulum3d_ros.core.topics import TOPICS
+from pendulum3d_ros.plumbing.run_spec import RunSpec
+from pendulum3d_ros.plumbing.topic_table import TOPICS
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.environment import REALTIME_PRIORITY
 from pendulum3d_ros.ros.launch import run_closed_loop
@@ -90,7 +90,7 @@ def machine() -> dict:
                 break
     except OSError:
         pass
-    from pendulum3d_ros.ros.node_main import make_executor
+    from pendulum3d_ros.ros.node_process.executor import make_executor
     import rclpy
     context = rclpy.Context()
     rclpy.init(context=context)

@@ -12,8 +12,8 @@ How each process waits is chosen by `--executor` (both sides use the same):
 
 - `single`: rclpy's SingleThreadedExecutor, `spin_once` in a loop (what most nodes do);
 - `events`: rclpy.experimental.EventsExecutor (Jazzy's experimental C++ events executor);
-- `nodes`: whatever executor the pendulum3d nodes spin with (`ros.node_main.make_executor`),
-  spun as they spin it;
+- `nodes`: whatever executor the pendulum3d nodes spin with
+  (`ros.node_process.executor.make_executor`), spun as they spin it;
 - `waitset`: no executor, a bare rcl wait set and `take_message` through rclpy's internal
   `_rclpy` binding (a ceiling for what rclpy can do, not an API a node should rely on).
 
@@ -21,7 +21,7 @@ What travels is chosen by `--messages`: `vector` (the default above), or `loop`:
 loop's own types and QoS, a nav_msgs/Odometry "state" built as the plant builds it one way and
 a geometry_msgs/WrenchStamped "torque" stamped like it back, both with `ros.qos.LOOP`; or
 `raw`: the same two messages as serialized bytes (`publish(bytes)`, `raw=True` subscriptions,
-the bytes from `ros.convert.state_bytes` / `torque_bytes`), with no message objects at all.
+the bytes from `ros.msg_convert.state_bytes` / `torque_bytes`), with no message objects at all.
 
 Paced (`--rate HZ --seconds S`, `measure_paced`): the ping side sends ping k at the wall
 deadline t0 + k / rate whatever came back, as the real-time plant publishes its states, and
@@ -94,7 +94,7 @@ def _make_executor(kind: str, context: Context):
 
         return EventsExecutor(context=context)
     if kind == 'nodes':
-        from pendulum3d_ros.ros.node_main import make_executor
+        from pendulum3d_ros.ros.node_process.executor import make_executor
 
         return make_executor(context)
     raise ValueError(f'no executor for {kind!r}')
@@ -111,9 +111,9 @@ class _Kind:
         if self.loop:
             from geometry_msgs.msg import WrenchStamped
             from nav_msgs.msg import Odometry
-            from pendulum3d_ros.ros import convert, qos
+            from pendulum3d_ros.ros import msg_convert, qos
 
-            self.convert = convert
+            self.convert = msg_convert
             self.ping_type, self.pong_type, self.qos = Odometry, WrenchStamped, qos.LOOP
             self.ping_topic, self.pong_topic = 'pingpong/state', 'pingpong/torque'
         else:

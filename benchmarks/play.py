@@ -32,8 +32,8 @@ import tempfile
 import time
 
 from pendulum3d_ros import bag
-from pendulum3d_ros.core.pace import Lateness
-from pendulum3d_ros.core.run_spec import RunSpec
+from pendulum3d_ros.bag.playback_clock import Lateness
+from pendulum3d_ros.plumbing.run_spec import RunSpec
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.launch import run_closed_loop

@@ -4,7 +4,7 @@ The recorder's memory after it lagged: what a stall of its main thread leaves be
 Starts `pendulum3d run --mode realtime --no-viz` and two recorders beside it on the same topics,
 as `pendulum3d run --record` starts one: the recorder as it is (its readers free each sample
 once taken, free memory given back every flush period: `environment.free_reader_memory`,
-`node_main.return_free_memory`) and, as the baseline in the same run, the same recorder
+`node_process.memory.return_free_memory`) and, as the baseline in the same run, the same recorder
 without both. Both stall their main thread (the readers' Fast DDS threads keep receiving, as
 when the load starves the recorder) for each of ``--stalls`` seconds, at the same instants,
 and print their RSS every second. Prints, per recorder, the RSS before the first stall, some
@@ -41,7 +41,7 @@ def child(output: str, stalls, fixed: bool) -> int:
     if fixed:
         environment.free_reader_memory(os.environ)
     import rclpy
-    from pendulum3d_ros.ros.node_main import make_executor
+    from pendulum3d_ros.ros.node_process.executor import make_executor
     from pendulum3d_ros.ros.nodes import recorder
     if not fixed:
         recorder.return_free_memory = lambda: None

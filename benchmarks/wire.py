@@ -18,20 +18,20 @@ import sys
 import timeit
 
 import numpy as np
-from pendulum3d_ros.ros import convert
+from pendulum3d_ros.ros import msg_convert
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import get_typestore, Stores
 
 BUILDS = {
-    'state_template()': 'convert.state_template()',
-    'command_template(10)': 'convert.command_template(10)',
+    'state_template()': 'msg_convert.state_template()',
+    'command_template(10)': 'msg_convert.command_template(10)',
     'viz scene_template (MarkerArray)': 'viz.scene_template((0.0, 0.0, 0.5))',
 }
 _BUILD = """
-import time
 from nav_msgs.msg import Odometry
-from pendulum3d_ros.ros import convert
+from pendulum3d_ros.ros import msg_convert
 from pendulum3d_ros.ros.nodes import viz
+import time
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 for cls in (Odometry, MultiDOFJointTrajectory, MarkerArray):    # as creating a reader does
@@ -45,14 +45,14 @@ for _ in range(20):
 print(first, (time.perf_counter() - start) / 20)
 """
 _REBUILD = {
-    'convert.state_template()': 'convert.state_template.__wrapped__()',
-    'convert.command_template(10)': 'convert.command_template.__wrapped__(10)',
+    'msg_convert.state_template()': 'msg_convert.state_template.__wrapped__()',
+    'msg_convert.command_template(10)': 'msg_convert.command_template.__wrapped__(10)',
     'viz.scene_template((0.0, 0.0, 0.5))': 'viz.scene_template((0.0, 0.0, 0.5))',
 }
 
 
 def _rosbags_state(store, values):
-    """Return the rosbags Odometry of the template's values (as convert.state_to_msg)."""
+    """Return the rosbags Odometry of the template's values (as msg_convert.state_to_msg)."""
     t = store.types
     sec, nanosec, qw, qx, qy, qz, wx, wy, wz = values
     zero = t['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0)
@@ -82,10 +82,10 @@ def main(argv=None) -> int:
     parser.add_argument('--repeat', type=int, default=5)
     args = parser.parse_args(argv)
     store = get_typestore(Stores.ROS2_JAZZY)
-    template = convert.state_template()
+    template = msg_convert.state_template()
     ns, p, w = 1_234_567_890_123, (0.1, -0.2, 0.3), (1.0, -2.0, 0.5)
-    values = (ns // 10 ** 9, ns % 10 ** 9, *convert.mrp_to_quat(p), *w)
-    msg = convert.state_to_msg(ns, p, w)
+    values = (ns // 10 ** 9, ns % 10 ** 9, *msg_convert.mrp_to_quat(p), *w)
+    msg = msg_convert.state_to_msg(ns, p, w)
     theirs = _rosbags_state(store, values)
     data = template.write(values)
     typename = 'nav_msgs/msg/Odometry'

@@ -26,8 +26,8 @@ from pendulum3d_ros import bag
 from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros import final_report
-from pendulum3d_ros.ros.convert import torque_bytes, vector_bytes
 from pendulum3d_ros.ros.environment import executable
+from pendulum3d_ros.ros.msg_convert import torque_bytes, vector_bytes
 from pendulum3d_ros.ros.processes import node_pids
 import pytest
 from rclpy.duration import Duration
@@ -101,8 +101,8 @@ def exit_code(proc, log_path, timeout: float) -> int:
     """
     Return `proc`'s exit code once it ends within `timeout` s; else fail with where it hung.
 
-    A node that hangs is sent SIGUSR1 (node_main.DUMP_SIGNAL: every thread's stack to its log),
-    killed, and the tail of its log is the failure's message.
+    A node that hangs is sent SIGUSR1 (node_process.stack_dumps.DUMP_SIGNAL: every thread's stack
+    to its log), killed, and the tail of its log is the failure's message.
     """
     try:
         return proc.wait(timeout=timeout)

@@ -26,11 +26,11 @@ from helpers import merge_into_split_bag, STRING, VECTOR, WRENCH, write_rosbags_
 from mcap.reader import make_reader
 from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.cli.main import main as cli_main
-from pendulum3d_ros.core.run_spec import RunSpec
+from pendulum3d_ros.plumbing.run_spec import RunSpec
 from pendulum3d_ros.ros import environment
-from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.launch import run_closed_loop
+from pendulum3d_ros.ros.msg_convert import message_class
 from pendulum3d_ros.ros.player import Prefetch
 import pytest
 import rclpy

@@ -1,8 +1,8 @@
-"""`pendulum3d_ros.core.cdr` against what rclpy serializes and how rclpy splits a time."""
+"""`pendulum3d_ros.plumbing.cdr` against what rclpy serializes and how rclpy splits a time."""
 
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import Vector3Stamped
-from pendulum3d_ros.core import cdr
+from pendulum3d_ros.plumbing import cdr
 import pytest
 from rclpy.serialization import serialize_message
 from rclpy.time import Time

@@ -81,5 +81,6 @@ def test_bag_info_and_metrics_run_without_ros(run_bag, command):
 
 def test_the_wrapper_sees_rclpy_when_it_is_loaded(run_bag):
     # The control: the same wrapper, with the node floor's wire module loaded first.
-    loaded = loaded_by(['bag', 'info', run_bag], preamble='import pendulum3d_ros.ros.wire')
+    loaded = loaded_by(['bag', 'info', run_bag],
+                       preamble='import pendulum3d_ros.ros.cdr_templates')
     assert 'rclpy' in loaded

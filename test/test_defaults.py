@@ -2,7 +2,7 @@
 Defaults in one place: a params file's gaps are filled alike offline and on the nodes.
 
 The offline loader (`simulate`) and the nodes (`run`) both take every parameter a params file
-leaves out from the core's dataclasses (core/node_params.py). Checked here without ROS (the
+leaves out from the core's dataclasses (core/node_param_table.py). Checked here without ROS (the
 loader's values against the nodes' declared defaults, and the files it refuses) and over DDS:
 a scenario file without one block runs the same offline and through the nodes.
 """
@@ -14,8 +14,8 @@ from pendulum3d_ros.core.controllers import ControllerConfig
 from pendulum3d_ros.core.exceptions import ConfigError, ParameterError
 from pendulum3d_ros.core.plant import PlantParams
 from pendulum3d_ros.core.reference import ConstantReference
-from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import simulate
+from pendulum3d_ros.plumbing.run_spec import RunSpec
 from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.nodes import controller, plant, reference, viz
 import pytest

@@ -9,7 +9,7 @@ lists the topic.
 
 from pendulum3d_ros import bag
 from pendulum3d_ros.cli.main import main
-from pendulum3d_ros.core.run_spec import RunSpec
+from pendulum3d_ros.plumbing.run_spec import RunSpec
 from pendulum3d_ros.ros.launch import run_closed_loop
 import pytest
 

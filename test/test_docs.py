@@ -9,12 +9,22 @@ import shutil
 import subprocess
 import sys
 
-from pendulum3d_ros.cli import reference
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / 'doc'
 PACKAGE = 'pendulum3d_ros'
+
+
+def _reference_pages():
+    """Load doc/reference_pages.py, the generator of doc/reference/ (a script, not a module)."""
+    spec = importlib.util.spec_from_file_location('reference_pages', DOC / 'reference_pages.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+reference = _reference_pages()
 
 
 def test_sphinx_builds_the_site_with_warnings_as_errors(tmp_path):
@@ -38,7 +48,7 @@ def test_each_reference_page_is_what_the_code_generates(name):
     committed = (DOC / 'reference' / name).read_text(encoding='utf-8')
     assert committed == reference.PAGES[name](), (
         f'doc/reference/{name} differs from the code: run '
-        'python -m pendulum3d_ros.cli.reference --write doc/reference')
+        'python doc/reference_pages.py --write doc/reference')
 
 
 def test_the_check_command_finds_a_stale_page(tmp_path):

@@ -8,5 +8,6 @@ import pytest
 @pytest.mark.linter
 def test_flake8():
     rc, errors = main_with_errors(argv=['pendulum3d_ros', 'test', 'launch', 'benchmarks',
+                                        'doc/reference_pages.py',
                                         'setup.py'])
     assert rc == 0, f'Found {len(errors)} code style errors / warnings:\n' + '\n'.join(errors)

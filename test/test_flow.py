@@ -1,6 +1,6 @@
-"""The lockstep back-pressure rule (`core.flow`), without DDS."""
+"""The lockstep back-pressure rule (`plumbing.back_pressure`), without DDS."""
 
-from pendulum3d_ros.core.flow import newest_common_ns, ProgressWindow
+from pendulum3d_ros.plumbing.back_pressure import newest_common_ns, ProgressWindow
 
 MS = 1_000_000
 

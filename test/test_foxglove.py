@@ -24,9 +24,9 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from pendulum3d_ros.bag.schema import message_definition
 from pendulum3d_ros.core.config import load_scenario
-from pendulum3d_ros.core.scene import TORQUE_SCALE
 from pendulum3d_ros.core.simulation import simulate
-from pendulum3d_ros.core.topics import TOPICS
+from pendulum3d_ros.plumbing.scene import TORQUE_SCALE
+from pendulum3d_ros.plumbing.topic_table import TOPICS
 import pytest
 from rclpy.serialization import deserialize_message
 from scipy.spatial.transform import Rotation

@@ -24,6 +24,9 @@ def test_the_tree_keeps_the_contract():
 
 @pytest.mark.parametrize('module, line, contract', [
     ('core/plant.py', 'from pendulum3d_ros.bag import reader', 'Floors'),
+    ('core/plant.py', 'from pendulum3d_ros.plumbing import cdr', 'Floors'),
+    ('plumbing/cdr.py', 'from pendulum3d_ros.bag import reader', 'Floors'),
+    ('plumbing/plant_loop.py', 'import rclpy', 'never import rclpy'),
     ('bag/reader.py', 'import rclpy', 'never import rclpy'),
     ('core/attitude.py', 'from geometry_msgs.msg import Vector3', 'never import rclpy'),
 ])

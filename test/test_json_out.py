@@ -17,8 +17,9 @@ from types import SimpleNamespace
 
 import numpy as np
 from pendulum3d_ros.cli.main import main
-from pendulum3d_ros.core import config, jsonfile
+from pendulum3d_ros.core import config
 from pendulum3d_ros.core.simulation import simulate
+from pendulum3d_ros.plumbing import jsonfile
 from pendulum3d_ros.ros import launch
 
 ROOT = Path(__file__).resolve().parent.parent

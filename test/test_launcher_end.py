@@ -3,10 +3,10 @@ The nodes end with their launcher, whatever ends it, and the recorder still fini
 
 The launcher here stands in for `ros2 launch`: a plain Python process that starts the set's
 executables as launch_ros starts them (each a child of its own, `--ros-args --params-file` the
-scenario's file and the run's overrides) and then only waits. It passes no signal on: SIGTERM
-and SIGKILL end it at once, as they end `ros2 launch` before it reaches its nodes. Every node
-has asked the kernel for SIGTERM at its parent's death (node_main.end_with_launcher), so each
-ends through its own handler and the recorder writes metadata.yaml.
+scenario's file and the run's overrides) and then only waits. It passes no signal on: SIGTERM and
+SIGKILL end it at once, as they end `ros2 launch` before it reaches its nodes. Every node has asked
+the kernel for SIGTERM at its parent's death (node_process.signals.end_with_launcher), so each ends
+through its own handler and the recorder writes metadata.yaml.
 """
 
 import json
@@ -67,7 +67,7 @@ def test_the_nodes_end_with_their_launcher_and_the_bag_is_complete(
         launcher.send_signal(signum)
         assert launcher.wait(timeout=10) == -signum
         ended = time.monotonic()
-        deadline = ended + STOP_TIMEOUT + 10     # a hang guard: node_main bounds each end
+        deadline = ended + STOP_TIMEOUT + 10     # a hang guard: node_process bounds each end
         while any(_alive(pid) for pid in children.values()) and time.monotonic() < deadline:
             time.sleep(0.05)
         left = {name: pid for name, pid in children.items() if _alive(pid)}
@@ -96,7 +96,7 @@ def test_the_nodes_end_with_their_launcher_and_the_bag_is_complete(
 
 def test_a_node_whose_launcher_has_already_ended_does_not_start(tmp_path, domain_id):
     # The launcher's pid (LAUNCHER_ENV, as `pendulum3d run` sets it) is not the node's parent.
-    from pendulum3d_ros.ros.node_main import LAUNCHER_ENV
+    from pendulum3d_ros.ros.node_process.signals import LAUNCHER_ENV
     nodes = NodeSet.load('upright')
     files = nodes.params_files(nodes.write_overrides(tmp_path))
     gone = subprocess.Popen(['true'])

@@ -1,9 +1,9 @@
 """
 The node set beside other work: what must hold whatever the load, asserted as outcomes only.
 
-A recorded lockstep run beside eight busy processes loses nothing and its bag equals the
-offline simulator; a recorder stopped for longer than the writers keep holds the loop back
-(back-pressure, `core.flow`) instead of losing messages; Ctrl-C while the set starts is an
+A recorded lockstep run beside eight busy processes loses nothing and its bag equals the offline
+simulator; a recorder stopped for longer than the writers keep holds the loop back (back-pressure,
+`plumbing.back_pressure`) instead of losing messages; Ctrl-C while the set starts is an
 interruption, not a failure; no node complains about /rosout as it shuts down.
 """
 
@@ -17,11 +17,11 @@ from helpers import busy_processes, ROSOUT_COMPLAINT
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.core.config import load_scenario
-from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
+from pendulum3d_ros.plumbing.run_spec import RunSpec
 from pendulum3d_ros.ros.environment import executable, ros_environment
 from pendulum3d_ros.ros.launch import run_closed_loop
-from pendulum3d_ros.ros.node_main import normal_scheduling
+from pendulum3d_ros.ros.node_process.scheduling import normal_scheduling
 from pendulum3d_ros.ros.processes import node_pids, reports
 from pendulum3d_ros.ros.qos import HISTORY
 import pytest

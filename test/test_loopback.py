@@ -112,7 +112,7 @@ def test_the_profile_is_applied_by_every_entry_point():
         str(LOOPBACK_PROFILE), 'SYSTEM_DEFAULT')
     assert ros_environment(base=env) == env           # a node started by `pendulum3d run`
     assert ros_environment(base={})['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(LOOPBACK_PROFILE)
-    # This test process too (conftest), and a node run by hand (node_main) or by launch.
+    # This test process too (conftest), and a node run by hand (node_process) or by launch.
     assert os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(LOOPBACK_PROFILE)
     # Left alone: the multi-host opt-out, a profile of the user's own, another rmw.
     for other in ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'},

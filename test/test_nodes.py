@@ -20,12 +20,12 @@ from helpers import exit_code, offline_states, ROSOUT_COMPLAINT, run_keeping_sam
 from nav_msgs.msg import Odometry
 import numpy as np
 from pendulum3d_ros.analysis.metrics import bag_metrics
-from pendulum3d_ros.cli.simulate import format_summary
+from pendulum3d_ros.cli.summary_text import format_summary
 from pendulum3d_ros.core.config import load_scenario, scenario_path
 from pendulum3d_ros.core.controllers import ControllerKind
-from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
-from pendulum3d_ros.core.topics import PER_STEP
+from pendulum3d_ros.plumbing.run_spec import RunSpec
+from pendulum3d_ros.plumbing.topic_table import PER_STEP
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros import qos
 from pendulum3d_ros.ros.environment import executable

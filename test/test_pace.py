@@ -1,10 +1,10 @@
-"""The playback's pace (`core.pace`) and the player's pause keys, without DDS."""
+"""The playback's pace (`bag.playback_clock`) and the player's pause keys, without DDS."""
 
 import math
 import os
 import time
 
-from pendulum3d_ros.core.pace import Lateness, Pace
+from pendulum3d_ros.bag.playback_clock import Lateness, Pace
 import pytest
 
 MS = 1_000_000

@@ -1,6 +1,6 @@
-"""The paced-lockstep deadlines (core.pacing), without ROS: arithmetic on given wall times."""
+"""The paced-lockstep deadlines (plumbing.lockstep_pacer) without ROS: arithmetic on wall times."""
 
-from pendulum3d_ros.core.pacing import CATCH_UP, Pacer
+from pendulum3d_ros.plumbing.lockstep_pacer import CATCH_UP, Pacer
 import pytest
 
 DT_NS = 1_000_000       # 1 ms

@@ -2,18 +2,18 @@
 The params files as the other readers read them: every double a float to PyYAML too.
 
 The nodes read `--params-file` with rcl's parser, which takes `1e-6` for a double; PyYAML (YAML
-1.1), which `ros2 param load` reads a file with (rclpy's `parameter_dict_from_yaml_file`),
-takes it for a string. So every value whose parameter is a double (its spec's default is a
-float) must be a float to PyYAML: in config/*.yaml and in the overrides the launcher writes.
-That reader then turns each value into text with str() and reads it again, which makes the
-string '1e-06' of gptsmc.delta = 1.0e-6 whatever the file's spelling (ros2/rclpy#1672); the
-nodes take such a text for the number it spells (`params.numbers_from_text`), checked here
-through the same function and parameter service call as `ros2 param load /controller FILE`.
+1.1), which `ros2 param load` reads a file with (rclpy's `parameter_dict_from_yaml_file`), takes it
+for a string. So every value whose parameter is a double (its spec's default is a float) must be a
+float to PyYAML: in config/*.yaml and in the overrides the launcher writes. That reader then turns
+each value into text with str() and reads it again, which makes the string '1e-06' of gptsmc.delta
+= 1.0e-6 whatever the file's spelling (ros2/rclpy#1672); the nodes take such a text for the number
+it spells (`param_declaration.numbers_from_text`), checked here through the same function and
+parameter service call as `ros2 param load /controller FILE`.
 """
 
 from pathlib import Path
 
-from pendulum3d_ros.ros import params
+from pendulum3d_ros.ros import param_declaration
 from pendulum3d_ros.ros.node_set import NodeSet
 from pendulum3d_ros.ros.nodes import controller, plant, reference, viz
 import pytest
@@ -115,7 +115,7 @@ def _load_like_ros2_param(node, path) -> dict:
 def test_ros2_param_load_sets_every_law_parameter(context, path):
     node = rclpy.create_node('controller', context=context, start_parameter_services=False)
     try:
-        params.declare(node, controller.SPECS)
+        param_declaration.declare(node, controller.SPECS)
         node.set_parameters([Parameter('gptsmc.delta', value=0.5)])
         results = _load_like_ros2_param(node, path)
         laws = {s.name for s in controller.LAW_SPECS}
@@ -132,9 +132,9 @@ def test_ros2_param_load_sets_every_law_parameter(context, path):
 def test_texts_become_numbers_only_where_the_parameter_is_a_double(context):
     node = rclpy.create_node('typed', context=context, start_parameter_services=False)
     try:
-        params.declare(node, [params.Spec('gain', 1.0, 'a double'),
-                              params.Spec('weights', (1.0, 2.0), 'doubles'),
-                              params.Spec('label', 'x', 'a string')])
+        param_declaration.declare(node, [param_declaration.Spec('gain', 1.0, 'a double'),
+                                         param_declaration.Spec('weights', (1.0, 2.0), 'doubles'),
+                                         param_declaration.Spec('label', 'x', 'a string')])
         # Without the callback this is the refusal `ros2 param load` printed.
         bare = rclpy.create_node('bare', context=context, start_parameter_services=False)
         bare.declare_parameter('gain', 1.0)

@@ -21,11 +21,12 @@ from pendulum3d_ros.core.batch import simulate_batch
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.control_step import ControlStep
 from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.node_param_table import Mode
 from pendulum3d_ros.core.perturbation import (Perturbation, rotation_matrix, saturate, Sensor,
                                               true_plant, with_value)
 from pendulum3d_ros.core.plant import step
-from pendulum3d_ros.core.plant_loop import MATCH_GRACE, Mode, PlantLoop
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
+from pendulum3d_ros.plumbing.plant_loop import MATCH_GRACE, PlantLoop
 import pytest
 from scipy.spatial.transform import Rotation
 

@@ -4,10 +4,10 @@ import math
 
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.exceptions import BadMessage, ParameterError
+from pendulum3d_ros.core.node_param_table import Mode
 from pendulum3d_ros.core.plant import step
-from pendulum3d_ros.core.plant_loop import (LATENCY_WINDOW, LoopIO, MATCH_GRACE, Mode,
-                                            PlantLoop, STARTUP_GRACE, STARTUP_RESEND_PERIOD,
-                                            Throttle)
+from pendulum3d_ros.plumbing.plant_loop import (LATENCY_WINDOW, LoopIO, MATCH_GRACE, PlantLoop,
+                                                STARTUP_GRACE, STARTUP_RESEND_PERIOD, Throttle)
 import pytest
 
 DT_NS = 1_000_000
@@ -251,7 +251,7 @@ def test_real_time_without_a_torque_starts_after_the_grace_and_counts_missing():
     clock.now += 0.00201
     loop.run_due()
     assert loop.stats['missing'] == 2 and loop.stats['steps'] == 2
-    figures = loop.figures()
+    figures = loop.counts()
     assert figures['missing'] == 2 and figures['steps_per_s_wall'] > 0
     assert figures['latency_p50_ms'] is None
 
@@ -322,7 +322,7 @@ def test_paced_lockstep_publishes_each_state_at_its_deadline():
     clock.now = t1 + 0.002
     assert loop.run_due() is None and io.states[-1][1] == 2 * DT_NS
     assert loop.x == offline([U, U])[-1]
-    assert loop.figures()['paced'] == {'rate': 0.5, 'fell_behind': 0, 'lost_s': 0.0}
+    assert loop.counts()['paced'] == {'rate': 0.5, 'fell_behind': 0, 'lost_s': 0.0}
 
 
 def test_the_final_report_before_the_start_is_silent_and_figures_say_what_ran():
@@ -332,7 +332,7 @@ def test_the_final_report_before_the_start_is_silent_and_figures_say_what_ran():
     loop.report()
     loop.report()                          # throttled: said once in 5 s
     assert io.said == [('info', 'waiting for subscribers (controller, recorder, ...)')]
-    figures = loop.figures()
+    figures = loop.counts()
     assert figures['last_state_ns'] == -1 and figures['steps'] == 0 and figures['state_finite']
 
 

@@ -6,7 +6,7 @@ import re
 import subprocess
 import sys
 
-from pendulum3d_ros.core.topics import markdown_table
+from pendulum3d_ros.plumbing.topic_table import markdown_table
 from pendulum3d_ros.ros.environment import ros_environment
 import pytest
 

@@ -19,8 +19,8 @@ from mcap_ros2.reader import read_ros2_messages
 from pendulum3d_ros import bag
 from pendulum3d_ros.bag.layout import LAYOUT_NAME, layout_text
 from pendulum3d_ros.ros import final_report
-from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.environment import ros_environment
+from pendulum3d_ros.ros.msg_convert import message_class
 import pytest
 import rclpy
 from rclpy.context import Context

@@ -13,8 +13,8 @@ from pathlib import Path
 
 from pendulum3d_ros.cli.main import main as cli_main
 from pendulum3d_ros.core.config import load_scenario
-from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import simulate
+from pendulum3d_ros.plumbing.run_spec import RunSpec
 from pendulum3d_ros.ros.launch import run_closed_loop
 import pytest
 from rosbags.highlevel import AnyReader

@@ -20,7 +20,7 @@ from pendulum3d_ros import bag
 from pendulum3d_ros.cli.main import build_parser
 from pendulum3d_ros.cli.run import spec_from_args
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.run_spec import LIVE_RATE, RunSpec
+from pendulum3d_ros.plumbing.run_spec import LIVE_RATE, RunSpec
 from pendulum3d_ros.ros.environment import executable, ros_environment
 from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.progress import ProgressLine

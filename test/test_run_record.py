@@ -7,8 +7,8 @@ from helpers import run_keeping_samples
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.run_spec import RunSpec
-from pendulum3d_ros.ros import convert, environment
+from pendulum3d_ros.plumbing.run_spec import RunSpec
+from pendulum3d_ros.ros import environment, msg_convert
 from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.node_set import NodeSet, OVERRIDES
@@ -37,7 +37,7 @@ def test_bag_metrics_equal_the_run_summary(domain_id, tmp_path):
     assert set(stamps) == set(outcome.samples['state'])
     assert len(stamps) - len(set(stamps)) == stamps.count(0) - 1
     commanded = {ns for m in bag.read_messages(record, ['/command'])
-                 for ns, _ in convert.command_from_msg(
+                 for ns, _ in msg_convert.command_from_msg(
                      deserialize_message(m.data, MultiDOFJointTrajectory))}
     assert set(stamps) <= commanded
     for topic in ('/torque', '/x1', '/s'):

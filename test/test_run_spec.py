@@ -1,5 +1,5 @@
 """
-The run specification (`core/run_spec.py`) and what is derived from it.
+The run specification (`plumbing/run_spec.py`) and what is derived from it.
 
 `pendulum3d run`'s options, the launch file's arguments and the overrides the nodes read come
 from the one declaration of each field: they agree in names, defaults and ranges, and `run`
@@ -12,12 +12,12 @@ import math
 
 from pendulum3d_ros.cli import run as run_cli
 from pendulum3d_ros.cli.main import build_parser, main
-from pendulum3d_ros.core import run_spec
 from pendulum3d_ros.core.config import load_scenario, read_params_file, scenario_path
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.node_params import by_name
-from pendulum3d_ros.core.plant_loop import Mode
-from pendulum3d_ros.core.run_spec import RunSpec, spec_params
+from pendulum3d_ros.core.node_param_table import by_name
+from pendulum3d_ros.core.node_param_table import Mode
+from pendulum3d_ros.plumbing import run_spec
+from pendulum3d_ros.plumbing.run_spec import RunSpec, spec_params
 from pendulum3d_ros.ros.node_set import from_launch_arguments, LAUNCH_ARGUMENTS, NodeSet
 from pendulum3d_ros.ros.node_set import NOT_LAUNCHED
 import pytest

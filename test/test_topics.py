@@ -2,14 +2,15 @@
 
 from pathlib import Path
 
-from pendulum3d_ros.core.topics import markdown_table, published_by, TOPICS
+from pendulum3d_ros.plumbing.topic_table import markdown_table, published_by, TOPICS
 from pendulum3d_ros.ros import qos, topics
 
 README = Path(__file__).resolve().parents[1] / 'README.md'
 
 
 def test_readme_shows_the_table():
-    assert markdown_table() in README.read_text(), 'README topic table differs from core.topics'
+    assert markdown_table() in README.read_text(), \
+        'README topic table differs from plumbing.topic_table'
 
 
 def test_every_topic_has_an_installed_type_and_a_qos_profile():

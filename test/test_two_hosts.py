@@ -19,8 +19,8 @@ from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.simulation import simulate
-from pendulum3d_ros.ros.convert import state_from_bytes
 from pendulum3d_ros.ros.environment import executable, ros_environment
+from pendulum3d_ros.ros.msg_convert import state_from_bytes
 import pytest
 import yaml
 

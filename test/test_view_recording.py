@@ -11,7 +11,7 @@ import struct
 
 from helpers import busy_processes
 from pendulum3d_ros import bag
-from pendulum3d_ros.core.run_spec import RunSpec
+from pendulum3d_ros.plumbing.run_spec import RunSpec
 from pendulum3d_ros.ros.launch import run_closed_loop
 import pytest
 

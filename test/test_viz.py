@@ -17,7 +17,7 @@ from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.animate import animate
 from pendulum3d_ros.bag.layout import LAYOUT_NAME, layout_text
 from pendulum3d_ros.cli.main import main
-from pendulum3d_ros.core.run_spec import RunSpec
+from pendulum3d_ros.plumbing.run_spec import RunSpec
 from pendulum3d_ros.ros.launch import run_closed_loop
 from PIL import Image
 import pytest

@@ -19,9 +19,9 @@ from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from pendulum3d_ros.core.attitude import mrp_to_quat
 from pendulum3d_ros.core.error_dynamics import Command
-from pendulum3d_ros.ros import convert, wire
+from pendulum3d_ros.ros import cdr_templates, msg_convert
+from pendulum3d_ros.ros.cdr_templates import Template
 from pendulum3d_ros.ros.nodes import viz
-from pendulum3d_ros.ros.wire import Template
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import get_typestore, Stores
@@ -42,11 +42,12 @@ _DTYPES = {'double': np.float64, 'float': np.float32, 'int8': np.int8, 'uint8': 
            'int64': np.int64, 'uint64': np.uint64, 'boolean': np.bool_, 'octet': np.uint8}
 _STRUCT = {'double': 'd', 'float': 'f', 'int32': 'i', 'uint32': 'I'}
 # Every template the nodes use, by a name for the test ids.
-TEMPLATES = {'state': convert.state_template, 'torque': convert.torque_template,
-             'vector body': lambda: convert.vector_template('body'),
-             'vector world': lambda: convert.vector_template('world'),
-             'clock': convert.clock_template, 'command 1': lambda: convert.command_template(1),
-             'command 10': lambda: convert.command_template(10),
+TEMPLATES = {'state': msg_convert.state_template, 'torque': msg_convert.torque_template,
+             'vector body': lambda: msg_convert.vector_template('body'),
+             'vector world': lambda: msg_convert.vector_template('world'),
+             'clock': msg_convert.clock_template,
+             'command 1': lambda: msg_convert.command_template(1),
+             'command 10': lambda: msg_convert.command_template(10),
              'viz markers': lambda: viz.scene_template(R_CM), 'viz body': viz.body_template}
 
 
@@ -105,13 +106,13 @@ def test_rclpy_reads_each_per_step_message_as_the_message_object(trial):
     ns, p, w, u = random_ns(), random_mrp(), random_vec(5), random_vec(80)
     commands, dt_ns = random_commands()
     pairs = [
-        (convert.state_bytes(ns, p, w), convert.state_to_msg(ns, p, w)),
-        (convert.torque_bytes(ns, u), convert.torque_msg(ns, u)),
-        (convert.vector_bytes(ns, u), convert.vector_msg(ns, u)),
-        (convert.vector_bytes(ns, p, 'world'), convert.vector_msg(ns, p, 'world')),
-        (convert.command_bytes(ns, commands, dt_ns),
-         convert.command_to_msg(ns, commands, dt_ns)),
-        (convert.clock_bytes(ns), Clock(clock=convert.ns_to_stamp(ns))),
+        (msg_convert.state_bytes(ns, p, w), msg_convert.state_to_msg(ns, p, w)),
+        (msg_convert.torque_bytes(ns, u), msg_convert.torque_msg(ns, u)),
+        (msg_convert.vector_bytes(ns, u), msg_convert.vector_msg(ns, u)),
+        (msg_convert.vector_bytes(ns, p, 'world'), msg_convert.vector_msg(ns, p, 'world')),
+        (msg_convert.command_bytes(ns, commands, dt_ns),
+         msg_convert.command_to_msg(ns, commands, dt_ns)),
+        (msg_convert.clock_bytes(ns), Clock(clock=msg_convert.ns_to_stamp(ns))),
     ]
     for data, msg in pairs:
         # rclpy leaves alignment padding as it finds it in memory, so its bytes may differ
@@ -124,17 +125,18 @@ def test_rclpy_reads_each_per_step_message_as_the_message_object(trial):
 def test_reading_rclpys_bytes_gives_the_values_back(trial):
     ns, p, w, u = random_ns(), random_mrp(), random_vec(5), random_vec(80)
     commands, dt_ns = random_commands()
-    state = convert.state_from_bytes(bytes(serialize_message(convert.state_to_msg(ns, p, w))))
-    assert state == convert.state_from_msg(convert.state_to_msg(ns, p, w))
+    state = msg_convert.state_from_bytes(
+        bytes(serialize_message(msg_convert.state_to_msg(ns, p, w))))
+    assert state == msg_convert.state_from_msg(msg_convert.state_to_msg(ns, p, w))
     assert state[0] == ns and max(abs(a - b) for a, b in zip(state[1], p)) < 1e-12
-    assert convert.torque_from_bytes(bytes(serialize_message(convert.torque_msg(ns, u)))) == (
-        ns, u)
-    assert convert.vector_from_bytes(bytes(serialize_message(convert.vector_msg(ns, u)))) == (
-        ns, u)
-    msg = convert.command_to_msg(ns, commands, dt_ns)
-    convert.command_template(len(commands))          # as the nodes learn theirs
-    read = convert.command_from_bytes(bytes(serialize_message(msg)))
-    assert read == convert.command_from_msg(msg)
+    assert msg_convert.torque_from_bytes(
+        bytes(serialize_message(msg_convert.torque_msg(ns, u)))) == (ns, u)
+    assert msg_convert.vector_from_bytes(
+        bytes(serialize_message(msg_convert.vector_msg(ns, u)))) == (ns, u)
+    msg = msg_convert.command_to_msg(ns, commands, dt_ns)
+    msg_convert.command_template(len(commands))          # as the nodes learn theirs
+    read = msg_convert.command_from_bytes(bytes(serialize_message(msg)))
+    assert read == msg_convert.command_from_msg(msg)
     assert [stamp for stamp, _ in read] == [ns + j * dt_ns for j in range(len(commands))]
     assert [(c.w, c.w_dot) for _, c in read] == [(c.w, c.w_dot) for c in commands]
     assert max(abs(a - b) for (_, c), given in zip(read, commands)
@@ -143,55 +145,56 @@ def test_reading_rclpys_bytes_gives_the_values_back(trial):
 
 def test_a_command_of_a_length_not_learned_is_decoded_by_rclpy_and_an_empty_one_refused():
     commands = [Command(p=(0.1 * j, 0.0, 0.0)) for j in range(7)]
-    msg = convert.command_to_msg(2 * NS, commands, 10 ** 6)
+    msg = msg_convert.command_to_msg(2 * NS, commands, 10 ** 6)
     data = bytes(serialize_message(msg))
-    assert len(data) not in {len(convert.command_template(n).base) for n in (1, 2, 10)}
-    assert convert.command_from_bytes(data) == convert.command_from_msg(msg)
-    assert [stamp for stamp, _ in convert.command_from_bytes(data)] == [
+    assert len(data) not in {len(msg_convert.command_template(n).base) for n in (1, 2, 10)}
+    assert msg_convert.command_from_bytes(data) == msg_convert.command_from_msg(msg)
+    assert [stamp for stamp, _ in msg_convert.command_from_bytes(data)] == [
         2 * NS + j * 10 ** 6 for j in range(7)]
     with pytest.raises(ValueError, match='holds no point') as error:
-        convert.command_from_bytes(bytes(serialize_message(convert.command_to_msg(NS, [], 1))))
-    assert convert.reason(error.value) == 'malformed'
+        msg_convert.command_from_bytes(
+            bytes(serialize_message(msg_convert.command_to_msg(NS, [], 1))))
+    assert msg_convert.reason(error.value) == 'malformed'
 
 
 def test_another_layout_is_decoded_by_rclpy_and_a_wrong_frame_refused():
-    msg = convert.vector_msg(5 * NS + 7, (1.0, 2.0, 3.0))
+    msg = msg_convert.vector_msg(5 * NS + 7, (1.0, 2.0, 3.0))
     msg.header.frame_id = 'a_much_longer_frame_name'            # another length
     with pytest.raises(ValueError, match="frame_id is 'a_much_longer_frame_name'") as error:
-        convert.vector_from_bytes(bytes(serialize_message(msg)))
-    assert convert.reason(error.value) == 'wrong frame'
-    torque = convert.torque_msg(NS, (1.0, 2.0, 3.0))
+        msg_convert.vector_from_bytes(bytes(serialize_message(msg)))
+    assert msg_convert.reason(error.value) == 'wrong frame'
+    torque = msg_convert.torque_msg(NS, (1.0, 2.0, 3.0))
     torque.header.frame_id = 'world'
     with pytest.raises(ValueError, match="expected 'body'"):
-        convert.torque_from_bytes(bytes(serialize_message(torque)))
-    odometry = convert.state_to_msg(NS, (0.1, 0.2, 0.3), (1.0, 2.0, 3.0))
+        msg_convert.torque_from_bytes(bytes(serialize_message(torque)))
+    odometry = msg_convert.state_to_msg(NS, (0.1, 0.2, 0.3), (1.0, 2.0, 3.0))
     odometry.pose.covariance[0] = 1.0                           # same length, other bytes
     data = bytes(serialize_message(odometry))
-    assert convert.state_template().read(data) is None
-    assert convert.state_from_bytes(data) == convert.state_from_msg(odometry)
+    assert msg_convert.state_template().read(data) is None
+    assert msg_convert.state_from_bytes(data) == msg_convert.state_from_msg(odometry)
 
 
 @pytest.mark.parametrize('bad, match', [
-    (convert.state_to_msg(NS, (0, 0, 0), (math.nan, 0, 0)), 'not finite'),
-    (convert.state_to_msg(NS, (0, 0, 0), (math.inf, 0, 0)), 'not finite'),
+    (msg_convert.state_to_msg(NS, (0, 0, 0), (math.nan, 0, 0)), 'not finite'),
+    (msg_convert.state_to_msg(NS, (0, 0, 0), (math.inf, 0, 0)), 'not finite'),
 ])
 def test_bad_values_are_refused_as_from_messages(bad, match):
     with pytest.raises(ValueError, match=match):
-        convert.state_from_bytes(bytes(serialize_message(bad)))
+        msg_convert.state_from_bytes(bytes(serialize_message(bad)))
 
 
 @pytest.mark.parametrize('w', [0.0, 0.999, 2.0])
 def test_zero_and_non_unit_quaternions_refused(w):
-    msg = convert.state_to_msg(NS, (0, 0, 0), (0, 0, 0))
+    msg = msg_convert.state_to_msg(NS, (0, 0, 0), (0, 0, 0))
     msg.pose.pose.orientation.w = w
     with pytest.raises(ValueError, match='not a unit quaternion') as error:
-        convert.state_from_bytes(bytes(serialize_message(msg)))
-    assert convert.reason(error.value) == 'not a rotation'
+        msg_convert.state_from_bytes(bytes(serialize_message(msg)))
+    assert msg_convert.reason(error.value) == 'not a rotation'
 
 
 def test_garbage_bytes_are_a_value_error():
     with pytest.raises(ValueError, match='cannot decode'):
-        convert.torque_from_bytes(b'\x00\x01\x00\x00\x01')
+        msg_convert.torque_from_bytes(b'\x00\x01\x00\x00\x01')
 
 
 def test_template_refuses_what_it_cannot_hold():
@@ -255,25 +258,25 @@ def test_each_field_sits_where_rclpy_and_rosbags_put_it(name):
 def test_the_per_step_bytes_are_rosbags_bytes(trial):
     ns, p, w, u = random_ns(), random_mrp(), random_vec(5), random_vec(80)
     commands, dt_ns = random_commands()
-    convert.command_template(len(commands))
-    assert convert.state_bytes(ns, p, w) == rosbags_bytes(convert.state_to_msg(ns, p, w))
-    assert convert.torque_bytes(ns, u) == rosbags_bytes(convert.torque_msg(ns, u))
+    msg_convert.command_template(len(commands))
+    assert msg_convert.state_bytes(ns, p, w) == rosbags_bytes(msg_convert.state_to_msg(ns, p, w))
+    assert msg_convert.torque_bytes(ns, u) == rosbags_bytes(msg_convert.torque_msg(ns, u))
     for frame in ('body', 'world'):
-        assert convert.vector_bytes(ns, u, frame) == rosbags_bytes(
-            convert.vector_msg(ns, u, frame))
-    assert convert.command_bytes(ns, commands, dt_ns) == rosbags_bytes(
-        convert.command_to_msg(ns, commands, dt_ns))
-    assert convert.clock_bytes(ns) == rosbags_bytes(Clock(clock=convert.ns_to_stamp(ns)))
+        assert msg_convert.vector_bytes(ns, u, frame) == rosbags_bytes(
+            msg_convert.vector_msg(ns, u, frame))
+    assert msg_convert.command_bytes(ns, commands, dt_ns) == rosbags_bytes(
+        msg_convert.command_to_msg(ns, commands, dt_ns))
+    assert msg_convert.clock_bytes(ns) == rosbags_bytes(Clock(clock=msg_convert.ns_to_stamp(ns)))
     # The viz node's messages, as its `show` writes them.
     shapes = viz.scene(p, random_mrp(), u, R_CM)
     stamp = (ns // NS, ns % NS)
-    markers = MarkerArray(markers=[viz.marker(i, shape, convert.ns_to_stamp(ns))
+    markers = MarkerArray(markers=[viz.marker(i, shape, msg_convert.ns_to_stamp(ns))
                                    for i, shape in enumerate(shapes)])
     assert viz.scene_template(R_CM).write(tuple(
         v for shape in shapes for v in stamp + viz._numbers(shape))) == rosbags_bytes(markers)
     body = viz.body_template()
     expected = deserialize_message(body.base, body.type)
-    expected.header.stamp = convert.ns_to_stamp(ns)
+    expected.header.stamp = msg_convert.ns_to_stamp(ns)
     q = expected.transform.rotation
     q.w, q.x, q.y, q.z = mrp_to_quat(p)
     assert body.write(stamp + mrp_to_quat(p)) == rosbags_bytes(expected)
@@ -302,7 +305,7 @@ def _marker():
     MarkerArray(markers=[_marker(), Marker(), _marker()]),      # strings, bools, float32
     MultiDOFJointTrajectory(joint_names=['x', 'yz', ''], points=[
         MultiDOFJointTrajectoryPoint(), MultiDOFJointTrajectoryPoint(
-            transforms=[convert.Transform()] * 2)]),
+            transforms=[msg_convert.Transform()] * 2)]),
 ], ids=lambda msg: type(msg).__name__)
 def test_the_layout_is_rosbags_bytes_for_assorted_messages(msg):
     template = Template(msg, [])
@@ -315,8 +318,8 @@ def test_the_layout_is_rosbags_bytes_for_assorted_messages(msg):
 
 
 def test_the_same_prototype_always_gives_the_same_bytes():
-    for build in (convert.state_template.__wrapped__,
-                  lambda: convert.command_template.__wrapped__(10)):
+    for build in (msg_convert.state_template.__wrapped__,
+                  lambda: msg_convert.command_template.__wrapped__(10)):
         bases = {build().base for _ in range(1000)}
         assert len(bases) == 1
 
@@ -332,14 +335,14 @@ def test_importing_convert_builds_no_template():
 
 
 def test_a_layout_rclpy_reads_otherwise_is_refused(monkeypatch):
-    monkeypatch.setitem(wire._CODES, 'int32', 'q')          # a stamp's sec 8 bytes long
+    monkeypatch.setitem(cdr_templates._CODES, 'int32', 'q')          # a stamp's sec 8 bytes long
     with pytest.raises(ValueError, match='not the one rclpy reads'):
-        Template(convert.vector_msg(NS, (1.0, 2.0, 3.0)), [])
+        Template(msg_convert.vector_msg(NS, (1.0, 2.0, 3.0)), [])
 
 
 def test_big_endian_bytes_are_left_to_rclpy():
-    msg = convert.state_to_msg(3 * NS + 5, (0.1, 0.2, 0.3), (1.0, 2.0, 3.0))
+    msg = msg_convert.state_to_msg(3 * NS + 5, (0.1, 0.2, 0.3), (1.0, 2.0, 3.0))
     data = bytes(STORE.serialize_cdr(_rosbags_message(msg), 'nav_msgs/msg/Odometry',
                                      little_endian=False))
-    assert convert.state_template().read(data) is None
-    assert convert.state_from_bytes(data) == convert.state_from_msg(msg)
+    assert msg_convert.state_template().read(data) is None
+    assert msg_convert.state_from_bytes(data) == msg_convert.state_from_msg(msg)

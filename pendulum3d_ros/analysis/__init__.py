@@ -1,1 +1,1 @@
-"""Run metrics and the paper's figures from recordings alone (core and bag floors only)."""
+"""Run metrics and the paper's figures from recordings alone (core, plumbing and bag only)."""

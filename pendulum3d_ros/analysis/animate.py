@@ -18,7 +18,7 @@ import numpy as np
 from pendulum3d_ros.analysis.recording import read_recording
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.exceptions import BagError, ParameterError
-from pendulum3d_ros.core.scene import pose
+from pendulum3d_ros.plumbing.scene import pose
 from tqdm import tqdm
 
 FORMATS = ('.gif', '.mp4', '.png')

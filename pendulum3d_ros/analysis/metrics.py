@@ -15,7 +15,7 @@ from pendulum3d_ros.analysis.recording import (DEFAULT_SETTLE_TOL, DEFAULT_T_C, 
 from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.summary import RunSummary, StampJoin
-from pendulum3d_ros.core.topics import topic
+from pendulum3d_ros.plumbing.topic_table import topic
 
 #: x1 stamps read for dt when custom_data has none (their median step).
 _DT_SAMPLES = 1001

@@ -37,13 +37,13 @@ import sys
 
 import numpy as np
 from pendulum3d_ros import bag
-from pendulum3d_ros.core.cdr import stamped_vector3
 from pendulum3d_ros.core.controllers import GptsmcGains
 from pendulum3d_ros.core.exceptions import BagError, ParameterError
-from pendulum3d_ros.core.messages import stamp_to_ns
-from pendulum3d_ros.core.run_spec import from_texts, RunSpec, spec_params
 from pendulum3d_ros.core.summary import law_list, SETTLE_TOL
-from pendulum3d_ros.core.topics import topic
+from pendulum3d_ros.plumbing.cdr import stamped_vector3
+from pendulum3d_ros.plumbing.messages import stamp_to_ns
+from pendulum3d_ros.plumbing.run_spec import from_texts, RunSpec, spec_params
+from pendulum3d_ros.plumbing.topic_table import topic
 
 #: T_c [s] assumed when a bag's custom_data has none (the GPTSMC's default, the paper's value).
 DEFAULT_T_C = GptsmcGains().T_c
@@ -331,7 +331,7 @@ def stamped_vector(type_name: str, data: bytes, schema_text: str = None):
     """
     Return (stamp ns, (x, y, z)) of a Vector3Stamped (vector) or WrenchStamped (torque).
 
-    Read straight from the CDR bytes (`pendulum3d_ros.core.cdr.stamped_vector3`); anything
+    Read straight from the CDR bytes (`pendulum3d_ros.plumbing.cdr.stamped_vector3`); anything
     else (another encapsulation, a size that does not fit) is decoded by mcap_ros2 from
     ``schema_text`` (the bag's schema; default the installed definition) instead; both give
     the same numbers, 15 times apart in speed.

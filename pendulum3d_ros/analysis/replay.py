@@ -4,7 +4,7 @@ Re-driving a controller from a recording, open loop: the torque it would have ap
 The recorded states (``state``) and attitude commands (``command``) are fed, in log-time
 order, through a controller: offline through `ControlStep`, the control step the controller
 node runs (`replay_offline`), or through a real controller node over DDS
-(`pendulum3d_ros.ros.replay`). Each answer is set against the torque recorded for the same
+(`pendulum3d_ros.ros.dds_replay`). Each answer is set against the torque recorded for the same
 stamp (`compare`). With the law that was recorded the two are equal (a regression check of
 the law and of the bag); with another law the difference is what the other law would have
 commanded from the same states. Open loop: the plant does not respond to the replayed
@@ -15,7 +15,7 @@ As the node does: a state whose bytes equal the one last answered is a re-send (
 plant repeats its first state until a torque comes) and gets no new answer; a state or a
 command that the node would refuse (not finite, not a rotation, another frame) is counted and
 skipped. Messages are decoded from the schemas the bag stores (mcap_ros2), and read into the
-core's tuples by `core.messages`, as the node reads its own.
+core's tuples by `plumbing.messages`, as the node reads its own.
 
 The law and its gains: the scenario's params file (custom_data ``scenario``, or the one
 given), the law asked for (default the recorded one: custom_data ``controller``, else the
@@ -36,10 +36,10 @@ from pendulum3d_ros.core import config
 from pendulum3d_ros.core.control_step import ControlStep
 from pendulum3d_ros.core.controllers import ControllerConfig
 from pendulum3d_ros.core.exceptions import BagError
-from pendulum3d_ros.core.messages import command_from_msg, reason, state_from_msg
 from pendulum3d_ros.core.plant import PlantParams
-from pendulum3d_ros.core.topics import topic as table_topic
 from pendulum3d_ros.core.vec3 import norm, sub, Vec
+from pendulum3d_ros.plumbing.messages import command_from_msg, reason, state_from_msg
+from pendulum3d_ros.plumbing.topic_table import topic as table_topic
 
 _INPUTS = ('state', 'command')
 _TYPES = {name: table_topic(name).type_name for name in _INPUTS + ('torque',)}

@@ -33,7 +33,7 @@ from pendulum3d_ros.core.config import scenario_path
 from pendulum3d_ros.core.controllers import flat_values
 from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.node_params import by_name
+from pendulum3d_ros.core.node_param_table import by_name
 from pendulum3d_ros.core.summary import SETTLE_TOL
 import yaml
 

@@ -45,7 +45,7 @@ from pendulum3d_ros.bag.reindex import reindex
 from pendulum3d_ros.bag.schema import (has_leading_stamp, installed_type_hash,
                                        leading_stamp_ns, message_definition, schema_for,
                                        share_directory)
-from pendulum3d_ros.bag.topics import bag_topics, BagTopic
+from pendulum3d_ros.bag.topic_info import bag_topics, BagTopic
 from pendulum3d_ros.bag.writer import (BagWriter, COMPRESSIONS, DEFAULT_CHUNK_SIZE,
                                        DEFAULT_FLUSH_PERIOD)
 

@@ -19,7 +19,7 @@ from pendulum3d_ros.bag.info import summarize
 from pendulum3d_ros.bag.metadata import dump_qos_profiles
 from pendulum3d_ros.bag.reader import bag_folder, open_files, read_messages
 from pendulum3d_ros.bag.reindex import _previous_description
-from pendulum3d_ros.bag.topics import bag_topics
+from pendulum3d_ros.bag.topic_info import bag_topics
 from pendulum3d_ros.bag.writer import BagWriter, COMPRESSIONS, DEFAULT_CHUNK_SIZE
 from pendulum3d_ros.core.exceptions import BagError
 

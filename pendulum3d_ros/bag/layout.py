@@ -36,7 +36,7 @@ the two are equal).
 import json
 from pathlib import Path
 
-from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
+from pendulum3d_ros.plumbing.topic_table import BODY_FRAME, WORLD_FRAME
 
 LAYOUT_NAME = 'pendulum3d.foxglove.json'
 _XYZ = 'xyz'

@@ -8,8 +8,8 @@ import sys
 
 from ament_index_python.packages import get_package_share_directory
 from ament_index_python.packages import PackageNotFoundError
-from pendulum3d_ros.core import cdr
 from pendulum3d_ros.core.exceptions import BagError
+from pendulum3d_ros.plumbing import cdr
 
 _DELIMITER = '=' * 80 + '\n'
 # The regular expressions of rosbag2_storage_mcap/src/message_definition_cache.cpp.
@@ -200,7 +200,7 @@ def leading_stamp_ns(data: bytes) -> int:
     """
     Return, in ns, the stamp a CDR message begins with (see `has_leading_stamp`).
 
-    Read by `pendulum3d_ros.core.cdr.leading_stamp`. A stamp before the epoch reads as 0,
+    Read by `pendulum3d_ros.plumbing.cdr.leading_stamp`. A stamp before the epoch reads as 0,
     since MCAP times are unsigned; BagError for too few bytes.
     """
     try:

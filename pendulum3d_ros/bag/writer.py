@@ -16,7 +16,7 @@ from pendulum3d_ros.bag.metadata import (_bag_metadata, _dump_yaml, _write_metad
                                          FileEntry, load_qos_profiles, SERIALIZATION_FORMAT)
 from pendulum3d_ros.bag.schema import installed_type_hash, schema_for
 from pendulum3d_ros.core.exceptions import BagError
-from pendulum3d_ros.core.run_spec import COMPRESSIONS
+from pendulum3d_ros.plumbing.run_spec import COMPRESSIONS
 
 #: Default chunk size in bytes (the MCAP C++ writer's default, used by rosbag2).
 DEFAULT_CHUNK_SIZE = 768 * 1024

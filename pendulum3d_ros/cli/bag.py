@@ -16,7 +16,7 @@
   back into ROS at its pace, as ``ros2 bag play`` does (`pendulum3d_ros.ros.player`).
 - ``pendulum3d bag replay-controller DIR [--controller LAW] [--dds]``: the recorded states
   and commands through a controller, open loop; its torque against the recorded one, step by
-  step (`pendulum3d_ros.analysis.replay`, `pendulum3d_ros.ros.replay`).
+  step (`pendulum3d_ros.analysis.replay`, `pendulum3d_ros.ros.dds_replay`).
 - ``pendulum3d bag convert IN OUT [--topics ...] [--start S --end S] [--max-bag-size B]``:
   what ``ros2 bag convert`` is used for (`pendulum3d_ros.bag.convert`).
 
@@ -37,13 +37,13 @@ import sys
 import textwrap
 
 from pendulum3d_ros.analysis.figure_style import FORMATS
+from pendulum3d_ros.bag.playback_clock import CLOCK_HZ
 from pendulum3d_ros.bag.writer import COMPRESSIONS
-from pendulum3d_ros.cli.options import (BAD_INPUT, bounded_int, exit_codes, leaf, non_negative,
-                                        spec_option)
-from pendulum3d_ros.cli.simulate import format_summary
-from pendulum3d_ros.cli.simulate import write_json
+from pendulum3d_ros.cli.options import (BAD_INPUT, bounded_int, exit_codes, exit_codes_epilog,
+                                        non_negative, spec_option)
+from pendulum3d_ros.cli.summary_text import format_summary
 from pendulum3d_ros.core.exceptions import BagError, ParameterError
-from pendulum3d_ros.core.pace import CLOCK_HZ
+from pendulum3d_ros.plumbing.jsonfile import write as write_json
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -57,7 +57,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     info = commands.add_parser(
         'info', help='topics, types, counts, rates, duration and size of a bag',
         description='Print what a bag holds, as `ros2 bag info` does.',
-        **leaf(('0', 'printed'), BAD_INPUT))
+        **exit_codes_epilog(('0', 'printed'), BAD_INPUT))
     info.add_argument('bag', metavar='DIR', help='the bag folder (or one .mcap file)')
     info.set_defaults(func=run_info)
 
@@ -66,7 +66,7 @@ def register(subparsers) -> argparse.ArgumentParser:
         description='Decode every message and write one CSV per topic (topic /a/b to '
                     'a.b.csv), columns log_time_ns, publish_time_ns and the message fields '
                     'with flat names such as header.stamp.sec or vector.x.',
-        **leaf(('0', 'every topic written'), BAD_INPUT))
+        **exit_codes_epilog(('0', 'every topic written'), BAD_INPUT))
     export.add_argument('bag', metavar='DIR', help='the bag folder (or its .mcap file)')
     export.add_argument('--csv', required=True, metavar='OUT',
                         help='folder to write the CSV files into (created if missing)')
@@ -76,7 +76,7 @@ def register(subparsers) -> argparse.ArgumentParser:
         'reindex', help='rebuild the summary and metadata.yaml of a killed recording',
         description='Rewrite the bag file from every message of its complete chunks, with '
                     'a summary and index, and write metadata.yaml.',
-        **leaf(('0', 'rewritten'), BAD_INPUT))
+        **exit_codes_epilog(('0', 'rewritten'), BAD_INPUT))
     reindex.add_argument('bag', metavar='DIR', help='the bag folder (or its .mcap file)')
     reindex.set_defaults(func=run_reindex)
 
@@ -88,7 +88,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                     'custom_data (else: controller from /active_controller, dt from the '
                     'median stamp step, duration = steps * dt, T_c = 4 s with a note). '
                     "wall_time_s is custom_data's, else the bag's log time span.",
-        **leaf(('0', 'summary printed'), BAD_INPUT))
+        **exit_codes_epilog(('0', 'summary printed'), BAD_INPUT))
     metrics.add_argument('bag', metavar='DIR', help='the bag folder (or its .mcap file)')
     metrics.add_argument('--json', metavar='FILE', help='write the summary as JSON')
     spec_option(metrics, 'settle_tol', default=None, metavar='X',
@@ -103,7 +103,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                     'the settle tolerance marked), sliding variable, torque. Bags of one '
                     'scenario are overlaid, one colour each; files are '
                     'OUT/<scenario>_fig<N>_<what>.<format>.',
-        **leaf(('0', 'figures written'), BAD_INPUT))
+        **exit_codes_epilog(('0', 'figures written'), BAD_INPUT))
     plot.add_argument('bags', nargs='+', metavar='DIR', help='bag folders (or .mcap files)')
     plot.add_argument('--out', required=True, metavar='OUT',
                       help='folder to write the figures into (created if missing)')
@@ -118,7 +118,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                     'per bag side by side over one shared trace, from the bags alone. The '
                     'format is the extension of --out: .gif (pillow), .mp4 (the ffmpeg of '
                     'imageio-ffmpeg), .png (one frame, at --at).',
-        **leaf(('0', 'clip written'), BAD_INPUT))
+        **exit_codes_epilog(('0', 'clip written'), BAD_INPUT))
     clip.add_argument('bags', nargs='+', metavar='DIR', help='bag folders (or .mcap files)')
     clip.add_argument('--out', required=True, metavar='FILE', help='FILE.gif, .mp4 or .png')
     clip.add_argument('--speed', type=float, default=1.0,
@@ -333,14 +333,14 @@ def _vector(v) -> str:
 def run_replay(args) -> int:
     """Replay ``args.bag`` through a controller; print the step table and the summary."""
     from pendulum3d_ros.analysis import replay
-    from pendulum3d_ros.cli.simulate import parse_assignments
+    from pendulum3d_ros.cli.scenario_options import parse_assignments
     if args.every is not None and args.every < 1:
         raise ParameterError(f'--every must be at least 1, not {args.every}')
     parameters = parse_assignments(args.parameters)
     setup = replay.replay_setup(args.bag, args.controller, parameters, args.scenario)
     law = setup.law.kind.value
     if args.dds:
-        from pendulum3d_ros.ros.replay import replay_over_dds
+        from pendulum3d_ros.ros.dds_replay import replay_over_dds
         inputs = ((name, message.data) for name, message in replay.recorded_inputs(setup))
         over_dds = replay_over_dds(setup.scenario_name, setup.scenario, parameters, inputs,
                                    domain_id=args.domain_id)

@@ -8,12 +8,12 @@ import textwrap
 BAD_INPUT = ('2', 'bad input or a failure, named on stderr (a bad option, a missing file, a '
                   'value out of range)')
 INTERRUPTED = ('130', 'Ctrl-C before anything ran')
-#: Every subcommand's last code (`cli.main.CLOSED_PIPE`), so `leaf` adds it.
+#: Every subcommand's last code (`cli.main.CLOSED_PIPE`), so `exit_codes_epilog` adds it.
 READER_GONE = ('141', 'the reader of its output has gone (`| head`): ended quietly, as `cat`')
 
 
 def exit_codes(*codes) -> str:
-    """Return the ``exit codes:`` block of a subcommand's help (kept as written, see leaf)."""
+    """Return the ``exit codes:`` block of a subcommand's help (as written: exit_codes_epilog)."""
     return 'exit codes:\n' + '\n'.join(
         textwrap.fill(text, 79, initial_indent=f'  {code:<4}', subsequent_indent=' ' * 6)
         for code, text in codes)
@@ -28,7 +28,7 @@ class ExitCodesFormatter(argparse.HelpFormatter):
         return super()._fill_text(text, width, indent)
 
 
-def leaf(*codes) -> dict:
+def exit_codes_epilog(*codes) -> dict:
     """Return add_parser keywords for a subcommand whose help ends with its exit codes."""
     return {'formatter_class': ExitCodesFormatter, 'epilog': exit_codes(*codes, READER_GONE)}
 
@@ -64,7 +64,7 @@ def non_negative(kind, what: str):
 def spec_type(param):
     """Return an argparse type for RunSpec field `param`: its kind, within its range."""
     from pendulum3d_ros.core.exceptions import ParameterError
-    from pendulum3d_ros.core.run_spec import from_text
+    from pendulum3d_ros.plumbing.run_spec import from_text
 
     def parse(text: str):
         try:
@@ -82,7 +82,7 @@ def spec_type(param):
 
 def option_help(name: str) -> str:
     """Return the help of RunSpec field `name`."""
-    from pendulum3d_ros.core.run_spec import spec_params
+    from pendulum3d_ros.plumbing.run_spec import spec_params
     return {p.name: p.description for p in spec_params()}[name]
 
 
@@ -93,7 +93,7 @@ def spec_option(parser, name: str, flag: str = '', **extra):
     Its type, range, default, choices and help are the field's; `extra` are argparse's
     keywords for what differs (metavar, an action).
     """
-    from pendulum3d_ros.core.run_spec import CHOICES, spec_params, to_text
+    from pendulum3d_ros.plumbing.run_spec import CHOICES, spec_params, to_text
     param = {p.name: p for p in spec_params()}[name]
     default = param.default if param.default != () else []
     help_text = param.description.replace('%', '%%')

@@ -9,7 +9,7 @@ imported when a verb runs: building the parser needs no rclpy.
 import argparse
 import sys
 
-from pendulum3d_ros.cli.options import BAD_INPUT, leaf
+from pendulum3d_ros.cli.options import BAD_INPUT, exit_codes_epilog
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.ros.environment import DEFAULT_TIMEOUT
 
@@ -107,21 +107,23 @@ def _add_verbs(parser: argparse.ArgumentParser) -> None:
     verbs = parser.add_subparsers(dest='param_command', metavar='VERB', required=True)
 
     setter = verbs.add_parser('set', parents=[common], help='set a parameter',
-                              **leaf(('0', 'set'), ('1', 'the node refused it, saying why'),
-                                     BAD_INPUT))
+                              **exit_codes_epilog(('0', 'set'),
+                                                  ('1', 'the node refused it, saying why'),
+                                                  BAD_INPUT))
     setter.add_argument('parameter_name', metavar='NAME', help='name of the parameter')
     setter.add_argument('value', metavar='VALUE', help='new value, parsed as YAML')
     setter.set_defaults(func=_run_set)
 
     getter = verbs.add_parser('get', parents=[common], help='print a parameter',
-                              **leaf(('0', 'printed'), ('1', 'the node has no such parameter'),
-                                     BAD_INPUT))
+                              **exit_codes_epilog(('0', 'printed'),
+                                                  ('1', 'the node has no such parameter'),
+                                                  BAD_INPUT))
     getter.add_argument('parameter_name', metavar='NAME', help='name of the parameter')
     getter.add_argument('--hide-type', action='store_true', help='print the value only')
     getter.set_defaults(func=_run_get)
 
     lister = verbs.add_parser('list', parents=[common], help="list a node's parameters",
-                              **leaf(('0', 'listed'), BAD_INPUT))
+                              **exit_codes_epilog(('0', 'listed'), BAD_INPUT))
     lister.add_argument(
         '--param-prefixes', nargs='+', default=[], metavar='PREFIX',
         help='only parameters under these prefixes')
@@ -130,7 +132,8 @@ def _add_verbs(parser: argparse.ArgumentParser) -> None:
 
     describer = verbs.add_parser(
         'describe', parents=[common], help='print the type, range and flags of a parameter',
-        **leaf(('0', 'described'), ('1', 'the node has no such parameter'), BAD_INPUT))
+        **exit_codes_epilog(('0', 'described'), ('1', 'the node has no such parameter'),
+                            BAD_INPUT))
     describer.add_argument('parameter_name', metavar='NAME', help='name of the parameter')
     describer.set_defaults(func=_run_describe)
 

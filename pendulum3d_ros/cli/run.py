@@ -9,14 +9,16 @@ from pathlib import Path
 import sys
 import time
 
-from pendulum3d_ros.cli.options import BAD_INPUT, INTERRUPTED, leaf, option_help, spec_option
-from pendulum3d_ros.cli.simulate import (add_scenario_arguments, format_summary, format_table,
-                                         write_json)
-from pendulum3d_ros.core import run_spec
+from pendulum3d_ros.cli.options import (BAD_INPUT, exit_codes_epilog, INTERRUPTED, option_help,
+                                        spec_option)
+from pendulum3d_ros.cli.scenario_options import add_scenario_arguments
+from pendulum3d_ros.cli.summary_text import format_summary, format_table
 from pendulum3d_ros.core.config import SCENARIOS
 from pendulum3d_ros.core.controllers import ControllerKind
-from pendulum3d_ros.core.plant_loop import Mode
-from pendulum3d_ros.core.run_spec import FOXGLOVE_PORT, LIVE_RATE, RunSpec, spec_params
+from pendulum3d_ros.core.node_param_table import Mode
+from pendulum3d_ros.plumbing import run_spec
+from pendulum3d_ros.plumbing.jsonfile import write as write_json
+from pendulum3d_ros.plumbing.run_spec import FOXGLOVE_PORT, LIVE_RATE, RunSpec, spec_params
 from pendulum3d_ros.ros.environment import REALTIME_PRIORITY
 
 DEMO_ROOT = Path('runs/demo')
@@ -116,9 +118,10 @@ def register(subparsers) -> None:
         description='Start plant, controller, reference (and recorder, viz) as ROS 2 nodes on '
                     'this host, run the scenario to its duration (0: until Ctrl-C) and print '
                     'the summary of what ran.',
-        **leaf(('0', 'the run ended at its duration or on Ctrl-C, every node well'),
-               ('1', 'a node exited early or the recorder lost messages (named, with its log)'),
-               BAD_INPUT, INTERRUPTED))
+        **exit_codes_epilog(('0', 'the run ended at its duration or on Ctrl-C, every node well'),
+                            ('1', 'a node exited early or the recorder lost messages (named, '
+                                  'with its log)'),
+                            BAD_INPUT, INTERRUPTED))
     add_scenario_arguments(parser)
     spec_option(parser, 'mode')
     spec_option(parser, 'rate', metavar='R')
@@ -150,9 +153,9 @@ def register(subparsers) -> None:
         'demo', help='both scenarios x three controllers over DDS: bags, table, figures',
         description='Run both scenarios under each law over DDS, recorded; write the bags, '
                     'node logs, summary.md/json, the figures and the upright race clip.',
-        **leaf(('0', 'all six runs ended well'), ('1', 'a run failed (said which)'),
-               ('2', 'bad input: --out is not empty, or another error, named'),
-               ('130', 'Ctrl-C or SIGTERM: the demo stopped, the runs so far kept')))
+        **exit_codes_epilog(('0', 'all six runs ended well'), ('1', 'a run failed (said which)'),
+                            ('2', 'bad input: --out is not empty, or another error, named'),
+                            ('130', 'Ctrl-C or SIGTERM: the demo stopped, the runs so far kept')))
     parser.add_argument('--out', help='output folder, new or empty (default: a new '
                         'runs/demo/<date-time>, linked as runs/demo/latest)')
     parser.add_argument('--duration', type=float, help='sim time per run [s]')

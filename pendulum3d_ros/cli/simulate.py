@@ -7,7 +7,7 @@ the scenario, law and integrator names.
 
 import sys
 
-from pendulum3d_ros.cli.options import BAD_INPUT, leaf
+from pendulum3d_ros.cli.options import BAD_INPUT, exit_codes_epilog
 from pendulum3d_ros.cli.scenario_options import add_scenario_arguments, scenario_from_args
 from pendulum3d_ros.cli.summary_text import format_summary, format_table
 from pendulum3d_ros.core.config import SCENARIOS
@@ -48,13 +48,13 @@ def register(subparsers) -> None:
         'simulate', help='run a scenario offline (no DDS)',
         description='Run one scenario through the offline simulator (the control step the '
                     'controller node runs) and print its summary.',
-        **leaf(('0', 'summary printed'), BAD_INPUT))
+        **exit_codes_epilog(('0', 'summary printed'), BAD_INPUT))
     add_scenario_arguments(parser)
     parser.set_defaults(func=simulate_command)
     parser = subparsers.add_parser(
         'compare', help='both scenarios x three controllers offline, as a table',
         description='Run both scenarios (or the one given) under each of the three laws (or the '
                     'one given) offline and print the summaries as one table.',
-        **leaf(('0', 'table printed'), BAD_INPUT))
+        **exit_codes_epilog(('0', 'table printed'), BAD_INPUT))
     add_scenario_arguments(parser, every=True)
     parser.set_defaults(func=compare_command)

@@ -19,10 +19,11 @@ Runs go to a process pool (one worker per core) unless ``--workers 1`` or
 from pathlib import Path
 import sys
 
-from pendulum3d_ros.cli.options import BAD_INPUT, bounded_int, exit_codes, leaf, spec_option
-from pendulum3d_ros.cli.simulate import parse_assignments
-from pendulum3d_ros.core import jsonfile
+from pendulum3d_ros.cli.options import (BAD_INPUT, bounded_int, exit_codes, exit_codes_epilog,
+                                        spec_option)
+from pendulum3d_ros.cli.scenario_options import parse_assignments
 from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
+from pendulum3d_ros.plumbing import jsonfile
 
 
 def _write_json(path, document) -> None:
@@ -194,7 +195,7 @@ def _common(parser, runs=True, out=True) -> None:
 def register(subparsers) -> None:
     parser = subparsers.add_parser('study', help='Monte Carlo, sweeps, equal-effort comparison')
     commands = parser.add_subparsers(dest='study_command', required=True)
-    done = leaf(('0', 'results printed (and written)'), BAD_INPUT)
+    done = exit_codes_epilog(('0', 'results printed (and written)'), BAD_INPUT)
     mc = commands.add_parser('montecarlo', help='settling statistics over random starts',
                              **done)
     mc.add_argument('--controller', default='gptsmc',

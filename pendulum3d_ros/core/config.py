@@ -7,7 +7,7 @@ Nested keys flatten with dots, as rcl does: ``gptsmc: {T_c: 4.0}`` is the parame
 ``gptsmc.T_c``. The functions ``*_from_values`` turn such flat values into the core's
 dataclasses; the nodes call the same functions on their parameters.
 
-Every parameter's default is the nodes' (`core.node_params`, from the core's dataclasses): a
+Every parameter's default is the nodes' (`core.node_param_table`, from the core's dataclasses): a
 block or key the file leaves out has the value the node would declare. A key no node of the
 set has, or a value of another type than its parameter's, is refused naming the file, the
 node and the key (``recorder`` and ``monitor`` blocks are their nodes' to check).
@@ -27,8 +27,8 @@ from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import euler123_to_mrp
 from pendulum3d_ros.core.controllers import ControllerConfig, parse_enum
 from pendulum3d_ros.core.exceptions import ConfigError, ParameterError
-from pendulum3d_ros.core.node_params import BUILT_IN, by_name, defaults, NODE_PARAMS
-from pendulum3d_ros.core.param import kind, range_error, type_error
+from pendulum3d_ros.core.node_param_table import BUILT_IN, by_name, defaults, NODE_PARAMS
+from pendulum3d_ros.core.param_field import kind, range_error, type_error
 from pendulum3d_ros.core.perturbation import Perturbation
 from pendulum3d_ros.core.plant import Disturbance, Integrator, PlantParams, State
 from pendulum3d_ros.core.reference import (ConstantReference, Reference, ReferenceKind,

@@ -29,7 +29,7 @@ from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import sigma_inverse
 from pendulum3d_ros.core.error_dynamics import ErrorState
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.param import described
+from pendulum3d_ros.core.param_field import described
 from pendulum3d_ros.core.plant import PlantParams
 from pendulum3d_ros.core.vec3 import (add, dot, FloatMath, hadamard, Mat, matvec, scale, sub, Vec,
                                       ZERO)

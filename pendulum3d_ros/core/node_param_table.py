@@ -3,11 +3,11 @@ Every parameter of the set's nodes, from the core's dataclasses: one definition 
 
 The model, disturbance, reference and gains are the fields of `PlantParams`, `Disturbance`,
 `ConstantReference`, `SinusoidReference` and the laws' gains (`param.described`); the plant's
-departures from the paper's setting those of `Perturbation` (``perturbation.*``). What belongs
-to no model (the step, the run, the initial state, each node's loop settings) is a field of
-the dataclasses below. `NODE_PARAMS` gives each node's list: the nodes declare exactly these
-(ros/params.py translates them), and the offline loader (core/config.py) fills a params file's
-gaps from the same defaults and refuses a key or a type no node has.
+departures from the paper's setting those of `Perturbation` (``perturbation.*``). What belongs to
+no model (the step, the run, the initial state, each node's loop settings) is a field of the
+dataclasses below. `NODE_PARAMS` gives each node's list: the nodes declare exactly these
+(ros/param_declaration.py translates them), and the offline loader (core/config.py) fills a params
+file's gaps from the same defaults and refuses a key or a type no node has.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from typing import Dict, List, Tuple
 
 from pendulum3d_ros.core.controllers import (ControllerConfig, GfntsmcGains, GptsmcGains,
                                              GsmcGains)
-from pendulum3d_ros.core.param import described, fields_of, Param
+from pendulum3d_ros.core.param_field import described, fields_of, Param
 from pendulum3d_ros.core.perturbation import Perturbation
 from pendulum3d_ros.core.plant import Disturbance, PlantParams
 from pendulum3d_ros.core.reference import ConstantReference, SinusoidReference

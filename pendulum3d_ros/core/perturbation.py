@@ -33,7 +33,7 @@ from typing import Optional, Sequence
 from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import mrp_to_quat, quat_multiply
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.param import described
+from pendulum3d_ros.core.param_field import described
 from pendulum3d_ros.core.plant import (Disturbance, InertiaAbout, parallel_axis, PlantParams,
                                        warn_if_not_a_body)
 from pendulum3d_ros.core.vec3 import matmul, transpose

@@ -18,7 +18,7 @@ import warnings
 from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import mrp_rate, mrp_to_dcm, short_mrp
 from pendulum3d_ros.core.exceptions import NotABodyWarning, ParameterError
-from pendulum3d_ros.core.param import described
+from pendulum3d_ros.core.param_field import described
 from pendulum3d_ros.core.vec3 import add, cross, inverse, Mat, mat, matvec, scale, sub, Vec
 
 State = Tuple[Vec, Vec]

@@ -21,7 +21,7 @@ from pendulum3d_ros.core import checks
 from pendulum3d_ros.core.attitude import sigma, skew
 from pendulum3d_ros.core.error_dynamics import Command
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.param import described
+from pendulum3d_ros.core.param_field import described
 from pendulum3d_ros.core.vec3 import (add, dot, IDENTITY, mat_add, mat_scale, matvec, outer, scale,
                                       transpose, Vec, ZERO)
 

@@ -2,7 +2,7 @@
 Classic CDR (XCDR1), as Fast DDS writes it for ROS 2 Jazzy, and stamps as integer ns.
 
 The one statement of the wire rules the package reads and writes bytes by: the node's
-templates (`pendulum3d_ros.ros.wire`), the bag floor's stamp peek (`bag.schema`) and the
+templates (`pendulum3d_ros.ros.cdr_templates`), the bag floor's stamp peek (`bag.schema`) and the
 figures' vector peek (`analysis.recording`). A message is a 4-byte encapsulation header (its
 second byte: 1 little endian, 0 big endian) then its fields, each primitive aligned to its own
 size counted from the header's end; a string is a uint32 length counting its NUL, its UTF-8

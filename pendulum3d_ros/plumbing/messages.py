@@ -1,7 +1,7 @@
 """
 The set's messages read as the core's plain tuples, from any object with ROS message fields.
 
-One reading for every path: the nodes hand in rclpy's message classes (`ros.convert`), the
+One reading for every path: the nodes hand in rclpy's message classes (`ros.msg_convert`), the
 offline replay of a recording the objects mcap_ros2 decodes from the bag's schemas (the same
 field names, no rclpy). What is not finite, not a rotation or in another frame is refused with
 a `BadMessage` that names it. Stamps are integer ns.
@@ -13,11 +13,11 @@ import math
 from typing import Any, List, Tuple
 
 from pendulum3d_ros.core.attitude import checked_quat_to_mrp
-from pendulum3d_ros.core.cdr import stamp_ns
 from pendulum3d_ros.core.error_dynamics import Command
 from pendulum3d_ros.core.exceptions import BadMessage
-from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
 from pendulum3d_ros.core.vec3 import Vec
+from pendulum3d_ros.plumbing.cdr import stamp_ns
+from pendulum3d_ros.plumbing.topic_table import BODY_FRAME, WORLD_FRAME
 
 
 def stamp_to_ns(stamp: Any) -> int:

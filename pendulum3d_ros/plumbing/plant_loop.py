@@ -1,18 +1,18 @@
 """
 The plant's loop: when to step, with which torque, and what to say; ROS-free.
 
-Lockstep (default): publish the state at t_k, wait for the torque stamped t_k, hold it over
-[t_k, t_k + dt], step. A torque that does not come within `torque_timeout` seconds (wall
-clock) is counted as a timeout and replaced by zero torque, so the plant never hangs. Until
-the first torque arrives the first state is re-sent every STARTUP_RESEND_PERIOD, which covers
-any discovery race at start-up; the fallback applies only after STARTUP_GRACE.
-Back-pressure (`core.flow`): the state of step k is held back while a listener (recorder,
-run monitor) has reported less than step k - `listener_window`, so a loaded machine slows the
-run down instead of losing recorded messages. A held loop forgets listeners gone from the
-graph, and says which one holds it.
+Lockstep (default): publish the state at t_k, wait for the torque stamped t_k, hold it over [t_k,
+t_k + dt], step. A torque that does not come within `torque_timeout` seconds (wall clock) is
+counted as a timeout and replaced by zero torque, so the plant never hangs. Until the first torque
+arrives the first state is re-sent every STARTUP_RESEND_PERIOD, which covers any discovery race at
+start-up; the fallback applies only after STARTUP_GRACE. Back-pressure (`plumbing.back_pressure`):
+the state of step k is held back while a listener (recorder, run monitor) has reported less than
+step k - `listener_window`, so a loaded machine slows the run down instead of losing recorded
+messages. A held loop forgets listeners gone from the graph, and says which one holds it.
 
 Paced lockstep (`rate` > 0, the real-time factor): the state of step k is also held until its
-wall-clock deadline (`core.pacing`); the trajectory is the lockstep one at any rate and load.
+wall-clock deadline (`plumbing.lockstep_pacer`); the trajectory is the lockstep one at any rate and
+load.
 
 Real time: step at absolute wall-clock deadlines t0 + k dt with the newest torque (a late
 step does not push the following ones back). The clock starts (t0) when the first torque has
@@ -39,15 +39,15 @@ import time
 from typing import Callable, Dict, Iterable, Optional, Tuple
 
 from pendulum3d_ros.core.attitude import quat_to_mrp
-from pendulum3d_ros.core.node_params import Mode
 from pendulum3d_ros.core.exceptions import BadMessage, ParameterError
-from pendulum3d_ros.core.flow import ProgressWindow
-from pendulum3d_ros.core.messages import reason
-from pendulum3d_ros.core.pacing import Pacer
+from pendulum3d_ros.core.node_param_table import Mode
 from pendulum3d_ros.core.perturbation import Actuator, Perturbation, sensor_for, true_plant
 from pendulum3d_ros.core.plant import Integrator, PlantParams, State, step
 from pendulum3d_ros.core.summary import LatencyHistogram
 from pendulum3d_ros.core.vec3 import norm, Vec
+from pendulum3d_ros.plumbing.back_pressure import ProgressWindow
+from pendulum3d_ros.plumbing.lockstep_pacer import Pacer
+from pendulum3d_ros.plumbing.messages import reason
 
 STARTUP_RESEND_PERIOD = 0.5      # [s] wall, while no torque has arrived yet
 STARTUP_GRACE = 10.0             # [s] wall, for the first torque before the fallback applies
@@ -410,7 +410,7 @@ class PlantLoop:
             return 'WARN', 'not keeping real time', figures
         return 'OK', f'{s["steps"]} steps', figures
 
-    def figures(self) -> dict:
+    def counts(self) -> dict:
         """Return the final report's figures: every count, the real-time ones in real time."""
         figures = {'t': self.stamp() * 1e-9, **self.stats, 'rejected': dict(self.rejected),
                    'state_finite': all(math.isfinite(v) for part in self.x for v in part),

@@ -21,10 +21,11 @@ from typing import Dict, List, Mapping, Optional, Tuple
 
 from pendulum3d_ros.core.controllers import ControllerKind
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.node_params import Scheduling, Summary
-from pendulum3d_ros.core.param import described, fields_of, Param
+from pendulum3d_ros.core.node_param_table import Mode
+from pendulum3d_ros.core.node_param_table import Scheduling, Summary
+from pendulum3d_ros.core.param_field import described, fields_of, Param
 from pendulum3d_ros.core.plant import Integrator
-from pendulum3d_ros.core.plant_loop import check_timing, Mode
+from pendulum3d_ros.plumbing.plant_loop import check_timing
 import yaml
 
 #: The chunk compressions of a bag (bag/writer.py writes them).

@@ -72,7 +72,7 @@ TOPICS: Tuple[Topic, ...] = (
 
 BY_NAME: Dict[str, Topic] = {t.name: t for t in TOPICS}
 
-#: The topics with a sample every step: what a listener must take all of (core.flow).
+#: The topics with a sample every step: what a listener must take all of (plumbing.back_pressure).
 PER_STEP: Tuple[str, ...] = tuple(t.name for t in TOPICS if t.rate == 'per step')
 #: Hidden (not recorded by default, not in the table): each listener's progress, a
 #: std_msgs/Header whose stamp is the newest step it holds and frame_id its node's name.

@@ -8,7 +8,7 @@ rclpy spends most of a node's time turning Python message objects into C structu
 fixed offsets, so once the bytes of one message are known the next differs only in its
 numbers. The template computes those bytes and offsets from the message definition (the
 class's field names and `SLOT_TYPES`), with the rules of classic CDR (XCDR1, what Fast DDS
-writes for ROS 2 Jazzy; `pendulum3d_ros.core.cdr`): a 4-byte encapsulation header (little
+writes for ROS 2 Jazzy; `pendulum3d_ros.plumbing.cdr`): a 4-byte encapsulation header (little
 endian), then each primitive aligned to its own size counted from the header's end; a string
 as a uint32 length counting its NUL, its UTF-8 bytes and the NUL; a sequence as a uint32 count
 then its elements; a fixed array as its elements alone; a nested message inline. Padding is
@@ -24,7 +24,7 @@ import functools
 import struct
 from typing import Dict, List, Optional, Sequence, Tuple
 
-from pendulum3d_ros.core import cdr
+from pendulum3d_ros.plumbing import cdr
 from rclpy.serialization import deserialize_message, serialize_message
 from rosidl_parser.definition import AbstractNestedType, AbstractSequence, AbstractString
 from rosidl_parser.definition import Array, BasicType, NamespacedType

@@ -24,9 +24,9 @@ from typing import Dict, Optional
 
 from pendulum3d_ros.bag import leading_stamp_ns
 from pendulum3d_ros.core import config
-from pendulum3d_ros.ros import convert, environment, final_report, qos, topics
+from pendulum3d_ros.ros import environment, final_report, msg_convert, qos, topics
 from pendulum3d_ros.ros.launch import LaunchError, READY_TIMEOUT
-from pendulum3d_ros.ros.node_main import make_executor
+from pendulum3d_ros.ros.node_process.executor import make_executor
 from pendulum3d_ros.ros.node_set import STOP_TIMEOUT
 from pendulum3d_ros.ros.processes import node_command, REPORTS, tail
 import rclpy
@@ -89,7 +89,7 @@ def replay_over_dds(scenario_name: str, scenario: config.Scenario, parameters: d
 
     def on_torque(data: bytes) -> None:
         try:
-            ns, u = convert.torque_from_bytes(data)
+            ns, u = msg_convert.torque_from_bytes(data)
         except ValueError:
             return                                   # the node publishes finite torques
         answers.torques.setdefault(ns, tuple(u))
@@ -136,7 +136,7 @@ def replay_over_dds(scenario_name: str, scenario: config.Scenario, parameters: d
             if name == 'command':
                 command_pub.publish(data)
                 try:
-                    stamps = [ns for ns, _ in convert.command_from_bytes(data)]
+                    stamps = [ns for ns, _ in msg_convert.command_from_bytes(data)]
                 except ValueError:
                     continue                     # the node refuses it too (its report says)
                 newest_command = max([newest_command or stamps[-1]] + stamps)

@@ -56,7 +56,7 @@ def free_reader_memory(env: dict) -> None:
     malloc_trim). RMW_FASTRTPS_USE_QOS_FROM_XML=1 makes the rmw take the history memory
     policies, the publish mode and data sharing from the profile, which gives them the rmw's
     own values but for the readers; only with the package's profile loaded.
-    `benchmarks/recorder_memory.py` measures it, with `node_main.return_free_memory`.
+    `benchmarks/recorder_memory.py` measures it, with `node_process.memory.return_free_memory`.
     """
     if env.get('FASTRTPS_DEFAULT_PROFILES_FILE') == str(LOOPBACK_PROFILE):
         env['RMW_FASTRTPS_USE_QOS_FROM_XML'] = '1'

@@ -20,8 +20,8 @@ import tempfile
 import time
 from typing import Dict, Mapping, Optional
 
-from pendulum3d_ros.core import jsonfile
 from pendulum3d_ros.core.exceptions import Pendulum3dError
+from pendulum3d_ros.plumbing import jsonfile
 
 REPORTS_ENV = 'PENDULUM3D_REPORTS'
 SUFFIX = '.json'
@@ -41,7 +41,7 @@ class Process:
 
 @dataclass(frozen=True)
 class PlantReport:
-    """The plant's final report: the loop's counts (core/plant_loop.py `figures`)."""
+    """The plant's final report: the loop's counts (plumbing/plant_loop.py `figures`)."""
 
     t: float                         # [s] sim time reached
     steps: int

@@ -27,9 +27,9 @@ import foxglove
 from foxglove.websocket import Capability, ServerListener
 from pendulum3d_ros.bag.schema import has_leading_stamp, leading_stamp_ns, schema_for
 from pendulum3d_ros.core.exceptions import Pendulum3dError
-from pendulum3d_ros.core.topics import PER_STEP, TOPICS
+from pendulum3d_ros.plumbing.topic_table import PER_STEP, TOPICS
 from pendulum3d_ros.ros import qos, topics
-from pendulum3d_ros.ros.node_main import PolledReaders, take_waiting
+from pendulum3d_ros.ros.polled_readers import PolledReaders, take_waiting
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 

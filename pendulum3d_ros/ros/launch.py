@@ -1,12 +1,12 @@
 """
 Bring the node set up as separate processes (as `ros2 launch` would) and watch the run.
 
-Each part does one job: `ros/node_set.py` says what runs and what each node is told (the
-overrides file, which the launch file writes too); `ros/processes.py` starts the processes,
-notices one that ends early and ends them all in order; `_Watch` here is this process's side,
-the in-process monitor (`nodes/monitor.py`: the controller's run summary as it goes, for the
-progress line; the laws) and the live view; `ros/run_outcome.py` builds the summary and judges
-the exits from the nodes' final reports, which they write as files (`ros/final_report.py`).
+Each part does one job: `ros/node_set.py` says what runs and what each node is told (the overrides
+file, which the launch file writes too); `ros/processes.py` starts the processes, notices one that
+ends early and ends them all in order; `_LauncherSide` here is this process's side, the in-process
+monitor (`nodes/monitor.py`: the controller's run summary as it goes, for the progress line; the
+laws) and the live view; `ros/run_outcome.py` builds the summary and judges the exits from the
+nodes' final reports, which they write as files (`ros/final_report.py`).
 
 `run_node_set` sequences them: controller, reference and (optionally) viz first, until their
 topics are discovered; it refuses to go on when another set is publishing on the same
@@ -28,11 +28,11 @@ import time
 from typing import List, Optional
 
 from pendulum3d_ros.core.exceptions import Interrupted, Pendulum3dError
-from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
-from pendulum3d_ros.core.topics import published_by
+from pendulum3d_ros.plumbing.run_spec import RunSpec
+from pendulum3d_ros.plumbing.topic_table import published_by
 from pendulum3d_ros.ros import environment
-from pendulum3d_ros.ros.node_main import make_executor
+from pendulum3d_ros.ros.node_process.executor import make_executor
 from pendulum3d_ros.ros.node_set import NodeSet
 from pendulum3d_ros.ros.nodes.monitor import Monitor
 from pendulum3d_ros.ros.processes import Processes, stop_signals, tail
@@ -72,7 +72,7 @@ def run_closed_loop(spec: RunSpec, *, progress: bool = True, during=None) -> Run
     return run_node_set(NodeSet.of(spec, monitor=True), progress=progress, during=during)
 
 
-class _Watch:
+class _LauncherSide:
     """This process's side of a run: its rclpy context, the monitor and the live view."""
 
     def __init__(self, nodes: NodeSet, domain: int, foxglove_port: Optional[int]):
@@ -80,7 +80,7 @@ class _Watch:
         rclpy.init(context=self.context, domain_id=domain,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.monitor = Monitor(self.context, nodes.monitor_samples)
-        self.executor = make_executor(self.context)     # the nodes' executor: see node_main.py
+        self.executor = make_executor(self.context)     # the nodes' executor: see node_process/
         self.executor.add_node(self.monitor)
         self.bridge = None
         if foxglove_port is not None:
@@ -166,7 +166,7 @@ def _interruptible():
             signal.signal(signum, handler)
 
 
-def _bring_up(nodes: NodeSet, processes: Processes, watch: _Watch, domain: int) -> None:
+def _bring_up(nodes: NodeSet, processes: Processes, watch: _LauncherSide, domain: int) -> None:
     """Start the set's processes in order, each once the ones before it are discovered."""
     started = time.monotonic()
 
@@ -201,8 +201,8 @@ def _bring_up(nodes: NodeSet, processes: Processes, watch: _Watch, domain: int) 
         processes.start('plant')
 
 
-def _follow(nodes: NodeSet, processes: Processes, watch: _Watch, line, during,
-            wall_start: float, messages: List[str]) -> None:
+def _watch_until_driver_ends(nodes: NodeSet, processes: Processes, watch: _LauncherSide, line,
+                             during, wall_start: float, messages: List[str]) -> None:
     """Turn the monitor until the driver ends (or another process ends early: `messages`)."""
     scenario, monitor = nodes.scenario, watch.monitor
     driver = processes.running[nodes.driver]
@@ -224,7 +224,7 @@ def _follow(nodes: NodeSet, processes: Processes, watch: _Watch, line, during,
                                       now - wall_start))
 
 
-def _settle(nodes: NodeSet, watch: _Watch) -> None:
+def _settle(nodes: NodeSet, watch: _LauncherSide) -> None:
     """Wait for the controller's summary of the last steps still in flight after the end."""
     scenario = nodes.scenario
     dt_ns = dt_nanoseconds(scenario.dt)
@@ -265,14 +265,14 @@ def run_node_set(nodes: NodeSet, *, progress: bool = True, during=None) -> RunOu
     line = None                    # the progress line, while the plant runs
     wall_start = wall_end = time.monotonic()
     with _interruptible():
-        watch = _Watch(nodes, domain, spec.foxglove_port)
+        watch = _LauncherSide(nodes, domain, spec.foxglove_port)
         try:
             if spec.wait_for_viewer is not None:
                 watch.wait_for_viewer(spec.wait_for_viewer)
             _bring_up(nodes, processes, watch, domain)
             wall_start = time.monotonic()
             line = ProgressLine() if progress else None
-            _follow(nodes, processes, watch, line, during, wall_start, messages)
+            _watch_until_driver_ends(nodes, processes, watch, line, during, wall_start, messages)
             wall_end = time.monotonic()
             if not messages:
                 _settle(nodes, watch)

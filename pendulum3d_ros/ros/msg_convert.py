@@ -5,7 +5,7 @@ Each per-step topic comes two ways: as a message object (`state_to_msg`, `state_
 ...) and as its serialized bytes (`state_bytes`, `state_from_bytes`, ...), which the nodes
 publish and take without building message objects (see `wire.py`). Both give the same bytes
 and the same values; the reading side refuses what is not finite or not a rotation. The
-readings of message objects are the core's (`core.messages`), which the offline replay of a
+readings of message objects are the core's (`plumbing.messages`), which the offline replay of a
 recording uses too.
 """
 
@@ -18,15 +18,15 @@ from geometry_msgs.msg import Transform, Twist, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from pendulum3d_ros.bag.schema import split_type_name
 from pendulum3d_ros.core.attitude import checked_quat_to_mrp, mrp_to_quat
-from pendulum3d_ros.core.cdr import split_ns, stamp_ns
 from pendulum3d_ros.core.error_dynamics import Command
 from pendulum3d_ros.core.exceptions import BadMessage, BagError
+from pendulum3d_ros.plumbing.cdr import split_ns, stamp_ns
 # The readings of message objects, here for the nodes (convert.reason, convert.stamp_to_ns).
-from pendulum3d_ros.core.messages import (command_from_msg, finite as _finite,  # noqa: F401
-                                          get_field as _get, reason, stamp_to_ns,
-                                          state_from_msg, torque_from_msg, vector_from_msg)
-from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
-from pendulum3d_ros.ros.wire import Template
+from pendulum3d_ros.plumbing.messages import (command_from_msg, finite as _finite,  # noqa: F401
+                                              get_field as _get, reason, stamp_to_ns,
+                                              state_from_msg, torque_from_msg, vector_from_msg)
+from pendulum3d_ros.plumbing.topic_table import BODY_FRAME, WORLD_FRAME
+from pendulum3d_ros.ros.cdr_templates import Template
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint

@@ -20,9 +20,10 @@ import os
 from pathlib import Path
 from typing import Dict, List, Mapping, Tuple
 
-from pendulum3d_ros.core import config, run_spec
-from pendulum3d_ros.core.plant_loop import Mode
-from pendulum3d_ros.core.run_spec import RunSpec
+from pendulum3d_ros.core import config
+from pendulum3d_ros.core.node_param_table import Mode
+from pendulum3d_ros.plumbing import run_spec
+from pendulum3d_ros.plumbing.run_spec import RunSpec
 import yaml
 
 PACKAGE = 'pendulum3d_ros'

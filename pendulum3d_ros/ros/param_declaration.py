@@ -1,7 +1,7 @@
 """
 Declaring a node's parameters, with descriptors, ranges and read-only flags, from the core's.
 
-The parameters are the core's (`core.node_params`, the fields of its dataclasses): `specs`
+The parameters are the core's (`core.node_param_table`, the fields of its dataclasses): `specs`
 gives a node's, `declare` declares them all (rclpy enforces the ranges), `values` reads them
 back as a flat dict for the core's `*_from_values`. A node's own extra parameters (recorder,
 monitor) are `Spec`s too.
@@ -13,8 +13,8 @@ import re
 from typing import List, Optional, Sequence
 
 from pendulum3d_ros.core.exceptions import BadMessage, ParameterError
-from pendulum3d_ros.core.node_params import NODE_PARAMS
-from pendulum3d_ros.core.param import Param as Spec
+from pendulum3d_ros.core.node_param_table import NODE_PARAMS
+from pendulum3d_ros.core.param_field import Param as Spec
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.parameter import Parameter
 

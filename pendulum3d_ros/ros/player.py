@@ -11,21 +11,21 @@ DDS pads a serialized message to a multiple of 4 bytes, so a message a writer st
 and a recorder stores, it plays as it was.
 
 Pace: each message is due at an absolute wall deadline, ``t0 + (log_time - first) / rate``
-(`core.pace.Pace`); the player sleeps towards it (``time.sleep`` for all but the last
+(`bag.playback_clock.Pace`); the player sleeps towards it (``time.sleep`` for all but the last
 `SPIN_NS`, which it spins, since a sleep overshoots by 50-100 us) and publishes at once every
-message whose deadline has passed, so a late message makes none after it later. A thread
-reads the messages ahead (`Prefetch`, up to 64 MiB before the clock starts), so that reading a
-chunk makes no message late. How late each
-message went out is kept (`core.pace.Lateness`); at rates above 1 the report gives the rate
-achieved (bag time played over wall time), which is what the machine could do.
+message whose deadline has passed, so a late message makes none after it later. A thread reads the
+messages ahead (`Prefetch`, up to 64 MiB before the clock starts), so that reading a chunk makes no
+message late. How late each message went out is kept (`bag.playback_clock.Lateness`); at rates
+above 1 the report gives the rate achieved (bag time played over wall time), which is what the
+machine could do.
 
 ``clock_hz`` publishes /clock at that wall rate with the bag's time (frozen while paused, never
-past the next message's log time), so that nodes with ``use_sim_time`` follow the playback;
-the recorded /clock, if any, is then left out. Space pauses and resumes when stdin is a
-terminal (`Keyboard`, a thread reading it in cbreak mode; the main loop applies the toggles).
-SIGINT and SIGTERM end the playback between two messages; the summary is of what was played.
-On a busy machine the pace is only as good as the CPU the player gets: ``realtime_priority``
-runs it under SCHED_FIFO (`node_main.run_at_realtime_priority`), as the loop's nodes can.
+past the next message's log time), so that nodes with ``use_sim_time`` follow the playback; the
+recorded /clock, if any, is then left out. Space pauses and resumes when stdin is a terminal
+(`Keyboard`, a thread reading it in cbreak mode; the main loop applies the toggles). SIGINT and
+SIGTERM end the playback between two messages; the summary is of what was played. On a busy machine
+the pace is only as good as the CPU the player gets: ``realtime_priority`` runs it under SCHED_FIFO
+(`node_process.scheduling.run_at_realtime_priority`), as the loop's nodes can.
 
 At the end the player waits (up to ``ack_timeout``) until every reliable subscriber has
 acknowledged what was published, so that the last messages reach a recorder before the
@@ -49,11 +49,11 @@ from typing import Dict, List, Optional
 
 from pendulum3d_ros import bag
 from pendulum3d_ros.bag.convert import full_name, window
+from pendulum3d_ros.bag.playback_clock import Lateness, Pace
 from pendulum3d_ros.core.exceptions import BagError, ParameterError
-from pendulum3d_ros.core.pace import Lateness, Pace
 from pendulum3d_ros.ros import environment, qos
-from pendulum3d_ros.ros.convert import clock_bytes, message_class
-from pendulum3d_ros.ros.node_main import run_at_realtime_priority
+from pendulum3d_ros.ros.msg_convert import clock_bytes, message_class
+from pendulum3d_ros.ros.node_process.scheduling import run_at_realtime_priority
 import rclpy
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidTopicNameException

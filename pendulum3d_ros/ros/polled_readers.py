@@ -20,7 +20,7 @@ class PolledReaders:
 
     Both are listeners that must see every sample: after each batch they report how far they
     have taken the per-step topics (`report_progress`), which the lockstep plant waits for
-    (core.flow). `took(key, data)` notes the newest message of a reader.
+    (plumbing.back_pressure). `took(key, data)` notes the newest message of a reader.
     """
 
     polled: dict

@@ -7,11 +7,11 @@ STOP_ORDER, each node with SIGTERM (killed if it hangs). SIGTERM rather than SIG
 still starting Python, before it has handlers, then ends at once (-15, an interruption),
 where SIGINT raised a KeyboardInterrupt inside the interpreter's start-up (exit 1).
 
-Each ends with the supervisor, whatever ends it (node_main.end_with_launcher; the supervisor's
-pid is in LAUNCHER_ENV). Every process is told the run's reports folder
-(`final_report.REPORTS_ENV`), where each node writes its final report as it ends; `pendulum3d
-run` reads them from there, whatever the log format (`RCUTILS_CONSOLE_OUTPUT_FORMAT`) makes of
-the log lines.
+Each ends with the supervisor, whatever ends it (node_process.signals.end_with_launcher; the
+supervisor's pid is in LAUNCHER_ENV). Every process is told the run's reports folder
+(`final_report.REPORTS_ENV`), where each node writes its final report as it ends; `pendulum3d run`
+reads them from there, whatever the log format (`RCUTILS_CONSOLE_OUTPUT_FORMAT`) makes of the log
+lines.
 """
 
 import os
@@ -22,12 +22,14 @@ import time
 from typing import Dict, List, Optional
 
 from pendulum3d_ros.ros import environment, final_report
-from pendulum3d_ros.ros.node_main import DUMP_SIGNAL, LAUNCHER_ENV, normal_scheduling
+from pendulum3d_ros.ros.node_process.scheduling import normal_scheduling
+from pendulum3d_ros.ros.node_process.signals import LAUNCHER_ENV
+from pendulum3d_ros.ros.node_process.stack_dumps import DUMP_SIGNAL
 from pendulum3d_ros.ros.node_set import OVERRIDES, STOP_TIMEOUT
 
-#: Nodes whose process runs on idle CPU time (node_main.run_in_background): lifted to normal
-#: scheduling to stop, and one that still does not stop in time is killed without failing the
-#: run (it holds nothing the run needs).
+#: Nodes whose process runs on idle CPU time (node_process.scheduling.run_in_background): lifted to
+#: normal scheduling to stop, and one that still does not stop in time is killed without failing
+#: the run (it holds nothing the run needs).
 BACKGROUND = ('viz',)
 #: The order the set is ended in: the loop first, the recorder last (it takes what is still
 #: arriving before it closes the bag).

@@ -51,11 +51,12 @@ DIAGNOSTICS = LOOP
 # a monitor taking 0.5 ms per message (three times the step) left the loop's rate as it was
 # and lost over half the samples with keep last 100, none of those it had time to take with
 # keep all. Writers stay keep-last: in lockstep the loop waits for its listeners' progress
-# (core.flow), so a stuck listener holds it back only while it is on the graph.
+# (plumbing.back_pressure), so a stuck listener holds it back only while it is on the graph.
 LISTENER = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
-# _progress: each listener's report of how far it has taken the loop's topics (core.flow).
+# _progress: each listener's report of how far it has taken the loop's topics
+# (plumbing.back_pressure).
 PROGRESS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
@@ -77,7 +78,7 @@ VIEW = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY,
                   reliability=ReliabilityPolicy.RELIABLE,
                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-# The QoS names of the topic table (pendulum3d_ros.core.topics).
+# The QoS names of the topic table (pendulum3d_ros.plumbing.topic_table).
 PROFILES = {'loop': LOOP, 'command': COMMAND, 'diagnostics': DIAGNOSTICS, 'latched': LATCHED,
             'clock': CLOCK, 'view': VIEW}
 

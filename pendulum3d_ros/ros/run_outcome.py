@@ -12,7 +12,7 @@ from pathlib import Path
 import signal
 from typing import Dict, List, Optional
 
-from pendulum3d_ros.core.plant_loop import Mode
+from pendulum3d_ros.core.node_param_table import Mode
 from pendulum3d_ros.core.simulation import describe, dt_nanoseconds
 from pendulum3d_ros.core.summary import law_list, summary_of, unjoined_steps
 from pendulum3d_ros.ros.node_set import NodeSet, STOP_TIMEOUT

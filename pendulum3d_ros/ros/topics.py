@@ -1,8 +1,8 @@
-"""The topic table of `pendulum3d_ros.core.topics` with message classes and QoS profiles."""
+"""The topic table of `pendulum3d_ros.plumbing.topic_table`, with message classes and QoS."""
 
-from pendulum3d_ros.core.topics import topic
+from pendulum3d_ros.plumbing.topic_table import topic
 from pendulum3d_ros.ros import qos
-from pendulum3d_ros.ros.convert import message_class
+from pendulum3d_ros.ros.msg_convert import message_class
 
 
 def message_type(name: str):

@@ -7,7 +7,8 @@ from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.node_process.executor import make_executor, SPIN_PERIOD
 from pendulum3d_ros.ros.node_process.scheduling import run_at_realtime_priority, run_in_background
-from pendulum3d_ros.ros.node_process.signals import end_with_launcher, note_stop_signals, stop_signal_came
+from pendulum3d_ros.ros.node_process.signals import (end_with_launcher, note_stop_signals,
+                                                     stop_signal_came)
 from pendulum3d_ros.ros.node_process.stack_dumps import bound_the_end, enable_stack_dumps
 import rclpy
 from rclpy.executors import ExternalShutdownException

@@ -8,7 +8,7 @@ every topic. `pendulum3d run --composed` starts it instead of the three processe
 README's Speed section has what it buys on two cores).
 """
 
-from pendulum3d_ros.ros.node_main import run
+from pendulum3d_ros.ros.node_process.run import run
 from pendulum3d_ros.ros.nodes.controller import Controller
 from pendulum3d_ros.ros.nodes.plant import Plant
 from pendulum3d_ros.ros.nodes.reference import Reference

@@ -23,25 +23,27 @@ so no other process needs to read a per-step topic to summarize the run.
 
 from collections import Counter
 
-from pendulum3d_ros.core import config, jsonfile, node_params
+from pendulum3d_ros.core import config, node_param_table
 from pendulum3d_ros.core.control_step import ControlStep
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.summary import AnswerSummary, RunSummary
-from pendulum3d_ros.core.topics import SUMMARY_TOPIC
 from pendulum3d_ros.core.vec3 import norm
-from pendulum3d_ros.ros import convert, diagnostics, params, qos, topics
+from pendulum3d_ros.plumbing import jsonfile
+from pendulum3d_ros.plumbing.topic_table import SUMMARY_TOPIC
+from pendulum3d_ros.ros import diagnostics, msg_convert, param_declaration, qos, topics
 from pendulum3d_ros.ros.final_report import FinalReportFile
-from pendulum3d_ros.ros.node_main import run, SetNode
+from pendulum3d_ros.ros.node_process.run import run
+from pendulum3d_ros.ros.set_node import SetNode
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import String
 
-LAW_SPECS = node_params.law_params()
-SPECS = params.specs('controller')
+LAW_SPECS = node_param_table.law_params()
+SPECS = param_declaration.specs('controller')
 
 
-class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
+class Controller(FinalReportFile, param_declaration.ExplainedRefusals, Node, SetNode):
     """Answers each state with a torque (see module docstring)."""
 
     NODE_NAME = 'controller'
@@ -49,12 +51,12 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
     def __init__(self):
         super().__init__(self.NODE_NAME)
         self.init_done()
-        params.declare(self, SPECS)
-        values = params.values(self, SPECS)
+        param_declaration.declare(self, SPECS)
+        values = param_declaration.values(self, SPECS)
         self.model = config.plant_from_values(values)
         self.dt_ns = dt_nanoseconds(config.time_step(values))
         self.plot_period = values['plot_period']
-        convert.command_template(values['command_batch'])     # built now, not in the loop
+        msg_convert.command_template(values['command_batch'])     # built now, not in the loop
         self.realtime_priority = values['realtime_priority']
         self.step = ControlStep(config.controller_from_values(values), self.model)
         self.answered = AnswerSummary(RunSummary(self.step.config.gptsmc.T_c,
@@ -95,8 +97,8 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
 
     def on_state(self, msg) -> None:
         try:
-            ns, p, w = convert.state_from_bytes(msg)
-            params.check_lead(self, ns, 'state')
+            ns, p, w = msg_convert.state_from_bytes(msg)
+            param_declaration.check_lead(self, ns, 'state')
         except ValueError as error:
             self.reject(error)
             return
@@ -108,8 +110,8 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
 
     def on_command(self, msg) -> None:
         try:
-            commands = convert.command_from_bytes(msg)
-            params.check_lead(self, commands[-1][0], 'command')
+            commands = msg_convert.command_from_bytes(msg)
+            param_declaration.check_lead(self, commands[-1][0], 'command')
         except ValueError as error:
             self.reject(error)
             return
@@ -117,7 +119,7 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
                       for answer in self.step.add_command(ns, command)])
 
     def reject(self, error) -> None:
-        self.rejected[convert.reason(error)] += 1
+        self.rejected[msg_convert.reason(error)] += 1
         self.get_logger().warning(
             f'ignoring message ({sum(self.rejected.values())} so far): {error}',
             throttle_duration_sec=1.0)
@@ -154,18 +156,18 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
                 self.anchored_ns = answer.ns
             ns, out = answer.ns, answer.output
             self.max_torque = max(self.max_torque, norm(out.u))
-            torque = convert.torque_bytes(ns, out.u)
+            torque = msg_convert.torque_bytes(ns, out.u)
             self.torque_pub.publish(torque)
             self.last_answer = (self.last_state, torque)
             pubs = self.diagnostic_pubs
-            pubs['x1'].publish(convert.vector_bytes(ns, out.x1))
-            pubs['s'].publish(convert.vector_bytes(ns, out.s))
+            pubs['x1'].publish(msg_convert.vector_bytes(ns, out.x1))
+            pubs['s'].publish(msg_convert.vector_bytes(ns, out.s))
             self.answered.add(ns, out.x1, out.s, out.u)
             self.s_norm = norm(out.s)
-            if params.plot_step(ns, self.dt_ns, self.plot_period):
+            if param_declaration.plot_step(ns, self.dt_ns, self.plot_period):
                 self.summary_pub.publish(String(data=jsonfile.compact(self.answered.report())))
-                pubs['x2'].publish(convert.vector_bytes(ns, out.x2))
-                pubs['error_norm'].publish(convert.vector_bytes(
+                pubs['x2'].publish(msg_convert.vector_bytes(ns, out.x2))
+                pubs['error_norm'].publish(msg_convert.vector_bytes(
                     ns, (norm(out.x1), norm(out.x2), norm(out.s))))
         if self.step.lost_commands > self.lost_commands:
             self.lost_commands = self.step.lost_commands

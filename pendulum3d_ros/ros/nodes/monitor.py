@@ -11,15 +11,15 @@ With `keep_samples` (the tests and the benchmark, which compare every sample wit
 simulator) it also keeps every sample of the `WATCHED` topics keyed by stamp. Those readers
 are not dispatched message by message: the launcher calls `take`, which empties them in one
 go (as the recorder does), between its turns of the executor, and reports how far it has
-taken them (the lockstep plant then waits for it as for a recorder: core.flow).
+taken them (the lockstep plant then waits for it as for a recorder: plumbing.back_pressure).
 """
 
 import json
 from typing import Dict, List, Optional
 
-from pendulum3d_ros.core.topics import PER_STEP, SUMMARY_TOPIC
-from pendulum3d_ros.ros import convert, qos, topics
-from pendulum3d_ros.ros.node_main import PolledReaders, take_waiting
+from pendulum3d_ros.plumbing.topic_table import PER_STEP, SUMMARY_TOPIC
+from pendulum3d_ros.ros import msg_convert, qos, topics
+from pendulum3d_ros.ros.polled_readers import PolledReaders, take_waiting
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
@@ -78,12 +78,12 @@ class Monitor(PolledReaders, Node):
     def on_message(self, name: str, msg) -> None:
         try:
             if name == 'state':
-                ns, p, w = convert.state_from_bytes(msg)
+                ns, p, w = msg_convert.state_from_bytes(msg)
                 value = (p, w)
             elif name == 'torque':
-                ns, value = convert.torque_from_bytes(msg)
+                ns, value = msg_convert.torque_from_bytes(msg)
             else:
-                ns, value = convert.vector_from_bytes(msg)
+                ns, value = msg_convert.vector_from_bytes(msg)
         except ValueError:                   # the nodes refuse it too; the run goes on
             self.bad_messages += 1
             return

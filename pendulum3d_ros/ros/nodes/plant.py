@@ -2,36 +2,40 @@
 The `plant` node: integrates the 3D pendulum and publishes its state and the sim clock.
 
 Its loop (lockstep, paced lockstep, real time; timeouts, the zero-torque fallback, refused
-torques, back-pressure from the listeners) is `core.plant_loop.PlantLoop`; the node wires it:
+torques, back-pressure from the listeners) is `plumbing.plant_loop.PlantLoop`; the node wires it:
 the torque and `_progress` subscriptions and the watchdog timer call the loop, and the loop
 publishes through the node (`LoopIO`). Until its subscribers have matched the plant waits:
 the controller, and the recorders and monitors it is told to wait for. Counts are
 logged every `report_period`, sent as loop health on /diagnostics every second
 (`ros.diagnostics`: steps, rate achieved, on-time fraction, late and missing torques) and, at
 the end, in the node's final report (`ros/final_report.py`), which `pendulum3d run` reads,
-with the scheduling the process got (`realtime_priority` > 0 asks for SCHED_FIFO: node_main).
+with the scheduling the process got (`realtime_priority` > 0 asks for SCHED_FIFO: node_process).
 """
 
 from dataclasses import replace
 
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.controllers import parse_enum
-from pendulum3d_ros.core.plant_loop import LoopIO, Mode, PlantLoop
+from pendulum3d_ros.core.node_param_table import Mode
 from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
-from pendulum3d_ros.core.topics import PROGRESS_TOPIC, SUMMARY_TOPIC, WORLD_FRAME
-from pendulum3d_ros.ros import convert, diagnostics, params, qos, topics
+from pendulum3d_ros.plumbing.plant_loop import LoopIO, PlantLoop
+from pendulum3d_ros.plumbing.topic_table import PROGRESS_TOPIC, SUMMARY_TOPIC, WORLD_FRAME
+from pendulum3d_ros.ros import diagnostics, msg_convert, param_declaration, qos, topics
 from pendulum3d_ros.ros.final_report import FinalReportFile
-from pendulum3d_ros.ros.node_main import run, scheduling, SetNode, stop_if_asked
+from pendulum3d_ros.ros.node_process.run import run
+from pendulum3d_ros.ros.node_process.scheduling import scheduling
+from pendulum3d_ros.ros.node_process.signals import stop_if_asked
+from pendulum3d_ros.ros.set_node import SetNode
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Header
 
 # The writers keep qos.HISTORY messages: the loop stays two thirds of that ahead at most.
 SPECS = [replace(s, high=qos.HISTORY * 2 // 3) if s.name == 'listener_window' else s
-         for s in params.specs('plant')]
+         for s in param_declaration.specs('plant')]
 
 
-class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
+class Plant(FinalReportFile, param_declaration.ExplainedRefusals, Node, SetNode, LoopIO):
     """Publishes clock and state; applies torques through its `PlantLoop` (see the module)."""
 
     NODE_NAME = 'plant'
@@ -39,8 +43,8 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
     def __init__(self):
         super().__init__(self.NODE_NAME)
         self.init_done()
-        params.declare(self, SPECS)
-        values = params.values(self, SPECS)
+        param_declaration.declare(self, SPECS)
+        values = param_declaration.values(self, SPECS)
         self.params = config.plant_from_values(values)
         self.clock_period = values['clock_period']
         self.plot_period = values['plot_period']
@@ -81,17 +85,17 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
 
     def send_state(self, k: int, ns: int, x, seen=None) -> None:
         # The critical path first: what the sensor measures; the plots get the true attitude.
-        self.state_pub.publish(convert.state_bytes(ns, *(x if seen is None else seen)))
+        self.state_pub.publish(msg_convert.state_bytes(ns, *(x if seen is None else seen)))
         if k % self.clock_period == 0:
-            self.clock_pub.publish(convert.clock_bytes(ns))
-        if params.plot_step(ns, self.loop.dt_ns, self.plot_period):
-            self.mrp_pub.publish(convert.vector_bytes(ns, x[0], WORLD_FRAME))
-            self.disturbance_pub.publish(convert.vector_bytes(
+            self.clock_pub.publish(msg_convert.clock_bytes(ns))
+        if param_declaration.plot_step(ns, self.loop.dt_ns, self.plot_period):
+            self.mrp_pub.publish(msg_convert.vector_bytes(ns, x[0], WORLD_FRAME))
+            self.disturbance_pub.publish(msg_convert.vector_bytes(
                 ns, self.loop.actual.disturbance.at(ns * 1e-9)))
 
     def send_applied(self, k: int, ns: int, u) -> None:
-        if params.plot_step(ns, self.loop.dt_ns, self.plot_period):
-            self.applied_pub.publish(convert.vector_bytes(ns, u))
+        if param_declaration.plot_step(ns, self.loop.dt_ns, self.plot_period):
+            self.applied_pub.publish(msg_convert.vector_bytes(ns, u))
 
     def subscribers_ready(self) -> bool:
         """
@@ -142,14 +146,14 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
 
     def on_torque(self, msg) -> None:
         try:
-            ns, u = convert.torque_from_bytes(msg)
+            ns, u = msg_convert.torque_from_bytes(msg)
         except ValueError as error:
             self.loop.refuse(error)
             return
         self.loop.torque(ns, u)
 
     def on_progress(self, msg) -> None:
-        self.loop.progress(msg.frame_id, convert.stamp_to_ns(msg.stamp))
+        self.loop.progress(msg.frame_id, msg_convert.stamp_to_ns(msg.stamp))
 
     def watchdog(self) -> None:
         self.loop.tick(self.get_parameter('torque_timeout').value)
@@ -165,7 +169,7 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
 
     def final_report(self) -> dict:
         """Return the final report: the loop's counts and the process's scheduling."""
-        return {**self.loop.figures(), 'scheduling': scheduling()}
+        return {**self.loop.counts(), 'scheduling': scheduling()}
 
     def close(self) -> None:
         """Say what ran, also when stopped by a signal before the end (then the report)."""

@@ -16,31 +16,29 @@ node's namespace) and those whose full name the pattern matches (``re.search``).
 part starting with ``_``) are left out unless named in ``topics``.
 
 How: one subscription per topic with ``raw=True``, so messages stay CDR bytes and nothing is
-decoded on the hot path, and no executor dispatches them: every ``POLL_PERIOD`` the spin loop
-takes every message waiting in every reader (`Recorder.take`), so the recorder wakes a hundred
-times a second instead of once per message (the executor's per-message dispatch was 61 % of its
-time); the executor runs its timers and parameter services. A subscription's QoS follows the
-publishers' offers as rosbag2's ``adapt_request_to_offers`` does: reliable when every publisher
-offers reliable (else best effort), transient local when every publisher offers it (so a
-latched topic such as ``active_controller`` is received even if published before the recorder
-started). Unlike
-rosbag2 (keep last 10) the history keeps all by default (``queue_depth`` 0): messages from
-reliable publishers queue up in a lagging recorder's reader instead of being replaced (a burst
-of 15 000 at 5 000 per second was recorded whole; with keep last 1000 about a tenth was lost);
-``queue_depth`` N keeps the last N.
-The offers and the publishers' type hash go into the channel metadata. A recorder that did not
-run for longer than ``STALL`` (stopped, or starved by the machine's load) says so and counts
-it. After each take it reports on ``_progress`` the newest step it holds on every per-step
-topic (state, torque, x1, s): in lockstep the plant waits for it (`core.flow`), so nothing
-is lost whatever the load. In real time the loop does not wait; the publishers keep the last
-`qos.HISTORY` messages of a topic for a reader that has not received them (about three
-seconds at 1 kHz), and what a recorder starved for longer loses is counted exactly, per
-topic: DDS's message-lost status of each reader (polled every flush period and at the end,
-not through the executor: rclpy's EventsExecutor deadlocked taking it) counts those it will
-never deliver; they are logged as an error and in the final report's ``lost``. A publisher
-that appears later and could not match the subscription (best effort, or volatile, beside a
-reliable or transient local one) is found at the next look: the topic is subscribed again
-with the weaker QoS, said in the log and counted in the final report.
+decoded on the hot path, and no executor dispatches them: every ``POLL_PERIOD`` the spin loop takes
+every message waiting in every reader (`Recorder.take`), so the recorder wakes a hundred times a
+second instead of once per message (the executor's per-message dispatch was 61 % of its time); the
+executor runs its timers and parameter services. A subscription's QoS follows the publishers'
+offers as rosbag2's ``adapt_request_to_offers`` does: reliable when every publisher offers reliable
+(else best effort), transient local when every publisher offers it (so a latched topic such as
+``active_controller`` is received even if published before the recorder started). Unlike rosbag2
+(keep last 10) the history keeps all by default (``queue_depth`` 0): messages from reliable
+publishers queue up in a lagging recorder's reader instead of being replaced (a burst of 15 000 at
+5 000 per second was recorded whole; with keep last 1000 about a tenth was lost); ``queue_depth`` N
+keeps the last N. The offers and the publishers' type hash go into the channel metadata. A recorder
+that did not run for longer than ``STALL`` (stopped, or starved by the machine's load) says so and
+counts it. After each take it reports on ``_progress`` the newest step it holds on every per-step
+topic (state, torque, x1, s): in lockstep the plant waits for it (`plumbing.back_pressure`), so
+nothing is lost whatever the load. In real time the loop does not wait; the publishers keep the
+last `qos.HISTORY` messages of a topic for a reader that has not received them (about three seconds
+at 1 kHz), and what a recorder starved for longer loses is counted exactly, per topic: DDS's
+message-lost status of each reader (polled every flush period and at the end, not through the
+executor: rclpy's EventsExecutor deadlocked taking it) counts those it will never deliver; they are
+logged as an error and in the final report's ``lost``. A publisher that appears later and could not
+match the subscription (best effort, or volatile, beside a reliable or transient local one) is
+found at the next look: the topic is subscribed again with the weaker QoS, said in the log and
+counted in the final report.
 
 Scheduling: normal. Its main thread under SCHED_IDLE gave the loop more in short runs (20 s
 of real time: 92-93 % on time against 74-75 %) but lost most of a 30-minute soak (1.1 million
@@ -76,7 +74,7 @@ installed) only take note; between turns the spin loop sees it, keeps recording 
 still arriving (what publishers already sent and the reader had not yet taken) until nothing
 came for ``DRAIN_QUIET`` seconds, then closes the bag: the open chunk, the summary and index,
 the rosbag2 metadata record and metadata.yaml, holding every message received. It spins
-the nodes' executor (`node_main.make_executor`). After a SIGKILL the file is
+the nodes' executor (`node_process.executor.make_executor`). After a SIGKILL the file is
 readable up to its last written chunk (a chunk is closed every ``flush_period`` or when it
 reaches ``chunk_size``) and ``pendulum3d bag reindex DIR`` finishes it. A bag that cannot be
 written (disk full, its folder removed: checked at every flush) ends the recorder with exit
@@ -101,16 +99,17 @@ from pendulum3d_ros.bag import dump_qos_profiles
 from pendulum3d_ros.bag import has_leading_stamp
 from pendulum3d_ros.bag import leading_stamp_ns
 from pendulum3d_ros.bag.layout import write_layout
-from pendulum3d_ros.core import jsonfile
 from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.exceptions import Pendulum3dError
-from pendulum3d_ros.core.topics import PER_STEP
+from pendulum3d_ros.plumbing import jsonfile
+from pendulum3d_ros.plumbing.topic_table import PER_STEP
 from pendulum3d_ros.ros import diagnostics, environment, final_report
-from pendulum3d_ros.ros.convert import message_class
-from pendulum3d_ros.ros.node_main import (make_executor, PolledReaders, start_node_process,
-                                          take_waiting)
-from pendulum3d_ros.ros.node_main import return_free_memory
+from pendulum3d_ros.ros.msg_convert import message_class
+from pendulum3d_ros.ros.node_process.executor import make_executor
+from pendulum3d_ros.ros.node_process.memory import return_free_memory
+from pendulum3d_ros.ros.node_process.run import start_node_process
+from pendulum3d_ros.ros.polled_readers import PolledReaders, take_waiting
 from pendulum3d_ros.ros.qos import offered_qos_dict, policy_name, subscription_qos
 from rcl_interfaces.msg import FloatingPointRange
 from rcl_interfaces.msg import IntegerRange

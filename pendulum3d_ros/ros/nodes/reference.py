@@ -17,17 +17,18 @@ from pendulum3d_ros.core import config
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.reference import batches_due
 from pendulum3d_ros.core.simulation import dt_nanoseconds
-from pendulum3d_ros.core.topics import WORLD_FRAME
-from pendulum3d_ros.ros import convert, params, topics
+from pendulum3d_ros.plumbing.topic_table import WORLD_FRAME
+from pendulum3d_ros.ros import msg_convert, param_declaration, topics
 from pendulum3d_ros.ros.final_report import FinalReportFile
-from pendulum3d_ros.ros.node_main import run, SetNode
+from pendulum3d_ros.ros.node_process.run import run
+from pendulum3d_ros.ros.set_node import SetNode
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-SPECS = params.specs('reference')
+SPECS = param_declaration.specs('reference')
 
 
-class Reference(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
+class Reference(FinalReportFile, param_declaration.ExplainedRefusals, Node, SetNode):
     """Publishes `command` and `command_mrp` ahead of the plant's clock."""
 
     NODE_NAME = 'reference'
@@ -35,14 +36,14 @@ class Reference(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
     def __init__(self):
         super().__init__(self.NODE_NAME)
         self.init_done()
-        params.declare(self, SPECS)
-        values = params.values(self, SPECS)
+        param_declaration.declare(self, SPECS)
+        values = param_declaration.values(self, SPECS)
         self.reference = config.reference_from_values(values)
         self.dt_ns = dt_nanoseconds(config.time_step(values))
         self.plot_period = values['plot_period']
         self.batch = values['command_batch']
         self.lead_ns = (values['clock_period'] + 2 * self.batch) * self.dt_ns
-        convert.command_template(self.batch)       # built now, not in the loop
+        msg_convert.command_template(self.batch)       # built now, not in the loop
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.command_pub = topics.create_publisher(self, 'command')
         self.mrp_pub = topics.create_publisher(self, 'command_mrp')
@@ -55,7 +56,7 @@ class Reference(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
         updates = {p.name: p.value for p in changed if p.name in names}
         if not updates:
             return SetParametersResult(successful=True)
-        values = {**params.values(self, SPECS), **updates}
+        values = {**param_declaration.values(self, SPECS), **updates}
         try:
             self.reference = config.reference_from_values(values)
         except ParameterError as error:
@@ -63,17 +64,17 @@ class Reference(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
         return SetParametersResult(successful=True)
 
     def on_clock(self, msg) -> None:
-        self.send_due(convert.stamp_to_ns(msg.clock))
+        self.send_due(msg_convert.stamp_to_ns(msg.clock))
 
     def send_due(self, ns: int) -> None:
         """Send the batches due at sim time `ns` (core.reference.batches_due)."""
         for start in batches_due(self.sent, ns, self.lead_ns, self.dt_ns, self.batch):
             stamps = [start + j * self.dt_ns for j in range(self.batch)]
             commands = [self.reference.at(stamp * 1e-9) for stamp in stamps]
-            self.command_pub.publish(convert.command_bytes(start, commands, self.dt_ns))
+            self.command_pub.publish(msg_convert.command_bytes(start, commands, self.dt_ns))
             for stamp, command in zip(stamps, commands):
-                if params.plot_step(stamp, self.dt_ns, self.plot_period):
-                    self.mrp_pub.publish(convert.vector_bytes(stamp, command.p, WORLD_FRAME))
+                if param_declaration.plot_step(stamp, self.dt_ns, self.plot_period):
+                    self.mrp_pub.publish(msg_convert.vector_bytes(stamp, command.p, WORLD_FRAME))
             self.sent = (start, stamps[-1])
             self.batches += 1
 

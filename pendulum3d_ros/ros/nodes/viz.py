@@ -9,14 +9,14 @@ commanded attitude, the torque as an arrow at the centre of mass, gravity pointi
 `viz/body` (geometry_msgs/TransformStamped world → body). A TransformStamped topic rather than /tf:
 Foxglove's 3D panel reads transforms from either, and tf2_msgs has no wheel on the pip path.
 
-The first frame is drawn at start, at t = 0 from the initial state (`initial.euler123_deg`),
-before the loop runs; both topics are transient local (`qos.VIEW`), so a reader matching later
-(a recorder, a live view) has the world frame and the scene from the first instant. With
-`every_frame` (a recorded lockstep run) the readers keep all, each frame due is drawn with the
-torque and command of its own stamp (waiting for the torque), and the node reports how far it
-has drawn on `_progress`, as a recorder does (`core.flow`): the loop waits for the view, so the
-bag holds every frame, the same ones each run. Otherwise the paragraphs below hold, and a
-frame due but not drawn is counted (`frames_dropped`, final report).
+The first frame is drawn at start, at t = 0 from the initial state (`initial.euler123_deg`), before
+the loop runs; both topics are transient local (`qos.VIEW`), so a reader matching later (a
+recorder, a live view) has the world frame and the scene from the first instant. With `every_frame`
+(a recorded lockstep run) the readers keep all, each frame due is drawn with the torque and command
+of its own stamp (waiting for the torque), and the node reports how far it has drawn on
+`_progress`, as a recorder does (`plumbing.back_pressure`): the loop waits for the view, so the bag
+holds every frame, the same ones each run. Otherwise the paragraphs below hold, and a frame due but
+not drawn is counted (`frames_dropped`, final report).
 
 Off the critical path. Its process runs under SCHED_IDLE (`background`): only on CPU time
 the loop leaves, so its wake-ups never preempt the loop's processes (doc/decisions/0007). A
@@ -44,20 +44,23 @@ from geometry_msgs.msg import Point, TransformStamped
 from pendulum3d_ros.bag.schema import leading_stamp_ns
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.attitude import euler123_to_mrp, mrp_to_quat
-from pendulum3d_ros.core.scene import pose, to_world, TORQUE_SCALE
-from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
 from pendulum3d_ros.core.vec3 import add, norm, scale
-from pendulum3d_ros.ros import convert, diagnostics, params, qos, topics
+from pendulum3d_ros.plumbing.scene import pose, to_world, TORQUE_SCALE
+from pendulum3d_ros.plumbing.topic_table import BODY_FRAME, WORLD_FRAME
+from pendulum3d_ros.ros import diagnostics, msg_convert, param_declaration, qos, topics
+from pendulum3d_ros.ros.cdr_templates import Template
 from pendulum3d_ros.ros.final_report import FinalReportFile
-from pendulum3d_ros.ros.node_main import PolledReaders, run, SetNode, stop_if_asked
-from pendulum3d_ros.ros.node_main import take_waiting
-from pendulum3d_ros.ros.wire import Template
+from pendulum3d_ros.ros.node_process.run import run
+from pendulum3d_ros.ros.node_process.signals import stop_if_asked
+from pendulum3d_ros.ros.polled_readers import PolledReaders
+from pendulum3d_ros.ros.polled_readers import take_waiting
+from pendulum3d_ros.ros.set_node import SetNode
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-SPECS = params.specs('viz')
+SPECS = param_declaration.specs('viz')
 _AXIS_COLOURS = ((0.9, 0.2, 0.2), (0.2, 0.8, 0.2), (0.2, 0.4, 0.95))
 _GHOST = 0.3        # alpha of the commanded attitude
 _XYZ = 'xyz'
@@ -77,15 +80,15 @@ class Viz(PolledReaders, FinalReportFile, Node, SetNode):
     """Publishes `viz/markers` and `viz/body` at `rate` Hz of sim time."""
 
     NODE_NAME = 'viz'
-    background = True       # SCHED_IDLE (node_main.run_in_background)
+    background = True       # SCHED_IDLE (node_process.scheduling.run_in_background)
 
     def __init__(self):
         self.polled = {}            # topic name -> reader (PolledReaders), no executor's
         super().__init__(self.NODE_NAME,
                          parameter_overrides=[Parameter('use_sim_time', value=False)])
         self.init_done()
-        params.declare(self, SPECS)
-        values = params.values(self, SPECS)
+        param_declaration.declare(self, SPECS)
+        values = param_declaration.values(self, SPECS)
         self.r_cm = tuple(config.plant_from_values(values).r_cm)
         self.period_ns = max(1, round(1e9 / values['rate']))
         self.poll_s = 1.0 / values['poll_rate']
@@ -142,11 +145,11 @@ class Viz(PolledReaders, FinalReportFile, Node, SetNode):
             self.next_ns = 0
         if ns >= self.next_ns:
             try:
-                p = convert.vector_from_bytes(data)[1]
+                p = msg_convert.vector_from_bytes(data)[1]
                 torque = _at(self.tables['applied_torque'], ns)
                 command = _at(self.tables['command_mrp'], ns)
-                u = convert.vector_from_bytes(torque)[1] if torque else (0.0, 0.0, 0.0)
-                p_c = convert.vector_from_bytes(command)[1] if command else p
+                u = msg_convert.vector_from_bytes(torque)[1] if torque else (0.0, 0.0, 0.0)
+                p_c = msg_convert.vector_from_bytes(command)[1] if command else p
             except ValueError as error:
                 self.get_logger().warning(f'not shown: {error}')
             else:
@@ -260,7 +263,7 @@ def _paths(index: int, shape: Shape) -> list:
 def scene_template(r_cm) -> Template:
     """Return the MarkerArray template of `scene`: stamps, positions and points replaceable."""
     shapes = scene((0.1, 0.2, 0.3), (0.3, 0.2, 0.1), (1.0, 2.0, 3.0), r_cm)
-    prototype = MarkerArray(markers=[marker(i, s, convert.ns_to_stamp(1)) for i, s in
+    prototype = MarkerArray(markers=[marker(i, s, msg_convert.ns_to_stamp(1)) for i, s in
                                      enumerate(shapes)])
     return Template(prototype, [path for i, s in enumerate(shapes) for path in _paths(i, s)])
 
