@@ -325,7 +325,7 @@ def test_the_same_prototype_always_gives_the_same_bytes():
 
 
 def test_importing_convert_builds_no_template():
-    code = ('from pendulum3d_ros.ros import convert as c\n'
+    code = ('from pendulum3d_ros.ros import msg_convert as c\n'
             'print(sum(f.cache_info().currsize for f in (c.state_template, c.torque_template, '
             'c.vector_template, c.clock_template, c.command_template)), '
             'len(c._COMMAND_BY_LENGTH))\n')
