@@ -1,12 +1,11 @@
 """
 Conversions between ROS messages and the core's plain tuples; stamps as integer ns.
 
-Each per-step topic comes two ways: as a message object (`state_to_msg`, `state_from_msg`,
-...) and as its serialized bytes (`state_bytes`, `state_from_bytes`, ...), which the nodes
-publish and take without building message objects (see `wire.py`). Both give the same bytes
-and the same values; the reading side refuses what is not finite or not a rotation. The
-readings of message objects are the core's (`plumbing.messages`), which the offline replay of a
-recording uses too.
+Each per-step topic comes two ways: as a message object (`state_to_msg`, `state_from_msg`, ...) and
+as its serialized bytes (`state_bytes`, `state_from_bytes`, ...), which the nodes publish and take
+without building message objects (see `cdr_templates.py`). Both give the same bytes and the same
+values; the reading side refuses what is not finite or not a rotation. The readings of message
+objects are the plumbing's (`plumbing.messages`), which the offline replay of a recording uses too.
 """
 
 import functools
@@ -101,7 +100,7 @@ def message_class(type_name: str):
         raise BagError(f'message type {type_name} is not installed') from None
 
 
-# --- the per-step topics as bytes (see wire.py) -------------------------------------------
+# --- the per-step topics as bytes (see cdr_templates.py) -----------------------------------------
 
 _STAMP = ('header.stamp.sec', 'header.stamp.nanosec')
 _XYZ = ('x', 'y', 'z')

@@ -98,8 +98,8 @@ class Viz(PolledReaders, FinalReportFile, Node, SetNode):
         self.drawn = self.dropped = 0
         self.drawn_ns = 0             # the sim time of the last frame drawn
         self.tables = {name: {} for name in _READ}      # topic -> {stamp ns: message}
-        # Messages as bytes from templates (wire.py): building a MarkerArray each time took
-        # more of the node's time than anything else.
+        # Messages as bytes from templates (cdr_templates.py): building a MarkerArray each time
+        # took more of the node's time than anything else.
         self.scene = scene_template(self.r_cm)
         self.transform = body_template()
         self.markers = topics.create_publisher(self, 'viz/markers')
