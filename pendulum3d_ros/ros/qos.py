@@ -50,11 +50,12 @@ DIAGNOSTICS = LOOP
 # `depth` samples behind loses the oldest from its queue, and the writer does not wait for it;
 # keep all loses none of those the reader has time to take (doc/decisions/0022). Writers
 # stay keep-last: in lockstep the loop waits for its listeners' progress
-# (core.flow), so a stuck listener holds it back only while it is on the graph.
+# (plumbing.back_pressure), so a stuck listener holds it back only while it is on the graph.
 LISTENER = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
-# _progress: each listener's report of how far it has taken the loop's topics (core.flow).
+# _progress: each listener's report of how far it has taken the loop's topics
+# (plumbing.back_pressure).
 PROGRESS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
@@ -76,7 +77,7 @@ VIEW = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY,
                   reliability=ReliabilityPolicy.RELIABLE,
                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-# The QoS names of the topic table (pendulum3d_ros.core.topics).
+# The QoS names of the topic table (pendulum3d_ros.plumbing.topic_table).
 PROFILES = {'loop': LOOP, 'command': COMMAND, 'diagnostics': DIAGNOSTICS, 'latched': LATCHED,
             'clock': CLOCK, 'view': VIEW}
 
