@@ -52,9 +52,9 @@ TEMPLATES = {'state': msg_convert.state_template, 'torque': msg_convert.torque_t
 
 
 def vector_msg(ns: int, v, frame: str = 'body') -> Vector3Stamped:
-    """Return the Vector3Stamped that `convert.vector_bytes(ns, v, frame)` must serialize."""
+    """Return the Vector3Stamped that `msg_convert.vector_bytes(ns, v, frame)` must serialize."""
     msg = Vector3Stamped()
-    msg.header.stamp = convert.ns_to_stamp(ns)
+    msg.header.stamp = msg_convert.ns_to_stamp(ns)
     msg.header.frame_id = frame
     msg.vector.x, msg.vector.y, msg.vector.z = v
     return msg
@@ -115,13 +115,13 @@ def test_rclpy_reads_each_per_step_message_as_the_message_object(trial):
     ns, p, w, u = random_ns(), random_mrp(), random_vec(5), random_vec(80)
     commands, dt_ns = random_commands()
     pairs = [
-        (convert.state_bytes(ns, p, w), convert.state_to_msg(ns, p, w)),
-        (convert.torque_bytes(ns, u), convert.torque_msg(ns, u)),
-        (convert.vector_bytes(ns, u), vector_msg(ns, u)),
-        (convert.vector_bytes(ns, p, 'world'), vector_msg(ns, p, 'world')),
-        (convert.command_bytes(ns, commands, dt_ns),
-         convert.command_to_msg(ns, commands, dt_ns)),
-        (convert.clock_bytes(ns), Clock(clock=convert.ns_to_stamp(ns))),
+        (msg_convert.state_bytes(ns, p, w), msg_convert.state_to_msg(ns, p, w)),
+        (msg_convert.torque_bytes(ns, u), msg_convert.torque_msg(ns, u)),
+        (msg_convert.vector_bytes(ns, u), vector_msg(ns, u)),
+        (msg_convert.vector_bytes(ns, p, 'world'), vector_msg(ns, p, 'world')),
+        (msg_convert.command_bytes(ns, commands, dt_ns),
+         msg_convert.command_to_msg(ns, commands, dt_ns)),
+        (msg_convert.clock_bytes(ns), Clock(clock=msg_convert.ns_to_stamp(ns))),
     ]
     for data, msg in pairs:
         # rclpy leaves alignment padding as it finds it in memory, so its bytes may differ
@@ -138,14 +138,13 @@ def test_reading_rclpys_bytes_gives_the_values_back(trial):
         bytes(serialize_message(msg_convert.state_to_msg(ns, p, w))))
     assert state == msg_convert.state_from_msg(msg_convert.state_to_msg(ns, p, w))
     assert state[0] == ns and max(abs(a - b) for a, b in zip(state[1], p)) < 1e-12
-    assert convert.torque_from_bytes(bytes(serialize_message(convert.torque_msg(ns, u)))) == (
-        ns, u)
-    assert convert.vector_from_bytes(bytes(serialize_message(vector_msg(ns, u)))) == (
-        ns, u)
-    msg = convert.command_to_msg(ns, commands, dt_ns)
-    convert.command_template(len(commands))          # as the nodes learn theirs
-    read = convert.command_from_bytes(bytes(serialize_message(msg)))
-    assert read == convert.command_from_msg(msg)
+    assert msg_convert.torque_from_bytes(
+        bytes(serialize_message(msg_convert.torque_msg(ns, u)))) == (ns, u)
+    assert msg_convert.vector_from_bytes(bytes(serialize_message(vector_msg(ns, u)))) == (ns, u)
+    msg = msg_convert.command_to_msg(ns, commands, dt_ns)
+    msg_convert.command_template(len(commands))          # as the nodes learn theirs
+    read = msg_convert.command_from_bytes(bytes(serialize_message(msg)))
+    assert read == msg_convert.command_from_msg(msg)
     assert [stamp for stamp, _ in read] == [ns + j * dt_ns for j in range(len(commands))]
     assert [(c.w, c.w_dot) for _, c in read] == [(c.w, c.w_dot) for c in commands]
     assert max(abs(a - b) for (_, c), given in zip(read, commands)
@@ -271,11 +270,11 @@ def test_the_per_step_bytes_are_rosbags_bytes(trial):
     assert msg_convert.state_bytes(ns, p, w) == rosbags_bytes(msg_convert.state_to_msg(ns, p, w))
     assert msg_convert.torque_bytes(ns, u) == rosbags_bytes(msg_convert.torque_msg(ns, u))
     for frame in ('body', 'world'):
-        assert convert.vector_bytes(ns, u, frame) == rosbags_bytes(
+        assert msg_convert.vector_bytes(ns, u, frame) == rosbags_bytes(
             vector_msg(ns, u, frame))
-    assert convert.command_bytes(ns, commands, dt_ns) == rosbags_bytes(
-        convert.command_to_msg(ns, commands, dt_ns))
-    assert convert.clock_bytes(ns) == rosbags_bytes(Clock(clock=convert.ns_to_stamp(ns)))
+    assert msg_convert.command_bytes(ns, commands, dt_ns) == rosbags_bytes(
+        msg_convert.command_to_msg(ns, commands, dt_ns))
+    assert msg_convert.clock_bytes(ns) == rosbags_bytes(Clock(clock=msg_convert.ns_to_stamp(ns)))
     # The viz node's messages, as its `show` writes them.
     shapes = viz.scene(p, random_mrp(), u, R_CM)
     stamp = (ns // NS, ns % NS)
