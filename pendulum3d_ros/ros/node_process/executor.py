@@ -14,9 +14,9 @@ def make_executor(context=None):
 
     rclpy's EventsExecutor (experimental in Jazzy, callbacks dispatched from rmw events in C++)
     rather than the SingleThreadedExecutor, which rebuilds a wait set in Python for every
-    callback: with it the lockstep loop runs about twice as many steps per second, each node
-    at about half the CPU per step (benchmarks/speed/lockstep.py). Spin it with `spin_once(timeout)`
-    in a loop (see `spin_until_done`): in rclpy 7.1.6 its `spin()` runs no callback at all and
+    callback, so that the lockstep loop runs more steps per second at less CPU per step
+    (`python -m benchmarks.speed.pingpong` compares them). Spin it with `spin_once(timeout)` in
+    a loop (see `spin_until_done`): in rclpy 7.1.6 its `spin()` runs no callback at all and
     holds the GIL until the process is killed.
     """
     return EventsExecutor(context=context)
