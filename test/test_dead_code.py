@@ -22,7 +22,8 @@ def _code() -> tuple:
         p.name for p in ROOT.glob('*.py')}
     tops = {t for t in tops if not t.startswith('.') and not t.endswith('.egg-info')
             and t not in ('build', 'install', 'log', TESTS, 'doc')}
-    return tuple(sorted(tops)) + ('doc/conf.py',)
+    return tuple(sorted(tops)) + tuple(str(p.relative_to(ROOT)) for p in sorted(
+        (ROOT / 'doc').glob('*.py')))
 
 
 CODE = _code()
