@@ -16,12 +16,12 @@ from pendulum3d_ros.bag.metadata import (_bag_metadata, _dump_yaml, _write_metad
                                          FileEntry, load_qos_profiles, SERIALIZATION_FORMAT)
 from pendulum3d_ros.bag.schema import installed_type_hash, schema_for
 from pendulum3d_ros.core.exceptions import BagError
-from pendulum3d_ros.core.run_spec import COMPRESSIONS
+from pendulum3d_ros.core.node_params import COMPRESSIONS, Recording
 
-#: Default chunk size in bytes (the MCAP C++ writer's default, used by rosbag2).
-DEFAULT_CHUNK_SIZE = 768 * 1024
-#: Default flush period in seconds: the most a hard kill can lose.
-DEFAULT_FLUSH_PERIOD = 1.0
+#: Default chunk size in bytes (the MCAP C++ writer's default, used by rosbag2): the recorder's.
+DEFAULT_CHUNK_SIZE = Recording.chunk_size
+#: Default flush period in seconds, the most a hard kill can lose: the recorder's.
+DEFAULT_FLUSH_PERIOD = Recording.flush_period
 #: Chunk compressions `BagWriter` offers: a run's (`RunSpec.compression`).
 _COMPRESSION_TYPES = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD}
 

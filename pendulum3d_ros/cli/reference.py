@@ -2,7 +2,7 @@
 The reference pages generated from the code: parameters, topics and the command line.
 
 The parameter tables come from what each node hands rclpy to declare (its `SPECS` through
-`ros.params.declare`, or its own declaring method), captured by a stand-in node, so they show
+`ros.params.declare`), captured by a stand-in node, so they show
 the names, types, defaults, ranges and flags rclpy really gets. The topic table is
 `core.topics.markdown_table`, the command-line reference each subcommand's `--help`.
 `python -m pendulum3d_ros.cli.reference --write doc/reference` regenerates the pages;
@@ -34,9 +34,6 @@ class _Declarations:
         for name, value, descriptor in parameters:
             self.declared.append((namespace + name, value, descriptor))
 
-    def declare_parameter(self, name, value=None, descriptor=None, **_):
-        self.declared.append((name, value, descriptor))
-
     def add_pre_set_parameters_callback(self, callback):
         pass
 
@@ -46,14 +43,7 @@ def declarations(node: str) -> List[Tuple[str, object, object]]:
     from pendulum3d_ros.ros import params
     module = importlib.import_module(f'pendulum3d_ros.ros.nodes.{node}')
     stand_in = _Declarations()
-    if hasattr(module, 'SPECS'):
-        params.declare(stand_in, module.SPECS)
-    else:
-        # The recorder declares its parameters in a method of its own.
-        node_class = next(v for v in vars(module).values()
-                          if getattr(v, '__module__', None) == module.__name__
-                          and hasattr(v, '_declare_parameters'))
-        node_class._declare_parameters(stand_in)
+    params.declare(stand_in, module.SPECS)
     return stand_in.declared
 
 

@@ -39,7 +39,7 @@ PACKAGE = 'pendulum3d_ros'
 SCENARIOS = ('upright', 'tracking')
 NODES = ('plant', 'controller', 'reference')
 #: Nodes whose blocks a params file may hold but whose parameters their nodes check.
-UNCHECKED_NODES = ('recorder', 'monitor')
+UNCHECKED_NODES = ('monitor',)
 
 Values = Dict[str, object]
 
@@ -232,6 +232,11 @@ RUN_OPTIONS = {'dt': '--dt', 'duration': '--duration', 'integrator': '--integrat
                'wait_for_viewers': 'set by the run'}
 
 
+#: The nodes whose parameters `--set` reaches: the recorder's are the run's (--record,
+#: --compression, --max-bag-size, ...).
+SET_NODES = tuple(n for n in NODE_PARAMS if n != 'recorder')
+
+
 def _coerced(param, value):
     """Return `value` as `param`'s type takes it: an integer or a number's text for a double."""
     wanted = kind(param.default)
@@ -257,20 +262,20 @@ def route_assignments(assignments: Mapping[str, object]) -> Dict[str, Values]:
     ``model.NAME``. Any other name is refused with the close matches (ParameterError), and so
     is a value of another type than the parameter's.
     """
-    every = sorted({p.name for params in NODE_PARAMS.values() for p in params}
-                   | {f'{n}.{p.name}' for n, params in NODE_PARAMS.items() for p in params})
+    every = sorted({p.name for n in SET_NODES for p in NODE_PARAMS[n]}
+                   | {f'{n}.{p.name}' for n in SET_NODES for p in NODE_PARAMS[n]})
     routed: Dict[str, Values] = {}
     for name, value in assignments.items():
         node, _, rest = name.partition('.')
-        key, targets = name, [n for n in NODE_PARAMS if name in by_name(n)]
-        if node in NODE_PARAMS and rest:
+        key, targets = name, [n for n in SET_NODES if name in by_name(n)]
+        if node in SET_NODES and rest:
             own = by_name(node)
             key = rest if rest in own else f'model.{rest}' if node == 'plant' else rest
             targets = [node] if key in own else []
         if key.startswith('model.'):
             # One model: the plant's constants are the controller's and the viz's too (a
             # plant unlike the controller's model is perturbation.*).
-            targets = [n for n in NODE_PARAMS if key in by_name(n)]
+            targets = [n for n in SET_NODES if key in by_name(n)]
         if not targets or key in BUILT_IN:
             near = difflib.get_close_matches(name, every, n=3)
             raise ParameterError(f'{name}: no node of the set has this parameter'

@@ -5,9 +5,10 @@ The model, disturbance, reference and gains are the fields of `PlantParams`, `Di
 `ConstantReference`, `SinusoidReference` and the laws' gains (`param.described`); the plant's
 departures from the paper's setting those of `Perturbation` (``perturbation.*``). What belongs
 to no model (the step, the run, the initial state, each node's loop settings) is a field of
-the dataclasses below. `NODE_PARAMS` gives each node's list: the nodes declare exactly these
-(ros/params.py translates them), and the offline loader (core/config.py) fills a params file's
-gaps from the same defaults and refuses a key or a type no node has.
+the dataclasses below, the recorder's too (`Recording`). `NODE_PARAMS` gives each node's
+list: the nodes declare exactly these (ros/params.py translates them), and the offline loader
+(core/config.py) fills a params file's gaps from the same defaults and refuses a key or a type
+no node has.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from typing import Dict, List, Tuple
 
 from pendulum3d_ros.core.controllers import (ControllerConfig, GfntsmcGains, GptsmcGains,
                                              GsmcGains)
-from pendulum3d_ros.core.param import described, fields_of, Param
+from pendulum3d_ros.core.param import described, fields_of, Param, STRING, STRINGS
 from pendulum3d_ros.core.perturbation import Perturbation
 from pendulum3d_ros.core.plant import Disturbance, PlantParams
 from pendulum3d_ros.core.plant_loop import Mode
@@ -144,6 +145,48 @@ class Viz:
                                   read_only=True)
 
 
+#: The chunk compressions of a bag (bag/writer.py writes them).
+COMPRESSIONS = ('none', 'zstd')
+
+
+@dataclass(frozen=True)
+class Recording:
+    """The recorder's parameters (ros/nodes/recorder.py): the bag, what goes in, how."""
+
+    output: str = described(STRING, 'bag folder to create (required; an existing one is never '
+                            'overwritten)', read_only=True)
+    topics: Tuple[str, ...] = described(STRINGS, 'topics to record (relative names resolve in '
+                                        'the node namespace); with topic_pattern also empty, '
+                                        'every topic is recorded', read_only=True)
+    topic_pattern: str = described('', 'regular expression (re.search on the full name) of '
+                                   'further topics to record', read_only=True)
+    exclude_topics: Tuple[str, ...] = described(('/rosout', '/parameter_events'), 'topics '
+                                                'never recorded unless named in topics',
+                                                read_only=True)
+    compression: str = described('none', 'chunk compression: ' + ' or '.join(COMPRESSIONS),
+                                 read_only=True)
+    # The MCAP C++ writer's chunk size, which rosbag2 uses.
+    chunk_size: int = described(768 * 1024, 'bytes of messages per MCAP chunk', 1, 2 ** 31,
+                                True)
+    flush_period: float = described(1.0, 's after which an unfilled chunk is written out (the '
+                                    'most a crash loses)', 0.001, 3600.0, True)
+    discovery_period: float = described(0.5, 's between two looks for new topics', 0.01, 60.0,
+                                        True)
+    queue_depth: int = described(0, 'history of each subscription: 0 keeps all (a reliable '
+                                 'publisher then waits for the recorder rather than lose a '
+                                 'message), N keeps the last N', 0, 100000, True)
+    max_bag_size: int = described(0, 'bytes after which the bag file is split, as ros2 bag '
+                                  'record --max-bag-size (NAME_0.mcap, NAME_1.mcap, ...); 0 '
+                                  'never splits', 0, 2 ** 62, True)
+    max_bag_duration: float = described(0.0, 's of log time after which the bag file is split, '
+                                        'as ros2 bag record --max-bag-duration; 0 never splits',
+                                        0.0, 1e9, True)
+    custom_data: Tuple[str, ...] = described(STRINGS, 'key=value strings written into the bag '
+                                             'metadata custom_data (the run description: '
+                                             'scenario, controller, integrator, dt, duration, '
+                                             'T_c, ...)', read_only=True)
+
+
 def model_params() -> List[Param]:
     """Return the physical constants of section 4 (model.*), read-only on every node."""
     return fields_of(PlantParams, 'model.')
@@ -173,6 +216,7 @@ NODE_PARAMS: Dict[str, Tuple[Param, ...]] = {
     'reference': tuple(fields_of(Timing) + fields_of(Clock) + reference_params()),
     'viz': tuple(model_params() + [p for p in fields_of(Run) if p.name == 'initial.euler123_deg']
                  + fields_of(Viz)),
+    'recorder': tuple(fields_of(Recording)),
 }
 
 #: Parameters rclpy declares on every node itself.

@@ -5,7 +5,8 @@ A parameter defined once, beside its dataclass field: default, description, rang
 metadata; `fields_of` reads a dataclass's described fields back as `Param`s under a prefix
 (`fields_of(PlantParams, 'model.')` gives `model.mass`, ...). The ROS layer turns `Param`s
 into declarations; the offline loader fills a params file's gaps with their defaults and
-checks its values against them (`type_error`, `range_error`).
+checks its values against them (`type_error`, `range_error`). A default of `STRING` or
+`STRINGS` declares a parameter by its type only: it has no value until one is given.
 """
 
 from __future__ import annotations
@@ -15,6 +16,18 @@ import enum
 from typing import List, Optional
 
 _KEY = 'pendulum3d_param'
+
+
+@dataclass(frozen=True)
+class Unset:
+    """The default of a parameter declared by its type only (`kind`): no value until given."""
+
+    kind: str
+
+
+#: A string, a string array declared by type only (the recorder's output, its topics).
+STRING = Unset('string')
+STRINGS = Unset('string array')
 
 
 @dataclass(frozen=True)
@@ -41,6 +54,8 @@ def plain(value):
     if isinstance(value, enum.Enum):
         return value.value
     if isinstance(value, (tuple, list)):
+        if all(isinstance(v, str) for v in value) and value:
+            return tuple(value)
         if value and isinstance(value[0], (tuple, list)):
             return tuple(float(v) for row in value for v in row)
         return tuple(float(v) for v in value)
@@ -61,7 +76,9 @@ def fields_of(cls, prefix: str = '', read_only: Optional[bool] = None) -> List[P
 
 
 def kind(default) -> str:
-    """Return the parameter type a default gives: bool, integer, double, string, double array."""
+    """Return the parameter type a default gives: bool, integer, double, string, an array."""
+    if isinstance(default, Unset):
+        return default.kind
     if isinstance(default, bool):
         return 'bool'
     if isinstance(default, int):
@@ -70,13 +87,16 @@ def kind(default) -> str:
         return 'double'
     if isinstance(default, str):
         return 'string'
+    if default and all(isinstance(v, str) for v in default):
+        return 'string array'
     return 'double array'
 
 
 def _of_kind(value, wanted: str) -> bool:
     # As rcl reads a params file: 1 is an integer, not a double; true is a bool, not an integer.
-    if wanted == 'double array':
-        return isinstance(value, list) and all(_of_kind(v, 'double') for v in value)
+    if wanted.endswith(' array'):
+        item = wanted[:-len(' array')]
+        return isinstance(value, list) and all(_of_kind(v, item) for v in value)
     return value is not None and kind(value) == wanted if not isinstance(value, list) else False
 
 

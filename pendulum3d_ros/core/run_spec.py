@@ -21,14 +21,12 @@ from typing import Dict, List, Mapping, Optional, Tuple
 
 from pendulum3d_ros.core.controllers import ControllerKind
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.node_params import Scheduling, Summary
+from pendulum3d_ros.core.node_params import COMPRESSIONS, Recording, Scheduling, Summary
 from pendulum3d_ros.core.param import described, fields_of, Param
 from pendulum3d_ros.core.plant import Integrator
 from pendulum3d_ros.core.plant_loop import check_timing, Mode
 import yaml
 
-#: The chunk compressions of a bag (bag/writer.py writes them).
-COMPRESSIONS = ('none', 'zstd')
 #: The bound of the plant's real-time factor (`rate`).
 MAX_RATE = 1e6
 #: The real-time factor of a run with a live server and neither mode nor rate given: a person
@@ -51,6 +49,8 @@ def _param_of(cls, name: str) -> Param:
 
 _SETTLE_TOL = _param_of(Summary, 'settle_tol')
 _PRIORITY = _param_of(Scheduling, 'realtime_priority')
+_SPLIT_SIZE = _param_of(Recording, 'max_bag_size')
+_SPLIT_TIME = _param_of(Recording, 'max_bag_duration')
 
 
 @dataclass(frozen=True)
@@ -76,12 +76,15 @@ class RunSpec:
     dt: Optional[float] = described(None, "step [s] (default: the scenario file's)", 1e-6, 1.0)
     record: Optional[str] = described(None, 'a new bag folder to record every topic to '
                                       '(default: no recording)')
-    compression: str = described('none', 'chunk compression of the recording: none | zstd')
-    max_bag_size: int = described(0, 'split the recording into files of this many bytes, as '
-                                  'ros2 bag record --max-bag-size (0: one file)', 0, 2 ** 62)
-    max_bag_duration: float = described(0.0, 'split the recording every this many seconds of '
-                                        'log time, as ros2 bag record --max-bag-duration (0: '
-                                        'one file)', 0.0, 1e9)
+    compression: str = described(_param_of(Recording, 'compression').default, 'chunk '
+                                 'compression of the recording: ' + ' | '.join(COMPRESSIONS))
+    max_bag_size: int = described(_SPLIT_SIZE.default, 'split the recording into files of this '
+                                  'many bytes, as ros2 bag record --max-bag-size (0: one file)',
+                                  _SPLIT_SIZE.low, _SPLIT_SIZE.high)
+    max_bag_duration: float = described(_SPLIT_TIME.default, 'split the recording every this '
+                                        'many seconds of log time, as ros2 bag record '
+                                        '--max-bag-duration (0: one file)', _SPLIT_TIME.low,
+                                        _SPLIT_TIME.high)
     viz: bool = described(True, 'start the viz node (markers and transform for a 3D view)')
     composed: Optional[bool] = described(None, 'controller, reference and plant as three nodes '
                                          'in one process (default: in real time; lockstep '

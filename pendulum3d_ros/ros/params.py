@@ -3,8 +3,8 @@ Declaring a node's parameters, with descriptors, ranges and read-only flags, fro
 
 The parameters are the core's (`core.node_params`, the fields of its dataclasses): `specs`
 gives a node's, `declare` declares them all (rclpy enforces the ranges), `values` reads them
-back as a flat dict for the core's `*_from_values`. A node's own extra parameters (recorder,
-monitor) are `Spec`s too.
+back as a flat dict for the core's `*_from_values`. A parameter declared by its type only
+(`param.STRING`, `param.STRINGS`: the recorder's output, topics) has no value until given.
 `ExplainedRefusals` makes rclpy's own refusals name the parameter and the value too;
 `numbers_from_text` lets `ros2 param load` set a small double, and an integer set a double.
 """
@@ -14,13 +14,14 @@ from typing import List, Optional, Sequence
 
 from pendulum3d_ros.core.exceptions import BadMessage, ParameterError
 from pendulum3d_ros.core.node_params import NODE_PARAMS
-from pendulum3d_ros.core.param import Param as Spec
+from pendulum3d_ros.core.param import Param as Spec, Unset
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterValueException, ParameterUninitializedException
 from rclpy.parameter import Parameter
 
 
 def specs(node: str) -> List[Spec]:
-    """Return the parameters of `node` (plant, controller, reference, viz) as the core has them."""
+    """Return the parameters of `node` (plant, controller, ..., recorder) as the core has them."""
     return list(NODE_PARAMS[node])
 
 
@@ -92,7 +93,10 @@ def declare(node, specs: Sequence[Spec]) -> None:
     for s in specs:
         if s.name in overrides:
             overrides[s.name] = _typed_at_start(node, s, overrides[s.name])
-    node.declare_parameters('', [(s.name, _default(s.default), descriptor(s)) for s in specs])
+    try:
+        node.declare_parameters('', [(s.name, _default(s), descriptor(s)) for s in specs])
+    except InvalidParameterValueException as error:     # a start-up value out of its range
+        raise ParameterError(f'node {node.get_name()}: {error}') from None
     node.add_pre_set_parameters_callback(lambda changed: numbers_from_text(node, changed))
 
 
@@ -100,9 +104,15 @@ _TYPES = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
           float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
 
 
+_UNSET_TYPES = {'string': Parameter.Type.STRING, 'string array': Parameter.Type.STRING_ARRAY}
+
+
 def _declared_type(spec: Spec):
+    if isinstance(spec.default, Unset):
+        return _UNSET_TYPES[spec.default.kind]
     if isinstance(spec.default, (tuple, list)):
-        return Parameter.Type.DOUBLE_ARRAY
+        strings = spec.default and all(isinstance(v, str) for v in spec.default)
+        return Parameter.Type.STRING_ARRAY if strings else Parameter.Type.DOUBLE_ARRAY
     return _TYPES[type(spec.default)]
 
 
@@ -180,13 +190,26 @@ def _spelled(declared, parameter: Parameter):
     return None
 
 
-def _default(value):
-    return [float(v) for v in value] if isinstance(value, (tuple, list)) else value
+def _default(spec: Spec):
+    """Return what rclpy declares `spec` with: its value, or its type when it has none."""
+    value = spec.default
+    if isinstance(value, Unset):
+        return _declared_type(spec)
+    if isinstance(value, (tuple, list)):
+        return (list(value) if _declared_type(spec) == Parameter.Type.STRING_ARRAY
+                else [float(v) for v in value])
+    return value
 
 
 def values(node, specs: Sequence[Spec]) -> dict:
-    """Return {name: value} of the declared specs."""
-    return {s.name: node.get_parameter(s.name).value for s in specs}
+    """Return {name: value} of the declared specs (None: declared by type, not given)."""
+    found = {}
+    for s in specs:
+        try:
+            found[s.name] = node.get_parameter(s.name).value
+        except ParameterUninitializedException:
+            found[s.name] = None
+    return found
 
 
 def plot_step(ns: int, dt_ns: int, period: int) -> bool:

@@ -94,9 +94,6 @@ import sys
 import time
 
 from pendulum3d_ros.bag import BagWriter
-from pendulum3d_ros.bag import COMPRESSIONS
-from pendulum3d_ros.bag import DEFAULT_CHUNK_SIZE
-from pendulum3d_ros.bag import DEFAULT_FLUSH_PERIOD
 from pendulum3d_ros.bag import dump_qos_profiles
 from pendulum3d_ros.bag import has_leading_stamp
 from pendulum3d_ros.bag import leading_stamp_ns
@@ -106,36 +103,28 @@ from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.exceptions import Pendulum3dError
 from pendulum3d_ros.core.topics import PER_STEP
-from pendulum3d_ros.ros import diagnostics, environment, final_report
+from pendulum3d_ros.ros import diagnostics, environment, final_report, params
 from pendulum3d_ros.ros.convert import message_class
 from pendulum3d_ros.ros.node_main import (make_executor, PolledReaders, start_node_process,
                                           take_waiting)
 from pendulum3d_ros.ros.node_main import return_free_memory
 from pendulum3d_ros.ros.qos import offered_qos_dict, policy_name, subscription_qos
-from rcl_interfaces.msg import FloatingPointRange
-from rcl_interfaces.msg import IntegerRange
-from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock
 from rclpy.clock import ClockType
 from rclpy.event_handler import QoSSubscriptionEventType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidHandle
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.logging import get_logger
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 NODE_NAME = 'recorder'
-#: Topics left out unless named in ``topics``.
-DEFAULT_EXCLUDE = ('/rosout', '/parameter_events')
-DEFAULT_DISCOVERY_PERIOD = 0.5
-DEFAULT_QUEUE_DEPTH = 0
+#: The recorder's parameters (`core.node_params.Recording`), declared read-only.
+SPECS = params.specs(NODE_NAME)
 
 # After SIGINT/SIGTERM: record on until nothing arrived for DRAIN_QUIET s, DRAIN_LIMIT s at most.
 DRAIN_QUIET = 0.5
@@ -191,7 +180,7 @@ class Recorder(PolledReaders, Node):
         self.lost = Counter()                 # topic -> messages DDS will never deliver
         super().__init__(NODE_NAME, **kwargs)
         self.init_progress(self.resolve_topic_name(name) for name in PER_STEP)
-        self._declare_parameters()
+        params.declare(self, SPECS)
         settings = self._read_parameters()
         self._topics = {self.resolve_topic_name(name) for name in settings['topics']}
         self._pattern = settings['topic_pattern']
@@ -228,64 +217,10 @@ class Recorder(PolledReaders, Node):
 
     # Parameters ---------------------------------------------------------------------------
 
-    def _declare_parameters(self) -> None:
-        def declare(name, value, description, **ranges):
-            descriptor = ParameterDescriptor(description=description, read_only=True, **ranges)
-            try:
-                self.declare_parameter(name, value, descriptor)
-            except InvalidParameterValueException as error:
-                raise ParameterError(str(error)) from None
-
-        declare('output', Parameter.Type.STRING,
-                'bag folder to create (required; an existing one is never overwritten)')
-        declare('topics', Parameter.Type.STRING_ARRAY,
-                'topics to record (relative names resolve in the node namespace); with '
-                'topic_pattern also empty, every topic is recorded')
-        declare('topic_pattern', '',
-                'regular expression (re.search on the full name) of further topics to record')
-        declare('exclude_topics', list(DEFAULT_EXCLUDE),
-                'topics never recorded unless named in topics')
-        declare('compression', 'none', 'chunk compression: ' + ' or '.join(COMPRESSIONS))
-        declare('chunk_size', DEFAULT_CHUNK_SIZE, 'bytes of messages per MCAP chunk',
-                integer_range=[IntegerRange(from_value=1, to_value=2 ** 31, step=1)])
-        declare('flush_period', DEFAULT_FLUSH_PERIOD,
-                's after which an unfilled chunk is written out (the most a crash loses)',
-                floating_point_range=[FloatingPointRange(
-                    from_value=0.001, to_value=3600.0, step=0.0)])
-        declare('discovery_period', DEFAULT_DISCOVERY_PERIOD,
-                's between two looks for new topics',
-                floating_point_range=[FloatingPointRange(
-                    from_value=0.01, to_value=60.0, step=0.0)])
-        declare('queue_depth', DEFAULT_QUEUE_DEPTH,
-                'history of each subscription: 0 keeps all (a reliable publisher then waits '
-                'for the recorder rather than lose a message), N keeps the last N',
-                integer_range=[IntegerRange(from_value=0, to_value=100000, step=1)])
-        declare('max_bag_size', 0,
-                'bytes after which the bag file is split, as ros2 bag record --max-bag-size '
-                '(NAME_0.mcap, NAME_1.mcap, ...); 0 never splits',
-                integer_range=[IntegerRange(from_value=0, to_value=2 ** 62, step=1)])
-        declare('max_bag_duration', 0.0,
-                's of log time after which the bag file is split, as ros2 bag record '
-                '--max-bag-duration; 0 never splits',
-                floating_point_range=[FloatingPointRange(
-                    from_value=0.0, to_value=1e9, step=0.0)])
-        declare('custom_data', Parameter.Type.STRING_ARRAY,
-                'key=value strings written into the bag metadata custom_data (the run '
-                'description: scenario, controller, integrator, dt, duration, T_c, ...)')
-
-    def _value(self, name, default=None):
-        try:
-            return self.get_parameter(name).value
-        except ParameterUninitializedException:
-            return default
-
     def _read_parameters(self) -> dict:
-        settings = {name: self._value(name) for name in (
-            'output', 'topic_pattern', 'exclude_topics', 'compression', 'chunk_size',
-            'flush_period', 'discovery_period', 'queue_depth', 'max_bag_size',
-            'max_bag_duration')}
-        settings['topics'] = list(self._value('topics', []) or [])
-        settings['custom_data'] = parse_custom_data(self._value('custom_data', []) or [])
+        settings = params.values(self, SPECS)
+        settings['topics'] = list(settings['topics'] or [])
+        settings['custom_data'] = parse_custom_data(settings['custom_data'] or [])
         if not settings['output']:
             raise ParameterError('parameter output (the bag folder) is required')
         # The compression is BagWriter's to check (its BagError ends the node, exit 2).
