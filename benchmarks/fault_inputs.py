@@ -20,12 +20,12 @@ from pendulum3d_ros.ros import convert, topics
 from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.param_client import ParameterClient, ParameterServiceError
 from pendulum3d_ros.ros.params import value_texts
-from pendulum3d_ros.ros.processes import reports as final_reports
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fault_runs import DT_NS, Family, missing_states, tracebacks  # noqa: E402, I100
+from fault_runs import DT_NS, Family, final_reports, missing_states  # noqa: E402, I100
+from fault_runs import tracebacks  # noqa: E402, I100
 from lockstep import summary_problems  # noqa: E402, I100
 
 # --- parameters ------------------------------------------------------------------------
@@ -290,8 +290,8 @@ def _hostile_run(family: Family, domain: int, tmp: Path, per_kind: int, burst: i
     if stale < stale_sent:
         family.problem(f'plant: {stale} torques with another stamp refused, {stale_sent} sent')
     cut = sum(n for (t, k), n in sent.items() if k == 'cut off')
-    if reports['recorder'].get('unparsable stamps') != cut:
-        family.problem(f'recorder: {reports["recorder"].get("unparsable stamps")} unparsable '
+    if reports['recorder'].get('unparsable_stamps') != cut:
+        family.problem(f'recorder: {reports["recorder"].get("unparsable_stamps")} unparsable '
                        f'stamps counted, {cut} sent')
     plant, controller = reports['plant'], reports['controller']
     limit = 1e5

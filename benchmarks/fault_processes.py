@@ -14,10 +14,10 @@ import sys
 import time
 
 from pendulum3d_ros.bag import reindex, summarize
-from pendulum3d_ros.ros.processes import reports as final_reports
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fault_runs import DT_NS, end_run, Family, gone, missing_states  # noqa: E402, I100
+from fault_runs import DT_NS, end_run, Family, final_reports, gone  # noqa: E402, I100
+from fault_runs import missing_states  # noqa: E402, I100
 from fault_runs import pendulum3d_run, topic_count, tracebacks, wait_for  # noqa: E402, I100
 from memory import processes, rss_kib  # noqa: E402, I100
 

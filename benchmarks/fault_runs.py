@@ -13,6 +13,8 @@ import tempfile
 import time
 
 from pendulum3d_ros.bag import read_messages, summarize
+from pendulum3d_ros.core.jsonfile import document_of
+from pendulum3d_ros.ros import processes
 from pendulum3d_ros.ros.environment import executable, ros_environment
 
 
@@ -80,6 +82,12 @@ def end_run(run: subprocess.Popen, family: Family, send=signal.SIGINT):
 
 def topic_count(bag: Path, topic: str) -> int:
     return next((t.message_count for t in summarize(bag).topics if t.name == topic), 0)
+
+
+def final_reports(logs: Path) -> dict:
+    """Return {node: its final report's JSON object} of the run logged in `logs`."""
+    return {node: report if isinstance(report, dict) else document_of(report)
+            for node, report in processes.reports(logs).items()}
 
 
 def missing_states(family: Family, bag: Path, expected=None, recorder=None) -> int:

@@ -178,7 +178,7 @@ def closed_loop(sim_seconds: float, domain_id: int, offline: dict, record: bool 
     rate = summary['steps'] / summary['wall_time_s']
     return {'steps': summary['steps'], 'wall_time_s': summary['wall_time_s'],
             'cpu_s': cpu_by_process(node_reports, launcher_cpu),
-            'held': (plant or {}).get('held'), 'held_s': (plant or {}).get('held_s'),
+            'held': plant and plant.held, 'held_s': plant and plant.held_s,
             'steps_per_s': rate, 'real_time_factor': rate * summary['dt'],
             'realtime': summary.get('realtime'), 'summary': summary, 'problems': problems}
 
@@ -192,10 +192,10 @@ def cpu_by_process(node_reports: dict, launcher_s: float) -> dict:
     """
     by_pid = {}
     for node, report in sorted(node_reports.items()):
-        process = report.get('process')
+        process = getattr(report, 'process', None)      # a node without a schema: none
         if process:
-            names, _ = by_pid.get(process['pid'], ((), 0.0))
-            by_pid[process['pid']] = (names + (node,), process['cpu_s'])
+            names, _ = by_pid.get(process.pid, ((), 0.0))
+            by_pid[process.pid] = (names + (node,), process.cpu_s)
     return {**{'+'.join(names): cpu for names, cpu in by_pid.values()}, 'launcher': launcher_s}
 
 

@@ -18,6 +18,7 @@ from types import SimpleNamespace
 import numpy as np
 from pendulum3d_ros.cli.main import main
 from pendulum3d_ros.core import config, jsonfile
+from pendulum3d_ros.core.run_report import RunReport
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros import launch
 
@@ -78,7 +79,9 @@ def test_simulate_and_compare(tmp_path, monkeypatch):
 
 
 def outcome(*args, **kwargs):
-    return launch.RunOutcome(unbounded_summary(), {}, [], {}, Path('logs'))
+    report = jsonfile.record_of(RunReport, unbounded_summary(), 'the summary')
+    assert math.isinf(report.realtime.latency_p99_ms)        # the record holds what it was given
+    return launch.RunOutcome(report, {}, [], {}, Path('logs'))
 
 
 def test_run_and_demo(tmp_path, monkeypatch):

@@ -96,18 +96,18 @@ def test_a_stopped_recorder_holds_the_lockstep_loop_back(domain_id, tmp_path, wi
                                                   'listener_window': window}, viz=False),
                               progress=False, during=stop_the_recorder)
     plant = reports(tmp_path / 'logs')['plant']
-    lost = reports(tmp_path / 'logs')['recorder']['lost']
+    lost = reports(tmp_path / 'logs')['recorder'].lost
     assert 'resumed' in stop
     if window:
         assert stop['resumed'] - stop['ns'] <= (window + 50) * 1_000_000, stop
-        assert plant['held'] >= 1 and lost == {}, (plant, lost)
+        assert plant.held >= 1 and lost == {}, (plant, lost)
         assert outcome.messages == [] and outcome.exit_codes['recorder'] == 0
         counts = bag.read_metadata(record)['topics_with_message_count']
         assert {t['topic_metadata']['name']: t['message_count'] for t in counts
                 if t['topic_metadata']['name'] in ('/torque', '/x1', '/s')} == {
             '/torque': 5000, '/x1': 5000, '/s': 5000}
     else:
-        assert plant['held'] == 0 and sum(lost.values()) > 0, (plant, lost)
+        assert plant.held == 0 and sum(lost.values()) > 0, (plant, lost)
         assert any(f'the recorder lost {sum(lost.values())} messages' in m
                    for m in outcome.messages), outcome.messages
     assert outcome.reports['plant'] == plant and '[plant]' not in plant_log.read_text()

@@ -8,6 +8,7 @@ from pendulum3d_ros.core.plant import step
 from pendulum3d_ros.core.plant_loop import (LATENCY_WINDOW, LoopIO, MATCH_GRACE, Mode,
                                             PlantLoop, STARTUP_GRACE, STARTUP_RESEND_PERIOD,
                                             Throttle)
+from pendulum3d_ros.core.run_report import Paced
 import pytest
 
 DT_NS = 1_000_000
@@ -322,7 +323,7 @@ def test_paced_lockstep_publishes_each_state_at_its_deadline():
     clock.now = t1 + 0.002
     assert loop.run_due() is None and io.states[-1][1] == 2 * DT_NS
     assert loop.x == offline([U, U])[-1]
-    assert loop.figures()['paced'] == {'rate': 0.5, 'fell_behind': 0, 'lost_s': 0.0}
+    assert loop.figures()['paced'] == Paced(rate=0.5, fell_behind=0, lost_s=0.0)
 
 
 def test_the_final_report_before_the_start_is_silent_and_figures_say_what_ran():

@@ -242,7 +242,7 @@ def test_what_a_stopped_recorder_misses_is_counted_exactly(node, ros_env, tmp_pa
     assert recorder.stop(signal.SIGINT) == 0
     # In receive order: resent and newer messages interleave after SIGCONT.
     recorded = [flat['vector.x'] for flat, _, _ in decoded_by_topic(recorder.output)['/x1']]
-    lost = final_report.read(recorder.reports)['recorder']['lost'].get('/x1', 0)
+    lost = final_report.read(recorder.reports)['recorder'].lost.get('/x1', 0)
     assert lost > 0, 'the stopped recorder lost nothing: the test did not test'
     assert len(recorded) + lost == 5040, (len(recorded), lost)
     sent = [bag.flatten(make_message('/x1', i))['vector.x'] for i in range(5040)]
@@ -297,6 +297,6 @@ def test_a_best_effort_publisher_joining_is_recorded_after_a_resubscription(
     assert recorder.stop(signal.SIGINT) == 0, recorder.text()
     assert 'Traceback' not in recorder.text(), recorder.text()
     report = final_report.read(recorder.reports)['recorder']
-    assert report['resubscribed'] == 1, report
+    assert report.resubscribed == 1, report
     recorded = [flat['vector.x'] for flat, _, _ in decoded_by_topic(recorder.output)['/x1']]
     assert recorded[-5:] == [bag.flatten(make_message('/x1', i))['vector.x'] for i in range(5, 10)]

@@ -7,7 +7,6 @@ and the launch file make the same decisions (processes, overrides) for every mod
 """
 
 import argparse
-import json
 import math
 
 from pendulum3d_ros.cli import run as run_cli
@@ -175,43 +174,6 @@ def test_set_refuses_a_value_of_another_kind_and_what_the_run_sets(capsys):
     assert 'gptsmc.kappa must be a double' in capsys.readouterr().err
     assert main(['simulate', '--set', 'duration=3']) == 2
     assert "duration is the run's (--duration)" in capsys.readouterr().err
-
-
-def _refuse(word):
-    raise ValueError(f'{word} is not JSON')
-
-
-def test_a_final_report_with_an_unbounded_latency_is_strict_json(tmp_path):
-    """A real-time run whose torques went missing has latency_p99_ms = inf: written null."""
-    from pendulum3d_ros.ros import final_report
-    env = {final_report.REPORTS_ENV: str(tmp_path)}
-    final_report.write('plant', {**PLANT, 'latency_p99_ms': math.inf,
-                                 'latency_p50_ms': math.nan}, env)
-    text = (tmp_path / 'plant.json').read_text()
-    assert json.loads(text, parse_constant=_refuse) == {
-        **PLANT, 'latency_p99_ms': None, 'latency_p50_ms': None}
-    assert final_report.read(tmp_path)['plant']['latency_p99_ms'] is None
-
-
-PLANT = {'t': 1.0, 'steps': 1000, 'timeouts': 0, 'stale': 0, 'bad': 0, 'on_time': 990,
-         'late': 4, 'missing': 6, 'held': 0, 'held_s': 0.0, 'rejected': {},
-         'state_finite': True, 'max_torque': 59.5, 'last_state_ns': 999000000,
-         'scheduling': 'SCHED_OTHER 0', 'process': {'pid': 7, 'cpu_s': 0.9},
-         'latency_p50_ms': 0.2, 'latency_p99_ms': None, 'steps_per_s_wall': 998.0}
-
-
-def test_the_report_schema_types_each_nodes_report():
-    from pendulum3d_ros.ros.final_report import check, PlantReport, Process, ReportError
-    report = check('plant', PLANT)
-    assert isinstance(report, PlantReport) and report.process == Process(7, 0.9)
-    assert report.latency_p99_ms is None and report.paced is None
-    with pytest.raises(ReportError, match='plant report: no steps'):
-        check('plant', {k: v for k, v in PLANT.items() if k != 'steps'})
-    with pytest.raises(ReportError, match='plant report: scheduling = 3 is not a str'):
-        check('plant', {**PLANT, 'scheduling': 3})
-    with pytest.raises(ReportError, match='plant report.process: no cpu_s'):
-        check('plant', {**PLANT, 'process': {'pid': 7}})
-    assert check('viz', {'anything': 1}) == {'anything': 1}
 
 
 def test_a_report_holding_infinity_is_refused_on_reading(tmp_path):

@@ -1,8 +1,9 @@
 """The streaming run summary against hand-built series with known answers."""
 
-import json
 import math
 
+from pendulum3d_ros.core import jsonfile
+from pendulum3d_ros.core.run_report import AnswerReport, Description
 from pendulum3d_ros.core.summary import (AnswerSummary, explain_unjoined, format_laws,
                                          LatencyHistogram, law_list, METRIC_KEYS, RunSummary,
                                          StampJoin, summarize_series, SUMMARY_KEYS, summary_of,
@@ -199,8 +200,7 @@ def test_laws_say_which_ran_from_when():
     assert format_laws(laws) == 'gptsmc from 0 s, gsmc from 0.731 s, gfntsmc from ?'
     summary = RunSummary(T_c=0.0)
     summary.add(0.0, ZERO, ZERO, ZERO)
-    described = summary.summary(scenario='upright', controller='gsmc', integrator='euler',
-                                dt=0.001, duration=1.0, wall_time_s=1.0)
+    described = summary.summary(Description('upright', 'gsmc', 'euler', 0.001, 1.0), 1.0).json()
     assert list(described) == list(SUMMARY_KEYS)
     assert described['laws'] == [{'controller': 'gsmc', 'from_s': 0.0}]
     assert described['unjoined'] == {'plant_steps': None, 'reasons': {}, 'why': {}}
@@ -244,9 +244,10 @@ def test_the_controllers_summary_travels_as_json_and_completes_to_the_same_summa
         answered.add(k * 500_000_000, x1[k], s[k], u[k])
     for k in range(4):
         direct.add(k * 0.5, x1[k], s[k], u[k])
-    report = json.loads(json.dumps(answered.report()))
-    assert report['newest_ns'] == 1_500_000_000 and report['wall_time_s'] == 2.25
-    described = {'scenario': 'a', 'controller': 'gsmc', 'integrator': 'euler', 'dt': 0.5,
-                 'duration': 2.0, 'wall_time_s': 2.25}
-    assert summary_of(report, **described) == direct.summary(**described)
-    assert report['steps'] == 4 and report['max_sliding_norm'] == 0.3
+    sent = jsonfile.loads(jsonfile.compact(answered.report()))
+    assert sent['newest_ns'] == 1_500_000_000 and sent['wall_time_s'] == 2.25
+    assert sent['steps'] == 4 and sent['max_sliding_norm'] == 0.3        # flat, as it was
+    report = jsonfile.record_of(AnswerReport, sent, 'the summary sent')
+    assert report == answered.report()
+    described = Description('a', 'gsmc', 'euler', 0.5, 2.0)
+    assert summary_of(report.figures, described, 2.25) == direct.summary(described, 2.25)

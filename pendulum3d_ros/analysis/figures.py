@@ -16,11 +16,11 @@ import re
 import numpy as np
 from pendulum3d_ros.analysis.figure_style import (CONTROLLER_COLOURS, DPI, FIRST_FIGURE,
                                                   FORMATS, OTHER_COLOURS)
-from pendulum3d_ros.analysis.recording import (DEFAULT_SETTLE_TOL, DEFAULT_T_C, find_topics,
-                                               MAX_PLOT_POINTS, read_recording, Recording,
-                                               stderr_note, UNKNOWN_SCENARIO)
+from pendulum3d_ros.analysis.recording import (find_topics, MAX_PLOT_POINTS, read_recording,
+                                               Recording, stderr_note, UNKNOWN_SCENARIO)
 from pendulum3d_ros.core.exceptions import BagError
 from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.run_spec import DEFAULT_T_C
 
 
 def decimate(t, y, max_points: int = MAX_PLOT_POINTS):
@@ -241,11 +241,11 @@ def _plot_scenario(scenario, members, out: Path, fmt: str, note) -> list:
     stem = _safe_name(scenario)
     runs = [((r, label, colour), _plot_series(r))
             for r, label, colour in zip(members, _labels(members), _colours(members))]
-    t_cs = sorted({r.number('T_c', DEFAULT_T_C) for r in members})
-    if any(r.number('T_c') is None for r in members):
+    t_cs = sorted({r.run.t_c for r in members})
+    if any(r.run.T_c is None for r in members):
         note(f'scenario {scenario}: a bag has no T_c in custom_data; drawing T_c = '
              f'{DEFAULT_T_C} s for it')
-    tols = sorted({r.number('settle_tol', DEFAULT_SETTLE_TOL) for r in members})
+    tols = sorted({r.run.spec.settle_tol for r in members})
     tol = tols[0]
     written = []
     specs = (

@@ -5,15 +5,14 @@ What is read and the fallbacks without custom_data: `pendulum3d_ros.analysis.rec
 The series stream through the run summary, so memory does not grow with the bag.
 """
 
-import math
+from dataclasses import replace
 
 import numpy as np
 from pendulum3d_ros import bag
-from pendulum3d_ros.analysis.recording import (DEFAULT_SETTLE_TOL, DEFAULT_T_C, find_topics,
-                                               metadata, Recording, schema_text, stamped_vector,
-                                               stderr_note)
+from pendulum3d_ros.analysis.recording import (find_topics, metadata, Recording, schema_text,
+                                               stamped_vector, stderr_note)
 from pendulum3d_ros.core.exceptions import BagError
-from pendulum3d_ros.core.exceptions import ParameterError
+from pendulum3d_ros.core.run_report import Description
 from pendulum3d_ros.core.summary import RunSummary, StampJoin
 from pendulum3d_ros.core.topics import topic
 
@@ -25,19 +24,17 @@ _STATE_TYPE = topic('state').type_name
 
 
 def _settle_tol(recording: Recording, settle_tol) -> float:
-    if settle_tol is None:
-        settle_tol = recording.number('settle_tol', DEFAULT_SETTLE_TOL)
-    if not settle_tol > 0.0 or not math.isfinite(settle_tol):
-        raise ParameterError(f'settle_tol must be a positive number, not {settle_tol}')
-    return float(settle_tol)
+    spec = recording.run.spec
+    if settle_tol is not None:      # checked as the run's option is (ParameterError, the bound)
+        spec = replace(spec, settle_tol=settle_tol)
+    return spec.settle_tol
 
 
 def _t_c(recording: Recording, note) -> float:
-    value = recording.number('T_c')
-    if value is None:
-        note(f'bag {recording.path} has no T_c in custom_data; taking T_c = {DEFAULT_T_C} s')
-        return DEFAULT_T_C
-    return value
+    run = recording.run
+    if run.T_c is None:
+        note(f'bag {recording.path} has no T_c in custom_data; taking T_c = {run.t_c} s')
+    return run.t_c
 
 
 def bag_metrics(bag_dir, settle_tol=None, note=stderr_note) -> dict:
@@ -93,13 +90,14 @@ def bag_metrics(bag_dir, settle_tol=None, note=stderr_note) -> dict:
     if not run.steps:
         raise BagError(f'bag {recording.path}: no control step with x1, s and torque all '
                        'present')
-    dt = recording.number('dt')
+    spec = recording.run.spec
+    dt = spec.dt
     if dt is None and len(x1_stamps) > 1:
         dt = float(np.median(np.diff(np.array(sorted(x1_stamps), dtype=np.int64)))) * 1e-9
-    duration = recording.number('duration')
+    duration = spec.duration
     if duration is None and dt is not None:
         duration = run.steps * dt
-    wall = recording.number('wall_time_s')
+    wall = recording.run.wall_time_s
     if wall is None:
         wall = recording.log_span_ns * 1e-9
     if recording.controller is None:
@@ -108,7 +106,6 @@ def bag_metrics(bag_dir, settle_tol=None, note=stderr_note) -> dict:
     plant_states = None
     if newest_state >= 0 and dt:
         plant_states = round(newest_state / (dt * 1e9)) + 1
-    return run.summary(scenario=recording.text('scenario'), controller=recording.controller,
-                       integrator=recording.text('integrator'), dt=dt, duration=duration,
-                       wall_time_s=wall, laws=recording.laws(), unjoined=join.unjoined(
-                           plant_states))
+    described = Description(recording.named_scenario, recording.controller, spec.integrator,
+                            dt, duration)
+    return run.summary(described, wall, recording.laws(), join.unjoined(plant_states)).json()

@@ -3,7 +3,8 @@ What a recording holds for metrics and figures, read from the bag alone.
 
 The series below, keyed by their header stamp (the sim time t_k = k dt of the control step
 they belong to), and the run description the recorder wrote into metadata.yaml's
-``custom_data`` (its ``custom_data`` parameter, ``key=value`` strings).
+``custom_data`` (its ``custom_data`` parameter, ``key=value`` strings), read back as the
+`run_spec.Recorded` that wrote it (`Recording.run`).
 
 Topics (found as ``/NAME``, else as the one topic whose last name part is ``NAME``, so a run
 recorded in a namespace reads too):
@@ -18,7 +19,7 @@ recorded in a namespace reads too):
 
 - controller: the first ``/active_controller`` message (None when there is none);
 - dt: the median difference of the ``/x1`` stamps; duration: steps * dt;
-- T_c: the GPTSMC's default (4.0 s, the paper's), with a note; settle_tol: a run's default;
+- T_c: the GPTSMC's default (`run_spec.DEFAULT_T_C`), with a note; settle_tol: RunSpec's;
 - scenario, integrator: None (the figures then go to ``run_fig2..5``);
 - wall_time_s: the bag's duration from metadata.yaml, i.e. the span of the log (receive)
   times of its messages. With ``use_sim_time`` that is sim time, not the wall time the run
@@ -31,6 +32,7 @@ up to `MAX_PLOT_POINTS`, then min and max per bucket), so they do not grow with 
 
 from dataclasses import dataclass
 from dataclasses import field
+import functools
 import math
 from pathlib import Path
 import sys
@@ -38,17 +40,12 @@ import sys
 import numpy as np
 from pendulum3d_ros import bag
 from pendulum3d_ros.core.cdr import stamped_vector3
-from pendulum3d_ros.core.controllers import GptsmcGains
 from pendulum3d_ros.core.exceptions import BagError, ParameterError
 from pendulum3d_ros.core.messages import stamp_to_ns
-from pendulum3d_ros.core.run_spec import from_texts, RunSpec, spec_params
-from pendulum3d_ros.core.summary import law_list, SETTLE_TOL
+from pendulum3d_ros.core.run_spec import Recorded, RunSpec
+from pendulum3d_ros.core.summary import law_list
 from pendulum3d_ros.core.topics import topic
 
-#: T_c [s] assumed when a bag's custom_data has none (the GPTSMC's default, the paper's value).
-DEFAULT_T_C = GptsmcGains().T_c
-#: |x1| below which a run counts as settled, when neither asked nor in custom_data: a run's.
-DEFAULT_SETTLE_TOL = SETTLE_TOL
 #: Scenario name of bags whose custom_data does not tell it.
 UNKNOWN_SCENARIO = 'run'
 #: Series longer than this are decimated (min and max per bucket) before plotting.
@@ -202,29 +199,15 @@ class Recording:
     #: (log time ns, law name) of every /active_controller message, in log time order
     controllers: list = field(default_factory=list)
 
-    def number(self, key: str, default=None):
-        """Return custom_data ``key`` as a float, ``default`` when absent."""
-        text = self.custom_data.get(key)
-        if text is None or str(text).strip() == '':
-            return default
-        try:
-            value = float(text)
-        except ValueError:
-            raise BagError(
-                f'bag {self.path}: custom_data {key}={text!r} is not a number') from None
-        if not math.isfinite(value):
-            raise BagError(f'bag {self.path}: custom_data {key}={text!r} is not finite')
-        return value
-
-    def text(self, key: str):
-        """Return custom_data ``key`` as a string, None when absent or empty."""
-        text = self.custom_data.get(key)
-        return None if text is None or str(text) == '' else str(text)
+    @functools.cached_property
+    def run(self) -> Recorded:
+        """Return the run custom_data describes; BagError on a value it cannot read."""
+        return recorded(self.custom_data, self.path)
 
     @property
     def controller(self):
         """Return the law of the run: custom_data's, else the first /active_controller."""
-        named = self.text('controller')
+        named = self.run.spec.controller
         if named is not None:
             return named
         return self.controllers[0][1] if self.controllers else None
@@ -241,9 +224,14 @@ class Recording:
         return law_list([(0, self.controllers[0][1])] + self.controllers[1:])
 
     @property
+    def named_scenario(self):
+        """Return custom_data's scenario, None when it names none."""
+        return self.run.spec.scenario if 'scenario' in self.run.given else None
+
+    @property
     def scenario(self) -> str:
         """Return custom_data's scenario, else `UNKNOWN_SCENARIO`."""
-        return self.text('scenario') or UNKNOWN_SCENARIO
+        return self.named_scenario or UNKNOWN_SCENARIO
 
     @property
     def label(self) -> str:
@@ -267,19 +255,22 @@ class Recording:
         return t, np.array([samples[k] for k in stamps], dtype=float).reshape(-1, 3)
 
 
-def spec_of(custom_data: dict, path) -> RunSpec:
+def recorded(custom_data: dict, path) -> Recorded:
     """
-    Return the RunSpec a bag's custom_data describes (`NodeSet.custom_data` wrote it).
+    Return the run a bag's custom_data describes (`NodeSet.custom_data` wrote it).
 
-    Keys that are no RunSpec field (``T_c``, ``wall_time_s``) are left out; a key a bag of an
-    older version lacks takes the field's default. Raises BagError on a value it cannot read.
+    A key a bag of an older version lacks takes its field's default. Raises BagError on a
+    value it cannot read.
     """
-    names = {p.name for p in spec_params()}
     try:
-        return from_texts({k: str(v) for k, v in custom_data.items() if k in names},
-                          'custom_data')
+        return Recorded.of(custom_data)
     except ParameterError as error:
         raise BagError(f'bag {path}: {error}') from None
+
+
+def spec_of(custom_data: dict, path) -> RunSpec:
+    """Return the RunSpec a bag's custom_data describes (see `recorded`)."""
+    return recorded(custom_data, path).spec
 
 
 def find_topics(bag_dir, names) -> dict:

@@ -346,7 +346,7 @@ def run_replay(args) -> int:
                                    domain_id=args.domain_id)
         answers = replay.Answers(torques=over_dds.torques, unanswered=over_dds.unanswered,
                                  resent_states=over_dds.resent_states)
-        rejected = over_dds.report.get('rejected') or {}
+        rejected = over_dds.report.rejected if over_dds.report else {}
         answers.refused = {k: v for k, v in rejected.items() if v}
         how = f'a controller node over DDS (log {over_dds.log})'
     else:

@@ -49,10 +49,10 @@ def run_command(args) -> int:
     if outcome.interrupted:
         print('pendulum3d run: interrupted; the summary is of what ran', file=sys.stderr)
     if args.json:
-        write_json(args.json, outcome.summary)
+        write_json(args.json, outcome.report)
     if spec.record:
         recorder = outcome.reports.get('recorder')      # none: the recorder was killed
-        count = f'{recorder["messages"]} messages ' if recorder else ''
+        count = f'{recorder.messages} messages ' if recorder else ''
         print(f'recorded {count}in {args.record}', file=sys.stderr)
     return 0 if not outcome.messages else 1
 

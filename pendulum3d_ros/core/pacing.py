@@ -18,6 +18,8 @@ from __future__ import annotations
 
 from typing import Optional, Tuple
 
+from pendulum3d_ros.core.run_report import Paced
+
 #: [s] wall: a step later than this against the schedule restarts it instead of catching up.
 CATCH_UP = 0.1
 
@@ -59,6 +61,6 @@ class Pacer:
             return now
         return max(deadline, now)
 
-    def report(self) -> dict:
+    def report(self) -> Paced:
         """Return the pacing figures of the final report."""
-        return {'rate': self.rate, 'fell_behind': self.fell_behind, 'lost_s': self.lost_s}
+        return Paced(self.rate, self.fell_behind, self.lost_s)

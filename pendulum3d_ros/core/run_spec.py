@@ -17,9 +17,9 @@ import difflib
 import enum
 import math
 import os
-from typing import Dict, List, Mapping, Optional, Tuple
+from typing import Dict, FrozenSet, List, Mapping, Optional, Tuple
 
-from pendulum3d_ros.core.controllers import ControllerKind
+from pendulum3d_ros.core.controllers import ControllerKind, GptsmcGains
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.node_params import COMPRESSIONS, Recording, Scheduling, Summary
 from pendulum3d_ros.core.param import described, fields_of, Param
@@ -48,6 +48,8 @@ def _param_of(cls, name: str) -> Param:
 
 
 _SETTLE_TOL = _param_of(Summary, 'settle_tol')
+#: [s] The T_c a bag records none of: the GPTSMC's default (the paper's).
+DEFAULT_T_C = _param_of(GptsmcGains, 'T_c').default
 _PRIORITY = _param_of(Scheduling, 'realtime_priority')
 _SPLIT_SIZE = _param_of(Recording, 'max_bag_size')
 _SPLIT_TIME = _param_of(Recording, 'max_bag_duration')
@@ -258,6 +260,57 @@ def parse_assignments(items) -> Assignments:
 #: The fields the bag's custom_data holds (with T_c), what `bag metrics` reads back.
 RECORDED = ('scenario', 'controller', 'integrator', 'dt', 'duration', 'mode', 'rate',
             'settle_tol', 'composed', 'realtime_priority', 'parameters')
+
+
+@dataclass(frozen=True)
+class Recorded:
+    """
+    A run as its bag's custom_data describes it (``key=value`` texts both ways).
+
+    The spec's `RECORDED` fields, the law's T_c and, when a tool wrote it, the run report's
+    wall time. A key the bag lacks (a bag of an older version, another tool's) takes its
+    field's default; `given` names those it held.
+    """
+
+    spec: RunSpec
+    T_c: Optional[float] = None              # [s] None: not recorded (`t_c` is the default)
+    wall_time_s: Optional[float] = None      # [s] None: not recorded
+    given: FrozenSet[str] = frozenset()
+
+    def custom_data(self) -> Dict[str, str]:
+        """Return the texts the recorder writes into the bag (`of` reads them back)."""
+        texts = self.spec.texts()
+        data = {name: texts[name] for name in RECORDED}
+        for name in ('T_c', 'wall_time_s'):
+            if getattr(self, name) is not None:
+                data[name] = to_text(getattr(self, name))
+        return data
+
+    @classmethod
+    def of(cls, custom_data: Mapping[str, object], where: str = 'custom_data') -> 'Recorded':
+        """Return what `custom_data` records (other keys left out); ParameterError if unread."""
+        texts = {str(k): '' if v is None else str(v) for k, v in custom_data.items()}
+        spec = from_texts({k: texts[k] for k in RECORDED if k in texts}, where)
+        numbers = {name: _number(where, name, texts.get(name, ''))
+                   for name in ('T_c', 'wall_time_s')}
+        return cls(spec, **numbers, given=frozenset(k for k, v in texts.items() if v.strip()))
+
+    @property
+    def t_c(self) -> float:
+        """Return T_c [s]: the recorded one, else `DEFAULT_T_C`."""
+        return DEFAULT_T_C if self.T_c is None else self.T_c
+
+
+def _number(where: str, name: str, text: str) -> Optional[float]:
+    if not text.strip():
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise ParameterError(f'{where} {name}={text!r} is not a number') from None
+    if not math.isfinite(value):
+        raise ParameterError(f'{where} {name}={text!r} is not finite')
+    return value
 
 
 def with_scenario(spec: RunSpec, scenario) -> RunSpec:

@@ -23,6 +23,7 @@ from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.perturbation import Actuator, sensor_for, true_plant
 from pendulum3d_ros.core.plant import step
+from pendulum3d_ros.core.run_report import Description
 from pendulum3d_ros.core.summary import law_list, RunSummary, SETTLE_TOL, unjoined_steps
 from pendulum3d_ros.core.vec3 import Vec
 
@@ -55,7 +56,7 @@ class TimeSeries:
 
 @dataclass
 class RunResult:
-    """A finished run: its time series, its summary (the `--json` keys) and the final state."""
+    """A finished run: its time series, its summary (`RunReport.json()`) and the final state."""
 
     series: TimeSeries
     summary: dict
@@ -64,11 +65,10 @@ class RunResult:
     reanchors: int = 0      # re-anchors of the law by the lift (error_dynamics.lift_mrp)
 
 
-def describe(scenario: Scenario) -> dict:
-    """Return the description keys of a run's summary (see `RunSummary.summary`)."""
-    return {'scenario': scenario.name, 'controller': scenario.controller.kind.value,
-            'integrator': scenario.integrator.value, 'dt': scenario.dt,
-            'duration': scenario.duration}
+def describe(scenario: Scenario) -> Description:
+    """Return the description of a run of `scenario` (see `RunSummary.summary`)."""
+    return Description(scenario.name, scenario.controller.kind.value, scenario.integrator.value,
+                       scenario.dt, scenario.duration)
 
 
 def simulate(scenario: Scenario, settle_tol: float = SETTLE_TOL,
@@ -127,7 +127,7 @@ def simulate(scenario: Scenario, settle_tol: float = SETTLE_TOL,
     anchors = [(0, scenario.controller.kind.value)] + [
         (k * dt_ns, config.kind.value) for k, config in sorted((switches or {}).items())
         if k < steps]
-    described = summary.summary(**describe(scenario), wall_time_s=wall, laws=law_list(anchors),
-                                unjoined=unjoined_steps(steps, {}))
+    described = summary.summary(describe(scenario), wall, law_list(anchors),
+                                unjoined_steps(steps, {})).json()
     return RunResult(series=series, summary=described, final_state=x,
                      crossings=control.crossings, reanchors=control.reanchors)

@@ -4,7 +4,8 @@ The run summary (the metric keys of `pendulum3d simulate --json`), computed samp
 One `RunSummary` is fed every control step's (t, x1, s, u) in time order by whoever has them:
 the offline simulator, the controller node over DDS (its answers, for `pendulum3d run`) and
 `bag metrics` reading a recording. It keeps a fixed handful of numbers, so a run of any length
-summarizes in constant memory; `figures()` are those a node sends and `summary_of` completes.
+summarizes in constant memory; its `figures()` (`run_report.Figures`) are those a node sends
+and `summary_of` completes into the run's `RunReport`.
 `StampJoin` pairs x1, s and u that arrive on separate topics, keyed by their stamp, and counts
 the steps it could not join and why (`unjoined`). `controller` names the law a run started with,
 `laws` every law and the sim time it took over from.
@@ -18,20 +19,15 @@ import math
 import time
 from typing import Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
+from pendulum3d_ros.core.run_report import AnswerReport, Description, Figures, Metrics, RunReport
+# The keys of the report record, read from here too.
+from pendulum3d_ros.core.run_report import METRIC_KEYS, SUMMARY_KEYS  # noqa: F401
 from pendulum3d_ros.core.vec3 import dot, FloatMath, sub, Vec, ZERO
 
 #: |x1| below which a run counts as settled, unless told otherwise: every run's default (the
 #: controller's `settle_tol` parameter, RunSpec, the offline commands, the studies).
 SETTLE_TOL = 1e-3
 
-#: The keys `RunSummary.metrics` returns, in the order of `simulate --json`.
-METRIC_KEYS = ('settling_time_s', 'attitude_error_at_tc', 'final_attitude_error',
-               'max_sliding_norm', 'peak_torque_norm', 'overshoot_pct',
-               'torque_tv_after_settle')
-
-#: The keys of a run's whole summary (`simulate --json`, `run --json`, `bag metrics`).
-SUMMARY_KEYS = ('scenario', 'controller', 'laws', 'integrator', 'dt', 'duration', 'steps',
-                'unjoined', 'wall_time_s') + METRIC_KEYS
 
 #: Why a state of the plant has no step in the summary (the reasons of `StampJoin.unjoined`;
 #: 'no x1', 'no torque', 'no x1, s', ... name the parts a step lost).
@@ -143,33 +139,30 @@ class RunSummary:
         return {key: None if math.isnan(value) else value
                 for key, value in self.metric_values().items()}
 
-    def summary(self, *, scenario, controller, integrator, dt, duration, wall_time_s,
-                laws: Optional[List[dict]] = None, unjoined: Optional[dict] = None) -> dict:
-        """Return the run's `SUMMARY_KEYS`: its description, its step count, `metrics()`."""
-        return summary_of(self.figures(), scenario=scenario, controller=controller,
-                          integrator=integrator, dt=dt, duration=duration,
-                          wall_time_s=wall_time_s, laws=laws, unjoined=unjoined)
+    def summary(self, description: Description, wall_time_s: float,
+                laws: Optional[List[dict]] = None, unjoined: Optional[dict] = None) -> RunReport:
+        """Return the run's report: its description, its step count, `metrics()`."""
+        return summary_of(self.figures(), description, wall_time_s, laws, unjoined)
 
-    def figures(self) -> dict:
-        """Return what `summary_of` needs of the samples: 'steps' and `metrics()` (JSON-able)."""
-        return {'steps': self.steps, **self.metrics()}
+    def figures(self) -> Figures:
+        """Return what `summary_of` needs of the samples: the steps and `metrics()`."""
+        return Figures(self.steps, Metrics(**self.metrics()))
 
 
-def summary_of(figures: dict, *, scenario, controller, integrator, dt, duration, wall_time_s,
-               laws: Optional[List[dict]] = None, unjoined: Optional[dict] = None) -> dict:
+def summary_of(figures: Figures, description: Description, wall_time_s: float,
+               laws: Optional[List[dict]] = None, unjoined: Optional[dict] = None) -> RunReport:
     """
-    Return a run's `SUMMARY_KEYS` from `RunSummary.figures()` (kept here or sent by a node).
+    Return a run's report from `RunSummary.figures()` (kept here or sent by a node).
 
-    `laws` defaults to `controller` from 0 s; `unjoined` (`StampJoin.unjoined`) to none.
+    `laws` defaults to the description's controller from 0 s; `unjoined`
+    (`StampJoin.unjoined`) to none.
     """
+    controller = description.controller
     if laws is None:
         laws = [] if controller is None else law_list([(0, controller)])
     if unjoined is None:
         unjoined = unjoined_steps(None, {})
-    return {'scenario': scenario, 'controller': controller, 'laws': laws,
-            'integrator': integrator, 'dt': dt, 'duration': duration,
-            'steps': figures['steps'], 'unjoined': unjoined, 'wall_time_s': wall_time_s,
-            **{key: figures[key] for key in METRIC_KEYS}}
+    return RunReport(description, laws, figures.steps, unjoined, wall_time_s, figures.metrics)
 
 
 class AnswerSummary:
@@ -177,8 +170,8 @@ class AnswerSummary:
     A controller's `RunSummary` of the steps it answered, with their stamps and wall times.
 
     Each answer counts once, in stamp order (one re-sent, or older than the newest, not again).
-    `report()` is what the controller sends and writes in its final report (JSON-able): the
-    newest stamp, the wall time from its first to its newest answer, `RunSummary.figures()`.
+    `report()` is what the controller sends and writes in its final report (`AnswerReport`):
+    the newest stamp, the wall time from its first to its newest answer, its figures.
     """
 
     def __init__(self, summary: RunSummary, clock: Callable[[], float] = time.monotonic):
@@ -195,12 +188,12 @@ class AnswerSummary:
         self.newest_ns = ns
         self.summary.add(ns * 1e-9, x1, s, u)
 
-    def report(self) -> Optional[dict]:
-        """Return {'newest_ns', 'wall_time_s', 'steps', METRIC_KEYS...}; None before a step."""
+    def report(self) -> Optional[AnswerReport]:
+        """Return the answers' `AnswerReport`; None before a step."""
         if not self.summary.steps:
             return None
-        return {'newest_ns': self.newest_ns, 'wall_time_s': self._wall[1] - self._wall[0],
-                **self.summary.figures()}
+        return AnswerReport(self.newest_ns, self._wall[1] - self._wall[0],
+                            self.summary.figures())
 
 
 def law_list(anchors: Iterable[Tuple[int, str]]) -> List[dict]:

@@ -11,8 +11,7 @@ format (``RCUTILS_CONSOLE_OUTPUT_FORMAT``): the log line `final report: {JSON}` 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
-import json
+from dataclasses import dataclass
 import os
 from pathlib import Path
 import sys
@@ -21,14 +20,15 @@ import time
 from typing import Dict, Mapping, Optional
 
 from pendulum3d_ros.core import jsonfile
-from pendulum3d_ros.core.exceptions import Pendulum3dError
+from pendulum3d_ros.core.jsonfile import DocumentError
+from pendulum3d_ros.core.run_report import AnswerReport, Paced
 
 REPORTS_ENV = 'PENDULUM3D_REPORTS'
 SUFFIX = '.json'
 
 
-class ReportError(Pendulum3dError, ValueError):
-    """A final report that is not the node's schema (or not JSON)."""
+class ReportError(DocumentError):
+    """A final report that is not the node's schema (or not strict JSON)."""
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,11 @@ class Process:
 
     pid: int
     cpu_s: float
+
+    @classmethod
+    def now(cls) -> 'Process':
+        """Return this process's id and CPU time so far: what its node cost."""
+        return cls(os.getpid(), time.process_time())
 
 
 @dataclass(frozen=True)
@@ -59,7 +64,7 @@ class PlantReport:
     last_state_ns: int               # -1: no state published
     scheduling: str
     process: Process
-    paced: Optional[dict] = None     # paced lockstep: rate, fell_behind, lost_s
+    paced: Optional[Paced] = None    # paced lockstep
     # Real time; a percentile past the histogram's last bin is None (null).
     latency_p50_ms: Optional[float] = None
     latency_p99_ms: Optional[float] = None
@@ -77,7 +82,7 @@ class ControllerReport:
     waiting_states: int
     max_torque: float
     laws: list                       # [[ns the law answered first, name], ...]
-    summary: Optional[dict]          # core.summary AnswerSummary.report(); None: no state
+    summary: Optional[AnswerReport]  # None: no state answered
     process: Process
 
 
@@ -91,48 +96,42 @@ class ReferenceReport:
 
 @dataclass(frozen=True)
 class RecorderReport:
-    """The recorder's final report (its other counts are kept, not typed)."""
+    """The recorder's final report: what it wrote, lost and could not read, its stalls."""
 
     messages: int
     finished: bool                   # metadata.yaml written
+    unparsable_stamps: int           # messages too short for their stamp
+    resubscribed: int                # topics subscribed again with a weaker QoS
+    stalls: int                      # turns later than `STALL`
+    stalled_s: float
     lost: dict                       # {topic: messages DDS will never deliver}
+    process: Process
+
+
+@dataclass(frozen=True)
+class VizReport:
+    """The viz's final report: frames drawn, and those due but not drawn (live)."""
+
+    frames_drawn: int
+    frames_dropped: int
+    every_frame: bool
     process: Process
 
 
 #: Each node's report record; a node not named here writes any JSON object.
 SCHEMAS = {'plant': PlantReport, 'controller': ControllerReport, 'reference': ReferenceReport,
-           'recorder': RecorderReport}
-_JSON_TYPES = {'int': (int,), 'float': (int, float), 'bool': (bool,), 'str': (str,),
-               'dict': (dict,), 'list': (list,)}
-
-
-def _parse(cls, name: str, figures):
-    if not isinstance(figures, dict):
-        raise ReportError(f'{name}: not a JSON object')
-    values = {}
-    for f in fields(cls):
-        if f.name not in figures:
-            if f.default is None:
-                values[f.name] = None
-                continue
-            raise ReportError(f'{name}: no {f.name}')
-        value = figures[f.name]
-        kind = str(f.type).replace('Optional[', '').rstrip(']')
-        if kind == 'Process':
-            value = _parse(Process, f'{name}.process', value)
-        elif value is None and 'Optional' in str(f.type):
-            pass
-        elif not isinstance(value, _JSON_TYPES[kind]) or (
-                kind in ('int', 'float') and isinstance(value, bool)):
-            raise ReportError(f'{name}: {f.name} = {value!r} is not a {kind}')
-        values[f.name] = value
-    return cls(**values)
+           'recorder': RecorderReport, 'viz': VizReport}
 
 
 def check(node: str, figures: dict):
     """Return `node`'s report record of `figures`; ReportError if not of its schema."""
     cls = SCHEMAS.get(node)
-    return figures if cls is None else _parse(cls, f'{node} report', figures)
+    if cls is None:
+        return figures
+    try:
+        return jsonfile.record_of(cls, figures, f'{node} report')
+    except DocumentError as error:
+        raise ReportError(str(error)) from None
 
 
 def folder(env: Optional[Mapping] = None) -> Optional[Path]:
@@ -141,8 +140,8 @@ def folder(env: Optional[Mapping] = None) -> Optional[Path]:
     return Path(value) if value else None
 
 
-def write(node: str, figures: dict, env: Optional[Mapping] = None) -> Optional[Path]:
-    """Write `figures` as `node`'s report (atomically); return its path, None without a folder."""
+def write(node: str, figures, env: Optional[Mapping] = None) -> Optional[Path]:
+    """Write `figures` (a record) as `node`'s report, atomically; its path, None: no folder."""
     where = folder(env)
     if where is None:
         return None
@@ -158,21 +157,16 @@ def write(node: str, figures: dict, env: Optional[Mapping] = None) -> Optional[P
     return path
 
 
-def process_figures() -> dict:
-    """Return this process's id and CPU time so far [s] (every thread): what its node cost."""
-    return {'pid': os.getpid(), 'cpu_s': time.process_time()}
-
-
-def read(where: os.PathLike) -> Dict[str, dict]:
-    """Return {node: figures} of the reports in folder `where` (none if it does not exist)."""
+def read(where: os.PathLike) -> Dict[str, object]:
+    """Return {node: report record} of the reports in folder `where` (none if it is not)."""
     found = {}
     for path in sorted(Path(where).glob(f'*{SUFFIX}')):
         node = path.name[:-len(SUFFIX)]
         try:
-            found[node] = json.loads(path.read_text(), parse_constant=_strict)
+            document = jsonfile.loads(path.read_text())
         except ValueError as error:
             raise ReportError(f'{path}: {error}') from None
-        check(node, found[node])
+        found[node] = check(node, document)
     return found
 
 
@@ -185,19 +179,15 @@ def clear(where: os.PathLike) -> Path:
     return where
 
 
-def _strict(word: str):
-    raise ValueError(f'{word} is not JSON')
-
-
 class FinalReportFile:
-    """Mixin for a node with `final_report()` and `NODE_NAME`: `close()` writes the file too."""
+    """Mixin for a node with `final_report()` (its record) and `NODE_NAME`: `close()` writes it."""
 
     def close(self) -> None:
         """Write the final report's file once, then close as the next class does (the log)."""
         if not getattr(self, '_report_written', False):
             self._report_written = True
             try:
-                write(self.NODE_NAME, {**self.final_report(), 'process': process_figures()})
+                write(self.NODE_NAME, self.final_report())
             except OSError as error:
                 print(f'[{self.NODE_NAME}] error: the final report was not written: {error}',
                       file=sys.stderr)

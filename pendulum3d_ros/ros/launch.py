@@ -301,8 +301,8 @@ def run_node_set(nodes: NodeSet, *, progress: bool = True, during=None) -> RunOu
         raise LaunchError('\n'.join(messages + [
             'the run produced no data: the controller answered no state; '
             f'see the node logs in {logs}']))
-    wall = answered['wall_time_s'] or wall_end - wall_start
-    return RunOutcome(summary=summarize(nodes, answered, monitor, reports, wall),
+    wall = answered.wall_time_s or wall_end - wall_start
+    return RunOutcome(report=summarize(nodes, answered, monitor, reports, wall),
                       samples=monitor.samples, active_controllers=list(monitor.active),
                       exit_codes=exit_codes, log_dir=logs, interrupted=interrupted,
                       messages=messages, notes=notes, reports=reports)

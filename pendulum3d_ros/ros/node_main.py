@@ -373,8 +373,8 @@ class SetNode:
         """Run callbacks until done; a node with a loop of its own (real time) overrides it."""
         spin_until_done(executor, self.done)
 
-    def final_report(self) -> dict:
-        """Return what the node counted (rejections, ...): its final report."""
+    def final_report(self):
+        """Return what the node counted (rejections, ...): its final report's record."""
         return {}
 
     def close(self) -> None:

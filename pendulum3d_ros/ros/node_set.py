@@ -119,9 +119,8 @@ class NodeSet:
 
     def custom_data(self) -> Dict[str, str]:
         """Return the run's description for the bag (what `bag metrics` and `bag plot` read)."""
-        texts = self.resolved().texts()
-        kept = {name: texts[name] for name in run_spec.RECORDED}
-        return {**kept, 'T_c': repr(self.scenario.controller.gptsmc.T_c)}
+        recorded = run_spec.Recorded(self.resolved(), self.scenario.controller.gptsmc.T_c)
+        return recorded.custom_data()
 
     def overrides(self) -> Dict[str, dict]:
         """Return {section: values}: each node's own values, and the run's dt for all."""

@@ -46,8 +46,8 @@ def node_command(node: str, params_files: List[str]) -> List[str]:
     return command
 
 
-def reports(log_dir: os.PathLike) -> Dict[str, dict]:
-    """Return {node: final report} of the run whose logs are in `log_dir`."""
+def reports(log_dir: os.PathLike) -> Dict[str, object]:
+    """Return {node: final report record} of the run whose logs are in `log_dir`."""
     return final_report.read(Path(log_dir) / REPORTS)
 
 
@@ -99,8 +99,8 @@ class Processes:
             for log in self._log_files:
                 log.close()
 
-    def final_reports(self) -> Dict[str, dict]:
-        """Return {node: final report} of the nodes that wrote one."""
+    def final_reports(self) -> Dict[str, object]:
+        """Return {node: final report record} of the nodes that wrote one."""
         return final_report.read(self.reports)
 
 

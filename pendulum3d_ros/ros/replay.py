@@ -25,6 +25,7 @@ from typing import Dict, Optional
 from pendulum3d_ros.bag import leading_stamp_ns
 from pendulum3d_ros.core import config
 from pendulum3d_ros.ros import convert, environment, final_report, qos, topics
+from pendulum3d_ros.ros.final_report import ControllerReport
 from pendulum3d_ros.ros.launch import LaunchError, READY_TIMEOUT
 from pendulum3d_ros.ros.node_main import make_executor
 from pendulum3d_ros.ros.node_set import STOP_TIMEOUT
@@ -46,7 +47,7 @@ class DdsAnswers:
     torques: Dict[int, tuple] = field(default_factory=dict)
     unanswered: int = 0
     resent_states: int = 0
-    report: dict = field(default_factory=dict)      # the node's final report
+    report: Optional[ControllerReport] = None      # the node's final report (None: none)
     log: Optional[Path] = None
 
 
@@ -165,7 +166,7 @@ def replay_over_dds(scenario_name: str, scenario: config.Scenario, parameters: d
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-    answers.report = final_report.read(reports).get('controller') or {}
+    answers.report = final_report.read(reports).get('controller')
     return answers
 
 

@@ -1,27 +1,26 @@
 """
 What a closed-loop run produced: the summary, and the verdict on how its nodes ended.
 
-Built from the nodes' final reports (`ros/final_report.py`): the controller's gives the run
-summary of the steps it answered (or, when it left none, the newest the run monitor holds),
-the laws and the steps each answered first; the plant's how many states it published and its
-real-time or pacing figures; the recorder's what it lost.
+Built from the nodes' final report records (`ros/final_report.py`): the controller's gives the
+run summary of the steps it answered (or, when it left none, the newest the run monitor
+holds), the laws and the steps each answered first; the plant's how many states it published
+and its real-time or pacing figures; the recorder's what it lost. The run's `RunReport` is
+what `run --json` writes.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 import signal
 from typing import Dict, List, Optional
 
 from pendulum3d_ros.core.plant_loop import Mode
+from pendulum3d_ros.core.run_report import AnswerReport, Realtime, RunReport
 from pendulum3d_ros.core.simulation import describe, dt_nanoseconds
 from pendulum3d_ros.core.summary import law_list, summary_of, unjoined_steps
+from pendulum3d_ros.ros.final_report import ControllerReport, PlantReport
 from pendulum3d_ros.ros.node_set import NodeSet, STOP_TIMEOUT
 from pendulum3d_ros.ros.processes import BACKGROUND
 
-#: The plant's real-time figures, `RunOutcome.summary['realtime']` (with the scheduling the
-#: plant's process ran under, e.g. 'SCHED_FIFO 10').
-REALTIME_KEYS = ('steps', 'on_time', 'late', 'missing', 'latency_p50_ms', 'latency_p99_ms',
-                 'steps_per_s_wall', 'scheduling')
 #: Exit codes of a node ended by the interruption itself (its signal before rclpy's handlers).
 INTERRUPTED_CODES = (0, -signal.SIGINT, -signal.SIGTERM)
 
@@ -30,7 +29,7 @@ INTERRUPTED_CODES = (0, -signal.SIGINT, -signal.SIGTERM)
 class RunOutcome:
     """What a closed-loop run over DDS produced."""
 
-    summary: dict
+    report: RunReport
     samples: Dict[str, Dict[int, tuple]]
     active_controllers: List[str]
     exit_codes: Dict[str, int]
@@ -38,34 +37,41 @@ class RunOutcome:
     interrupted: bool = False
     messages: List[str] = field(default_factory=list)     # what went wrong: the run fails
     notes: List[str] = field(default_factory=list)        # worth saying, not a failure
-    reports: Dict[str, dict] = field(default_factory=dict)    # {node: final report}
+    reports: Dict[str, object] = field(default_factory=dict)  # {node: final report record}
+
+    @property
+    def summary(self) -> dict:
+        """Return the run's report as the JSON object `run --json` writes."""
+        return self.report.json()
 
 
-def answered_summary(reports: Dict[str, dict], monitor) -> Optional[dict]:
+def answered_summary(reports: Dict[str, object], monitor) -> Optional[AnswerReport]:
     """
-    Return the controller's `AnswerSummary.report()`: its final report's, else the monitor's.
+    Return the controller's `AnswerReport`: its final report's, else the monitor's.
 
     None when the controller answered no state.
     """
-    return (reports.get('controller') or {}).get('summary') or monitor.answered
+    controller = reports.get('controller')
+    return (controller.summary if controller else None) or monitor.answered
 
 
-def summarize(nodes: NodeSet, answered: dict, monitor, reports: Dict[str, dict],
-              wall: float) -> dict:
-    """Return the run's summary: the controller's `answered_summary` with the nodes' reports."""
+def summarize(nodes: NodeSet, answered: AnswerReport, monitor, reports: Dict[str, object],
+              wall: float) -> RunReport:
+    """Return the run's report: the controller's `answered_summary` with the nodes' reports."""
     scenario = nodes.scenario
-    plant = reports.get('plant')
+    plant: Optional[PlantReport] = reports.get('plant')
     states = plant_states(plant, scenario)
-    unanswered = 0 if states is None else states - answered['steps']
-    result = summary_of(answered, **describe(scenario), wall_time_s=wall,
-                        laws=laws(reports.get('controller'), monitor.active),
-                        unjoined=unjoined_steps(states, {'no answer': unanswered}
-                                                if unanswered > 0 else {}))
-    if nodes.mode is Mode.REALTIME:
-        result['realtime'] = plant and {key: plant[key] for key in REALTIME_KEYS}
-    if nodes.rate and plant and plant.get('paced'):
-        result['paced'] = plant['paced']
-    return result
+    unanswered = 0 if states is None else states - answered.figures.steps
+    report = summary_of(answered.figures, describe(scenario), wall,
+                        laws(reports.get('controller'), monitor.active),
+                        unjoined_steps(states, {'no answer': unanswered}
+                                       if unanswered > 0 else {}))
+    if nodes.mode is Mode.REALTIME and plant:
+        report = replace(report, realtime=Realtime(
+            **{f.name: getattr(plant, f.name) for f in fields(Realtime)}))
+    if nodes.rate and plant and plant.paced:
+        report = replace(report, paced=plant.paced)
+    return report
 
 
 def judge_exits(exit_codes: Dict[str, int], killed: List[str], interrupted: bool,
@@ -87,7 +93,7 @@ def judge_exits(exit_codes: Dict[str, int], killed: List[str], interrupted: bool
             messages.append(f'{node} exited with {code}; see {logs / f"{node}.log"}')
     if 'recorder' in exit_codes:
         report = reports.get('recorder')
-        lost = (report or {}).get('lost')
+        lost = report.lost if report else None
         if report is None and exit_codes['recorder'] == 0:
             messages.append('the recorder wrote no final report: what it recorded is not '
                             f'known; see {logs / "recorder.log"}')
@@ -98,20 +104,20 @@ def judge_exits(exit_codes: Dict[str, int], killed: List[str], interrupted: bool
     return notes
 
 
-def laws(controller: Optional[dict], names: List[str]) -> List[dict]:
+def laws(controller: Optional[ControllerReport], names: List[str]) -> List[dict]:
     """
     Return the summary's `laws`: the controller's (the step each law answered first), exact.
 
     Without its final report (it was killed) the names the monitor saw on active_controller,
     the first from 0 s and the others from an unknown time (None).
     """
-    if controller and controller.get('laws'):
-        return law_list((ns, name) for ns, name in controller['laws'])
+    if controller and controller.laws:
+        return law_list((ns, name) for ns, name in controller.laws)
     return law_list((0 if i == 0 else None, name) for i, name in enumerate(names))
 
 
-def plant_states(plant: Optional[dict], scenario) -> Optional[int]:
+def plant_states(plant: Optional[PlantReport], scenario) -> Optional[int]:
     """Return how many states the plant published (stamps 0 ... n - 1), None if unknown."""
-    if not plant or plant.get('last_state_ns', -1) < 0:
+    if not plant or plant.last_state_ns < 0:
         return None
-    return plant['last_state_ns'] // dt_nanoseconds(scenario.dt) + 1
+    return plant.last_state_ns // dt_nanoseconds(scenario.dt) + 1

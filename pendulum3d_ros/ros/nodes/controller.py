@@ -31,7 +31,7 @@ from pendulum3d_ros.core.summary import AnswerSummary, RunSummary
 from pendulum3d_ros.core.topics import SUMMARY_TOPIC
 from pendulum3d_ros.core.vec3 import norm
 from pendulum3d_ros.ros import convert, diagnostics, params, qos, topics
-from pendulum3d_ros.ros.final_report import FinalReportFile
+from pendulum3d_ros.ros.final_report import ControllerReport, FinalReportFile, Process
 from pendulum3d_ros.ros.node_main import run, SetNode
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -122,14 +122,15 @@ class Controller(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
             f'ignoring message ({sum(self.rejected.values())} so far): {error}',
             throttle_duration_sec=1.0)
 
-    def final_report(self) -> dict:
+    def final_report(self) -> ControllerReport:
         """Return the final report: refusals, dropped, lost, peak torque, laws, summary."""
         step = self.step
-        return {'rejected': {**self.rejected, 'not finite output': step.nonfinite},
-                'lost_commands': step.lost_commands, 'dropped_states': step.dropped_states,
-                'dropped_commands': step.dropped_commands, 'waiting_states': len(step.states),
-                'max_torque': self.max_torque, 'laws': self.laws,
-                'summary': self.answered.report()}
+        return ControllerReport(
+            rejected={**self.rejected, 'not finite output': step.nonfinite},
+            lost_commands=step.lost_commands, dropped_states=step.dropped_states,
+            dropped_commands=step.dropped_commands, waiting_states=len(step.states),
+            max_torque=self.max_torque, laws=self.laws, summary=self.answered.report(),
+            process=Process.now())
 
     def health(self) -> tuple:
         """Return the law's health for /diagnostics: the law, when anchored, ||s||, refusals."""

@@ -14,9 +14,10 @@ go (as the recorder does), between its turns of the executor, and reports how fa
 taken them (the lockstep plant then waits for it as for a recorder: core.flow).
 """
 
-import json
 from typing import Dict, List, Optional
 
+from pendulum3d_ros.core import jsonfile
+from pendulum3d_ros.core.run_report import AnswerReport
 from pendulum3d_ros.core.topics import PER_STEP, SUMMARY_TOPIC
 from pendulum3d_ros.ros import convert, qos, topics
 from pendulum3d_ros.ros.node_main import PolledReaders, take_waiting
@@ -35,7 +36,7 @@ class Monitor(PolledReaders, Node):
         self.keep_samples = keep_samples
         self.samples: Dict[str, Dict[int, tuple]] = {name: {} for name in WATCHED}
         self.active: List[str] = []
-        self.answered: Optional[dict] = None    # the controller's newest AnswerSummary.report
+        self.answered: Optional[AnswerReport] = None    # the controller's newest
         self.bad_messages = 0
         self.polled = {}                         # the per-step readers (PolledReaders)
         super().__init__('monitor', context=context,
@@ -53,16 +54,15 @@ class Monitor(PolledReaders, Node):
     @property
     def latest_ns(self) -> int:
         """Return the stamp of the newest step the controller has summarized (-1: none)."""
-        return -1 if self.answered is None else self.answered['newest_ns']
+        return -1 if self.answered is None else self.answered.newest_ns
 
     def on_summary(self, msg) -> None:
         try:
-            report = json.loads(msg.data)
-            newest = report['newest_ns']
-        except (ValueError, TypeError, KeyError):   # not the controller's: the run goes on
+            report = jsonfile.record_of(AnswerReport, jsonfile.loads(msg.data), SUMMARY_TOPIC)
+        except ValueError:          # not the controller's: the run goes on
             self.bad_messages += 1
             return
-        if newest > self.latest_ns:
+        if report.newest_ns > self.latest_ns:
             self.answered = report
 
     def take(self) -> None:

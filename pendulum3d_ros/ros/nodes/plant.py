@@ -20,7 +20,7 @@ from pendulum3d_ros.core.plant_loop import LoopIO, Mode, PlantLoop
 from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
 from pendulum3d_ros.core.topics import PROGRESS_TOPIC, SUMMARY_TOPIC, WORLD_FRAME
 from pendulum3d_ros.ros import convert, diagnostics, params, qos, topics
-from pendulum3d_ros.ros.final_report import FinalReportFile
+from pendulum3d_ros.ros.final_report import FinalReportFile, PlantReport, Process
 from pendulum3d_ros.ros.node_main import run, scheduling, SetNode, stop_if_asked
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -163,9 +163,9 @@ class Plant(FinalReportFile, params.ExplainedRefusals, Node, SetNode, LoopIO):
                 break
             executor.spin_once(timeout_sec=0.01 if wait is None else wait)
 
-    def final_report(self) -> dict:
+    def final_report(self) -> PlantReport:
         """Return the final report: the loop's counts and the process's scheduling."""
-        return {**self.loop.figures(), 'scheduling': scheduling()}
+        return PlantReport(**self.loop.figures(), scheduling=scheduling(), process=Process.now())
 
     def close(self) -> None:
         """Say what ran, also when stopped by a signal before the end (then the report)."""

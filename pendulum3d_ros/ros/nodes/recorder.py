@@ -189,7 +189,7 @@ class Recorder(PolledReaders, Node):
         # [last /clock stamp] under use_sim_time (0 until the first), [None] on wall time.
         self._sim_ns = [0 if self.get_parameter('use_sim_time').value else None]
         self._refused = set()
-        self.counts = {'unparsable stamps': 0, 'resubscribed': 0, 'stalls': 0, 'stalled_s': 0.0}
+        self.counts = {'unparsable_stamps': 0, 'resubscribed': 0, 'stalls': 0, 'stalled_s': 0.0}
         self.lag_ns = 0                       # the longest wait of a message since the last look
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._bag = BagWriter(
@@ -383,7 +383,7 @@ class Recorder(PolledReaders, Node):
             try:
                 return leading_stamp_ns(data)
             except BagError as error:
-                self.counts['unparsable stamps'] += 1
+                self.counts['unparsable_stamps'] += 1
                 self.get_logger().warning(f'{topic}: {error}: recorded with its log time',
                                           throttle_duration_sec=1.0)
                 return log_time
@@ -462,9 +462,9 @@ class Recorder(PolledReaders, Node):
             logger.error(f'the bag {self._bag.path} is not finished (no summary, no '
                          'metadata.yaml): readable up to its last complete chunk; '
                          f'`pendulum3d bag reindex {self._bag.path}` finishes it')
-        figures = {'messages': self._bag.message_count, 'finished': metadata is not None,
-                   **self.counts, 'lost': dict(self.lost),
-                   'process': final_report.process_figures()}
+        figures = final_report.RecorderReport(
+            messages=self._bag.message_count, finished=metadata is not None, **self.counts,
+            lost=dict(self.lost), process=final_report.Process.now())
         try:
             final_report.write(NODE_NAME, figures)
         except OSError as error:

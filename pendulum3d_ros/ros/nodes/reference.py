@@ -19,7 +19,7 @@ from pendulum3d_ros.core.reference import batches_due
 from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.topics import WORLD_FRAME
 from pendulum3d_ros.ros import convert, params, topics
-from pendulum3d_ros.ros.final_report import FinalReportFile
+from pendulum3d_ros.ros.final_report import FinalReportFile, Process, ReferenceReport
 from pendulum3d_ros.ros.node_main import run, SetNode
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -77,9 +77,9 @@ class Reference(FinalReportFile, params.ExplainedRefusals, Node, SetNode):
             self.sent = (start, stamps[-1])
             self.batches += 1
 
-    def final_report(self) -> dict:
+    def final_report(self) -> ReferenceReport:
         """Return the final report: the batches sent."""
-        return {'batches': self.batches}
+        return ReferenceReport(self.batches, Process.now())
 
 
 def main(args=None) -> int:

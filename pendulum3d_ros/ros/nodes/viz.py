@@ -48,7 +48,7 @@ from pendulum3d_ros.core.scene import pose, to_world, TORQUE_SCALE
 from pendulum3d_ros.core.topics import BODY_FRAME, WORLD_FRAME
 from pendulum3d_ros.core.vec3 import add, norm, scale
 from pendulum3d_ros.ros import convert, diagnostics, params, qos, topics
-from pendulum3d_ros.ros.final_report import FinalReportFile
+from pendulum3d_ros.ros.final_report import FinalReportFile, Process, VizReport
 from pendulum3d_ros.ros.node_main import PolledReaders, run, SetNode, stop_if_asked
 from pendulum3d_ros.ros.node_main import take_waiting
 from pendulum3d_ros.ros.wire import Template
@@ -172,10 +172,9 @@ class Viz(PolledReaders, FinalReportFile, Node, SetNode):
             return 'WARN', f'{self.dropped} frames dropped', figures
         return 'OK', f'{self.drawn} frames drawn', figures
 
-    def final_report(self) -> dict:
+    def final_report(self) -> VizReport:
         """Return the final report: frames drawn, and those due but not drawn (live)."""
-        return {'frames_drawn': self.drawn, 'frames_dropped': self.dropped,
-                'every_frame': self.every_frame}
+        return VizReport(self.drawn, self.dropped, self.every_frame, Process.now())
 
 
 def _at(table: dict, ns: int):
