@@ -209,8 +209,8 @@ def plot_bags(bags, out, fmt: str = 'png', note=stderr_note) -> list:
     no scenario goes to ``run_fig2``..``fig5``, another scenario name gets fig2..fig5 under
     its own name. Fig. 3 shows ||x1|| and ||x2|| (from /error_norm, else from /x1 and /x2 at
     the stamps both have) linear on the left and logarithmic on the right, with T_c
-    (custom_data, else 4 s) as a dashed vertical line and the settle tolerance (custom_data,
-    else 1e-3) dotted on ||x1||.
+    (custom_data, else `run_spec.DEFAULT_T_C`) as a dashed vertical line and the settle
+    tolerance (custom_data, else RunSpec's) dotted on ||x1||.
     A figure whose series a bag lacks leaves that bag out (with a note).
 
     :param bags: bag folders (or .mcap files).

@@ -20,7 +20,7 @@ from pendulum3d_ros.bag.metadata import dump_qos_profiles
 from pendulum3d_ros.bag.reader import bag_folder, open_files, read_messages
 from pendulum3d_ros.bag.reindex import _previous_description
 from pendulum3d_ros.bag.topics import bag_topics
-from pendulum3d_ros.bag.writer import BagWriter, COMPRESSIONS, DEFAULT_CHUNK_SIZE
+from pendulum3d_ros.bag.writer import BagWriter, check_compression, DEFAULT_CHUNK_SIZE
 from pendulum3d_ros.core.exceptions import BagError
 
 _NS = 1_000_000_000
@@ -108,9 +108,8 @@ def convert_bag(source, target, *, topics: Optional[Sequence[str]] = None,
     :raises BagError: naming what was wrong: a missing input, an output that exists, a topic
         the input does not hold, a window outside it, a compression not offered.
     """
-    if compression is not None and compression not in COMPRESSIONS:
-        raise BagError(f'compression must be one of {", ".join(COMPRESSIONS)}, '
-                       f'not {compression!r}')
+    if compression is not None:
+        check_compression(compression)      # before the input is read
     files = open_files(source)
     described = bag_topics(source)
     kept = select_topics(list(described), topics, exclude_topics, f'bag {source}')

@@ -26,6 +26,13 @@ DEFAULT_FLUSH_PERIOD = Recording.flush_period
 _COMPRESSION_TYPES = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD}
 
 
+def check_compression(compression: str) -> None:
+    """Refuse (BagError) a chunk compression `BagWriter` does not offer."""
+    if compression not in COMPRESSIONS:
+        raise BagError(f'compression must be one of {", ".join(COMPRESSIONS)}, '
+                       f'not {compression!r}')
+
+
 def _ros_distro() -> str:
     return os.environ.get('ROS_DISTRO') or ROS_DISTRO
 
@@ -158,9 +165,7 @@ class BagWriter:
                  chunk_size: int = DEFAULT_CHUNK_SIZE,
                  flush_period=DEFAULT_FLUSH_PERIOD, ros_distro=None, custom_data=None,
                  clock=time.monotonic, max_bag_size: int = 0, max_bag_duration: float = 0.0):
-        if compression not in COMPRESSIONS:
-            raise BagError(f'compression must be one of {", ".join(COMPRESSIONS)}, '
-                           f'not {compression!r}')
+        check_compression(compression)
         if int(chunk_size) <= 0:
             raise BagError(f'chunk_size must be positive, not {chunk_size}')
         if flush_period is not None and not flush_period > 0.0:

@@ -21,14 +21,13 @@ from typing import Dict, FrozenSet, List, Mapping, Optional, Tuple
 
 from pendulum3d_ros.core.controllers import ControllerKind, GptsmcGains
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.node_params import COMPRESSIONS, Recording, Scheduling, Summary
+from pendulum3d_ros.core.node_params import (COMPRESSIONS, PlantLoop, Recording, Run,
+                                             Scheduling, Summary, Timing)
 from pendulum3d_ros.core.param import described, fields_of, Param
 from pendulum3d_ros.core.plant import Integrator
 from pendulum3d_ros.core.plant_loop import check_timing, Mode
 import yaml
 
-#: The bound of the plant's real-time factor (`rate`).
-MAX_RATE = 1e6
 #: The real-time factor of a run with a live server and neither mode nor rate given: a person
 #: watching it sees the offline result at the pace of the wall clock.
 LIVE_RATE = 1.0
@@ -51,6 +50,9 @@ _SETTLE_TOL = _param_of(Summary, 'settle_tol')
 #: [s] The T_c a bag records none of: the GPTSMC's default (the paper's).
 DEFAULT_T_C = _param_of(GptsmcGains, 'T_c').default
 _PRIORITY = _param_of(Scheduling, 'realtime_priority')
+# The bounds of the nodes' parameters the run sets: the plant's rate, duration and dt.
+_RATE, _DURATION, _DT = (_param_of(PlantLoop, 'rate'), _param_of(Run, 'duration'),
+                         _param_of(Timing, 'dt'))
 _SPLIT_SIZE = _param_of(Recording, 'max_bag_size')
 _SPLIT_TIME = _param_of(Recording, 'max_bag_duration')
 
@@ -71,11 +73,12 @@ class RunSpec:
                                       'time (the real-time factor; the result stays the '
                                       'offline one). Default: as fast as possible; with a live '
                                       f'server {LIVE_RATE:g} unless the mode is given',
-                                      0.0, MAX_RATE)
+                                      _RATE.low, _RATE.high)
     duration: Optional[float] = described(None, 'sim time [s], 0: until Ctrl-C (default: the '
-                                          "scenario file's)", 0.0, 1e7)
+                                          "scenario file's)", _DURATION.low, _DURATION.high)
     integrator: Optional[str] = described(None, "euler | rk4 (default: the scenario file's)")
-    dt: Optional[float] = described(None, "step [s] (default: the scenario file's)", 1e-6, 1.0)
+    dt: Optional[float] = described(None, "step [s] (default: the scenario file's)", _DT.low,
+                                    _DT.high)
     record: Optional[str] = described(None, 'a new bag folder to record every topic to '
                                       '(default: no recording)')
     compression: str = described(_param_of(Recording, 'compression').default, 'chunk '
