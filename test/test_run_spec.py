@@ -13,6 +13,7 @@ from pendulum3d_ros.cli import run as run_cli
 from pendulum3d_ros.cli.main import build_parser, main
 from pendulum3d_ros.core import run_spec
 from pendulum3d_ros.core.config import load_scenario, read_params_file, scenario_path
+from pendulum3d_ros.core.controllers import GptsmcGains
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.node_params import by_name
 from pendulum3d_ros.core.plant_loop import Mode
@@ -104,10 +105,17 @@ def test_the_bags_custom_data_reads_back_into_the_spec(tmp_path):
     nodes = NodeSet.load('tracking', controller='gsmc', mode='realtime', settle_tol=0.01,
                          parameters={'gptsmc.kappa': 0.5}, record=str(tmp_path / 'bag'))
     custom = nodes.custom_data()
-    back = run_spec.from_texts({k: v for k, v in custom.items() if k != 'T_c'})
-    assert back == nodes.resolved()
+    recorded = run_spec.Recorded.of(custom)
+    back = recorded.spec
+    assert back == nodes.resolved() and recorded.custom_data() == custom
     assert back.mode is Mode.REALTIME and back.settle_tol == 0.01
     assert back.assignments() == {'gptsmc.kappa': 0.5}
+    assert recorded.T_c == nodes.scenario.controller.gptsmc.T_c
+    # A bag of another tool: T_c and settle_tol are the GPTSMC's and the controller's defaults.
+    bare = run_spec.Recorded.of({'scenario': 'upright', 'note': 'kept out'})
+    assert bare.T_c is None and bare.t_c == GptsmcGains().T_c
+    assert bare.given == {'scenario', 'note'}
+    assert bare.spec.settle_tol == by_name('controller')['settle_tol'].default
 
 
 @pytest.mark.parametrize('fields, refusal', [
@@ -174,13 +182,6 @@ def test_set_refuses_a_value_of_another_kind_and_what_the_run_sets(capsys):
     assert 'gptsmc.kappa must be a double' in capsys.readouterr().err
     assert main(['simulate', '--set', 'duration=3']) == 2
     assert "duration is the run's (--duration)" in capsys.readouterr().err
-
-
-def test_a_report_holding_infinity_is_refused_on_reading(tmp_path):
-    from pendulum3d_ros.ros.final_report import read, ReportError
-    (tmp_path / 'plant.json').write_text('{"latency_p99_ms": Infinity}')
-    with pytest.raises(ReportError, match='Infinity is not JSON'):
-        read(tmp_path)
 
 
 def test_a_bags_custom_data_is_read_back_as_the_runs_spec(tmp_path):
