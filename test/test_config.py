@@ -72,6 +72,20 @@ def test_malformed_files(tmp_path):
         load_scenario(write(tmp_path, 'plant: {dt: 1}'))
 
 
+def test_a_recorder_section_is_checked_as_the_recorder_declares_it(tmp_path):
+    # The recorder's parameters are NODE_PARAMS' too (string arrays, a type-only output).
+    good = write(tmp_path, 'recorder:\n  ros__parameters:\n    output: runs/x\n'
+                 "    topics: [x1, s]\n    exclude_topics: ['/rosout']\n    chunk_size: 4096\n")
+    values = read_params_file(good)['recorder']
+    assert values['topics'] == ['x1', 's'] and values['chunk_size'] == 4096
+    assert values['exclude_topics'] == ['/rosout'] and values['compression'] == 'none'
+    for bad, match in (('topics: [1, 2]', 'topics must be a string array'),
+                       ('output: 3', 'output must be a string'),
+                       ('chunk_sizes: 4096', "has no parameter 'chunk_sizes'")):
+        with pytest.raises(ConfigError, match=match):
+            read_params_file(write(tmp_path, f'recorder:\n  ros__parameters:\n    {bad}\n'))
+
+
 def test_initial_conditions_from_euler():
     p0, w0 = load_scenario('upright').initial_state
     assert w0 == (0.0, 0.0, 0.0)

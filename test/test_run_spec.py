@@ -178,6 +178,10 @@ def test_set_refuses_a_name_no_node_has_on_every_command(command, name, near, ca
 
 
 def test_set_refuses_a_value_of_another_kind_and_what_the_run_sets(capsys):
+    for name in ('compression', 'recorder.max_bag_size'):
+        assert main(['simulate', '--set', f'{name}=1']) == 2
+        assert f"{name}: the recorder's parameters are the run's (--record" in \
+            capsys.readouterr().err
     assert main(['simulate', '--set', 'gptsmc.kappa=abc']) == 2
     assert 'gptsmc.kappa must be a double' in capsys.readouterr().err
     assert main(['simulate', '--set', 'duration=3']) == 2

@@ -276,6 +276,10 @@ def route_assignments(assignments: Mapping[str, object]) -> Dict[str, Values]:
             # One model: the plant's constants are the controller's and the viz's too (a
             # plant unlike the controller's model is perturbation.*).
             targets = [n for n in SET_NODES if key in by_name(n)]
+        recorder = {p.name for p in NODE_PARAMS['recorder']}
+        if not targets and (key in recorder or node == 'recorder' and rest in recorder):
+            raise ParameterError(f"{name}: the recorder's parameters are the run's (--record, "
+                                 '--compression, --max-bag-size, --max-bag-duration)')
         if not targets or key in BUILT_IN:
             near = difflib.get_close_matches(name, every, n=3)
             raise ParameterError(f'{name}: no node of the set has this parameter'
