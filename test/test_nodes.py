@@ -108,8 +108,8 @@ def test_paced_lockstep_matches_offline_simulator_at_its_rate(domain_id, tmp_pat
     sim_span = (summary['steps'] - 1) * summary['dt']
     print(f'paced at {rate:g}: {sim_span:.3f} s sim in {summary["wall_time_s"]:.3f} s wall')
     assert sim_span / summary['wall_time_s'] <= rate * 1.05
-    paced = reports(tmp_path)['plant']['paced']
-    assert paced['rate'] == rate and paced['fell_behind'] >= 0
+    paced = reports(tmp_path)['plant'].paced
+    assert paced.rate == rate and paced.fell_behind >= 0
 
 
 def test_switch_mid_run_reanchors_and_keeps_converging(domain_id, tmp_path):
@@ -432,7 +432,7 @@ def test_refused_realtime_priority_is_said_and_reported(domain_id, tmp_path):
     assert {policy[:2] for policy in thread_policies(plant.pid)} == {(os.SCHED_OTHER, 0)}
     plant.send_signal(signal.SIGINT)
     assert plant.wait(timeout=20) == 0
-    assert read(tmp_path)['plant']['scheduling'] == 'SCHED_OTHER 0'
+    assert read(tmp_path)['plant'].scheduling == 'SCHED_OTHER 0'
     assert 'Operation not permitted' in log.read_text()
 
 

@@ -189,12 +189,12 @@ def test_set_refuses_a_value_of_another_kind_and_what_the_run_sets(capsys):
 
 
 def test_a_bags_custom_data_is_read_back_as_the_runs_spec(tmp_path):
-    from pendulum3d_ros.analysis.recording import spec_of
+    from pendulum3d_ros.analysis.recording import recorded
     from pendulum3d_ros.core.exceptions import BagError
     nodes = NodeSet.load('upright', controller='gsmc', parameters={'gsmc.c': 2.0},
                          record=str(tmp_path / 'bag'))
-    spec = spec_of(nodes.custom_data(), tmp_path / 'bag')
+    spec = recorded(nodes.custom_data(), tmp_path / 'bag').spec
     assert spec == nodes.resolved() and spec.assignments() == {'gsmc.c': 2.0}
-    assert spec_of({'scenario': 'upright', 'wall_time_s': '3'}, 'b') == RunSpec()
+    assert recorded({'scenario': 'upright', 'wall_time_s': '3'}, 'b').spec == RunSpec()
     with pytest.raises(BagError, match="bag b: custom_data dt:='fast' is not a number"):
-        spec_of({'dt': 'fast'}, 'b')
+        recorded({'dt': 'fast'}, 'b')

@@ -268,10 +268,6 @@ def recorded(custom_data: dict, path) -> Recorded:
         raise BagError(f'bag {path}: {error}') from None
 
 
-def spec_of(custom_data: dict, path) -> RunSpec:
-    """Return the RunSpec a bag's custom_data describes (see `recorded`)."""
-    return recorded(custom_data, path).spec
-
 
 def find_topics(bag_dir, names) -> dict:
     """

@@ -31,7 +31,8 @@ from typing import Dict, List, Optional, Tuple
 
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.figures import finish_figure, new_figure
-from pendulum3d_ros.analysis.recording import find_topics, spec_of, stamped_vector
+from pendulum3d_ros.analysis.recording import find_topics, recorded as recorded_run
+from pendulum3d_ros.analysis.recording import stamped_vector
 from pendulum3d_ros.core import config
 from pendulum3d_ros.core.control_step import ControlStep
 from pendulum3d_ros.core.controllers import ControllerConfig
@@ -96,19 +97,19 @@ def replay_setup(bag_dir, controller: Optional[str] = None, parameters: Optional
         if types[topics[name]] != _TYPES[name]:
             raise BagError(f'topic {topics[name]} of bag {bag_dir} is {types[topics[name]]}, '
                            f'not {_TYPES[name]}')
-    custom = _custom_data(bag_dir)
-    scenario = scenario or custom.get('scenario')
+    described = recorded_run(_custom_data(bag_dir), bag_dir)      # what the recorder was told
+    run = described.spec
+    scenario = scenario or (run.scenario if 'scenario' in described.given else None)
     if not scenario:
         raise BagError(f'bag {bag_dir} names no scenario (no custom_data scenario): give '
                        '--scenario upright|tracking|PARAMS_FILE')
-    recorded = custom.get('controller') or _first_active_controller(
+    recorded = run.controller or _first_active_controller(
         bag_dir, topics.get('active_controller'))
     kind = controller or recorded
     if not kind:
         raise BagError(f'bag {bag_dir} names no controller (no custom_data controller, no '
                        'active_controller): give --controller')
     # The run's own --set values first (its custom_data), then the replay's.
-    run = spec_of(custom, bag_dir)
     parameters = {**run.assignments(), **(parameters or {})}
     loaded = config.load_scenario(scenario, controller=kind, parameters=parameters, dt=run.dt)
     return ReplaySetup(bag_dir, topics, scenario, loaded, loaded.controller,
