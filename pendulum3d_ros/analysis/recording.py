@@ -42,7 +42,7 @@ from pendulum3d_ros import bag
 from pendulum3d_ros.core.cdr import stamped_vector3
 from pendulum3d_ros.core.exceptions import BagError, ParameterError
 from pendulum3d_ros.core.messages import stamp_to_ns
-from pendulum3d_ros.core.run_spec import Recorded, RunSpec
+from pendulum3d_ros.core.run_spec import Recorded
 from pendulum3d_ros.core.summary import law_list
 from pendulum3d_ros.core.topics import topic
 
@@ -266,7 +266,6 @@ def recorded(custom_data: dict, path) -> Recorded:
         return Recorded.of(custom_data)
     except ParameterError as error:
         raise BagError(f'bag {path}: {error}') from None
-
 
 
 def find_topics(bag_dir, names) -> dict:
