@@ -1,12 +1,14 @@
 """
 The nodes' final reports as files: what `pendulum3d run` reads once the set has ended.
 
-A node that ends writes its figures (counts, losses, laws, ...) as ``NODE.json`` into the
-folder named by the environment variable `REPORTS_ENV`, which the supervisor sets for the
-processes it starts; without it nothing is written (a node under ``ros2 launch``). The file
+A node that ends writes its report record (`SCHEMAS`: counts, losses, laws, ...) as
+``NODE.json`` into the folder named by the environment variable `REPORTS_ENV`, which the
+supervisor sets for the processes it starts; without it nothing is written (a node under
+``ros2 launch``). The file
 is written next to its final name and renamed over it, so a reader sees the whole report or
 none, never a part (a node killed mid-write leaves no report). Nothing here depends on the log
 format (``RCUTILS_CONSOLE_OUTPUT_FORMAT``): the log line `final report: {JSON}` is for people.
+`read` gives the records back, every field's type checked, refusing NaN and infinity.
 """
 
 from __future__ import annotations
