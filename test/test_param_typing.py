@@ -60,14 +60,24 @@ def test_integers_for_doubles_are_taken_at_start_and_at_run_time(domain_id, tmp_
     assert "gptsmc.kappa = 'abc' refused" in refused.stdout + refused.stderr, refused
 
 
-def test_a_wrong_kind_at_start_is_one_line_and_exit_2(node):
-    proc = node('plant', '-p', 'plant:duration:=long')
+@pytest.mark.parametrize('name, given, said', [
+    ('plant', 'plant:duration:=long', "[plant] error: node plant: parameter duration must be a "
+     "double, got 'long' (string)"),
+    ('plant', 'plant:duration:=-1.0', '[plant] error: node plant: Invalid parameter value '
+     '(-1.0) for parameter. Reason: Parameter duration out of range'),
+    # The recorder's parameters are declared as every node's (core.node_params.Recording).
+    ('recorder', 'output:=5', 'node recorder: parameter output must be a string, got 5 '
+     '(integer)'),
+    ('recorder', 'chunk_size:=0', 'node recorder: Invalid parameter value (0) for parameter. '
+     'Reason: Parameter chunk_size out of range'),
+])
+def test_a_wrong_kind_or_range_at_start_is_one_line_and_exit_2(node, name, given, said):
+    proc = node(name, '-p', given)
     out, err = proc.communicate(timeout=TIMEOUT)
     assert proc.returncode == 2, err
     assert 'Traceback' not in err
-    line = [text for text in err.splitlines() if 'error' in text]
-    assert line == ['[plant] error: node plant: parameter duration must be a double, got '
-                    "'long' (string)"], err
+    line = [text for text in err.splitlines() if 'error' in text.lower()]
+    assert len(line) == 1 and said in line[0], err
 
 
 def test_a_parameter_fixed_while_the_node_runs_is_refused_with_the_reason(domain_id, node):
