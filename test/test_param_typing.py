@@ -61,7 +61,7 @@ def test_integers_for_doubles_are_taken_at_start_and_at_run_time(domain_id, tmp_
 
 
 @pytest.mark.parametrize('name, given, said', [
-    ('plant', 'plant:duration:=long', "[plant] error: node plant: parameter duration must be a "
+    ('plant', 'plant:duration:=long', '[plant] error: node plant: parameter duration must be a '
      "double, got 'long' (string)"),
     ('plant', 'plant:duration:=-1.0', '[plant] error: node plant: Invalid parameter value '
      '(-1.0) for parameter. Reason: Parameter duration out of range'),
