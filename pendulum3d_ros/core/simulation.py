@@ -23,7 +23,7 @@ from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.perturbation import Actuator, sensor_for, true_plant
 from pendulum3d_ros.core.plant import step
-from pendulum3d_ros.core.run_report import Description
+from pendulum3d_ros.core.run_report import Description, RunReport
 from pendulum3d_ros.core.summary import law_list, RunSummary, SETTLE_TOL, unjoined_steps
 from pendulum3d_ros.core.vec3 import Vec
 
@@ -56,13 +56,18 @@ class TimeSeries:
 
 @dataclass
 class RunResult:
-    """A finished run: its time series, its summary (`RunReport.json()`) and the final state."""
+    """A finished run: its time series, its report and the final state."""
 
     series: TimeSeries
-    summary: dict
+    report: RunReport
     final_state: tuple
     crossings: int = 0      # passages of the attitude error through 180 degrees
     reanchors: int = 0      # re-anchors of the law by the lift (error_dynamics.lift_mrp)
+
+    @property
+    def summary(self) -> dict:
+        """Return the report as the JSON object `simulate --json` writes."""
+        return self.report.json()
 
 
 def describe(scenario: Scenario) -> Description:
@@ -128,6 +133,6 @@ def simulate(scenario: Scenario, settle_tol: float = SETTLE_TOL,
         (k * dt_ns, config.kind.value) for k, config in sorted((switches or {}).items())
         if k < steps]
     described = summary.summary(describe(scenario), wall, law_list(anchors),
-                                unjoined_steps(steps, {})).json()
-    return RunResult(series=series, summary=described, final_state=x,
+                                unjoined_steps(steps, {}))
+    return RunResult(series=series, report=described, final_state=x,
                      crossings=control.crossings, reanchors=control.reanchors)
