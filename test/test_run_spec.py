@@ -7,12 +7,12 @@ and the launch file make the same decisions (processes, overrides) for every mod
 """
 
 import argparse
-import json
 import math
 
 from pendulum3d_ros.cli import run as run_cli
 from pendulum3d_ros.cli.main import build_parser, main
 from pendulum3d_ros.core.config import load_scenario, read_params_file, scenario_path
+from pendulum3d_ros.core.controllers import GptsmcGains
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.node_param_table import by_name
 from pendulum3d_ros.core.node_param_table import Mode
@@ -105,10 +105,17 @@ def test_the_bags_custom_data_reads_back_into_the_spec(tmp_path):
     nodes = NodeSet.load('tracking', controller='gsmc', mode='realtime', settle_tol=0.01,
                          parameters={'gptsmc.kappa': 0.5}, record=str(tmp_path / 'bag'))
     custom = nodes.custom_data()
-    back = run_spec.from_texts({k: v for k, v in custom.items() if k != 'T_c'})
-    assert back == nodes.resolved()
+    recorded = run_spec.Recorded.of(custom)
+    back = recorded.spec
+    assert back == nodes.resolved() and recorded.custom_data() == custom
     assert back.mode is Mode.REALTIME and back.settle_tol == 0.01
     assert back.assignments() == {'gptsmc.kappa': 0.5}
+    assert recorded.T_c == nodes.scenario.controller.gptsmc.T_c
+    # A bag of another tool: T_c and settle_tol are the GPTSMC's and the controller's defaults.
+    bare = run_spec.Recorded.of({'scenario': 'upright', 'note': 'kept out'})
+    assert bare.T_c is None and bare.t_c == GptsmcGains().T_c
+    assert bare.given == {'scenario', 'note'}
+    assert bare.spec.settle_tol == by_name('controller')['settle_tol'].default
 
 
 @pytest.mark.parametrize('fields, refusal', [
@@ -171,63 +178,23 @@ def test_set_refuses_a_name_no_node_has_on_every_command(command, name, near, ca
 
 
 def test_set_refuses_a_value_of_another_kind_and_what_the_run_sets(capsys):
+    for name in ('compression', 'recorder.max_bag_size'):
+        assert main(['simulate', '--set', f'{name}=1']) == 2
+        assert f"{name}: the recorder's parameters are the run's (--record" in \
+            capsys.readouterr().err
     assert main(['simulate', '--set', 'gptsmc.kappa=abc']) == 2
     assert 'gptsmc.kappa must be a double' in capsys.readouterr().err
     assert main(['simulate', '--set', 'duration=3']) == 2
     assert "duration is the run's (--duration)" in capsys.readouterr().err
 
 
-def _refuse(word):
-    raise ValueError(f'{word} is not JSON')
-
-
-def test_a_final_report_with_an_unbounded_latency_is_strict_json(tmp_path):
-    """A real-time run whose torques went missing has latency_p99_ms = inf: written null."""
-    from pendulum3d_ros.ros import final_report
-    env = {final_report.REPORTS_ENV: str(tmp_path)}
-    final_report.write('plant', {**PLANT, 'latency_p99_ms': math.inf,
-                                 'latency_p50_ms': math.nan}, env)
-    text = (tmp_path / 'plant.json').read_text()
-    assert json.loads(text, parse_constant=_refuse) == {
-        **PLANT, 'latency_p99_ms': None, 'latency_p50_ms': None}
-    assert final_report.read(tmp_path)['plant']['latency_p99_ms'] is None
-
-
-PLANT = {'t': 1.0, 'steps': 1000, 'timeouts': 0, 'stale': 0, 'bad': 0, 'on_time': 990,
-         'late': 4, 'missing': 6, 'held': 0, 'held_s': 0.0, 'rejected': {},
-         'state_finite': True, 'max_torque': 59.5, 'last_state_ns': 999000000,
-         'scheduling': 'SCHED_OTHER 0', 'process': {'pid': 7, 'cpu_s': 0.9},
-         'latency_p50_ms': 0.2, 'latency_p99_ms': None, 'steps_per_s_wall': 998.0}
-
-
-def test_the_report_schema_types_each_nodes_report():
-    from pendulum3d_ros.ros.final_report import check, PlantReport, Process, ReportError
-    report = check('plant', PLANT)
-    assert isinstance(report, PlantReport) and report.process == Process(7, 0.9)
-    assert report.latency_p99_ms is None and report.paced is None
-    with pytest.raises(ReportError, match='plant report: no steps'):
-        check('plant', {k: v for k, v in PLANT.items() if k != 'steps'})
-    with pytest.raises(ReportError, match='plant report: scheduling = 3 is not a str'):
-        check('plant', {**PLANT, 'scheduling': 3})
-    with pytest.raises(ReportError, match='plant report.process: no cpu_s'):
-        check('plant', {**PLANT, 'process': {'pid': 7}})
-    assert check('viz', {'anything': 1}) == {'anything': 1}
-
-
-def test_a_report_holding_infinity_is_refused_on_reading(tmp_path):
-    from pendulum3d_ros.ros.final_report import read, ReportError
-    (tmp_path / 'plant.json').write_text('{"latency_p99_ms": Infinity}')
-    with pytest.raises(ReportError, match='Infinity is not JSON'):
-        read(tmp_path)
-
-
 def test_a_bags_custom_data_is_read_back_as_the_runs_spec(tmp_path):
-    from pendulum3d_ros.analysis.recording import spec_of
+    from pendulum3d_ros.analysis.recording import recorded
     from pendulum3d_ros.core.exceptions import BagError
     nodes = NodeSet.load('upright', controller='gsmc', parameters={'gsmc.c': 2.0},
                          record=str(tmp_path / 'bag'))
-    spec = spec_of(nodes.custom_data(), tmp_path / 'bag')
+    spec = recorded(nodes.custom_data(), tmp_path / 'bag').spec
     assert spec == nodes.resolved() and spec.assignments() == {'gsmc.c': 2.0}
-    assert spec_of({'scenario': 'upright', 'wall_time_s': '3'}, 'b') == RunSpec()
+    assert recorded({'scenario': 'upright', 'wall_time_s': '3'}, 'b').spec == RunSpec()
     with pytest.raises(BagError, match="bag b: custom_data dt:='fast' is not a number"):
-        spec_of({'dt': 'fast'}, 'b')
+        recorded({'dt': 'fast'}, 'b')

@@ -11,7 +11,8 @@ import threading
 import time
 
 from benchmarks.checks import summary_problems
-from benchmarks.fault_campaign.runs import DT_NS, Family, missing_states, tracebacks
+from benchmarks.fault_campaign.runs import DT_NS, Family, final_reports, missing_states
+from benchmarks.fault_campaign.runs import tracebacks
 from pendulum3d_ros.bag import read_messages
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.error_dynamics import Command
@@ -21,7 +22,6 @@ from pendulum3d_ros.ros import msg_convert, topics
 from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.param_client import ParameterClient, ParameterServiceError
 from pendulum3d_ros.ros.param_declaration import value_texts
-from pendulum3d_ros.ros.processes import reports as final_reports
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
@@ -287,8 +287,8 @@ def _hostile_run(family: Family, domain: int, tmp: Path, per_kind: int, burst: i
     if stale < stale_sent:
         family.problem(f'plant: {stale} torques with another stamp refused, {stale_sent} sent')
     cut = sum(n for (t, k), n in sent.items() if k == 'cut off')
-    if reports['recorder'].get('unparsable stamps') != cut:
-        family.problem(f'recorder: {reports["recorder"].get("unparsable stamps")} unparsable '
+    if reports['recorder'].get('unparsable_stamps') != cut:
+        family.problem(f'recorder: {reports["recorder"].get("unparsable_stamps")} unparsable '
                        f'stamps counted, {cut} sent')
     plant, controller = reports['plant'], reports['controller']
     limit = 1e5

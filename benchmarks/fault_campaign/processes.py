@@ -12,11 +12,11 @@ import signal
 import subprocess
 import time
 
-from benchmarks.fault_campaign.runs import DT_NS, end_run, Family, gone, missing_states
+from benchmarks.fault_campaign.runs import DT_NS, end_run, Family, final_reports, gone
+from benchmarks.fault_campaign.runs import missing_states
 from benchmarks.fault_campaign.runs import pendulum3d_run, topic_count, tracebacks, wait_for
 from benchmarks.procfs import processes, rss_kib
 from pendulum3d_ros.bag import reindex, summarize
-from pendulum3d_ros.ros.processes import reports as final_reports
 
 _REPORT_LINE = re.compile(r'\[INFO\] \[(\d+\.\d+)\] \[plant\]: t = [\d.]+ s, (\d+) steps')
 

@@ -16,14 +16,21 @@ from pendulum3d_ros.bag.metadata import (_bag_metadata, _dump_yaml, _write_metad
                                          FileEntry, load_qos_profiles, SERIALIZATION_FORMAT)
 from pendulum3d_ros.bag.schema import installed_type_hash, schema_for
 from pendulum3d_ros.core.exceptions import BagError
-from pendulum3d_ros.plumbing.run_spec import COMPRESSIONS
+from pendulum3d_ros.core.node_param_table import COMPRESSIONS, Recording
 
-#: Default chunk size in bytes (the MCAP C++ writer's default, used by rosbag2).
-DEFAULT_CHUNK_SIZE = 768 * 1024
-#: Default flush period in seconds: the most a hard kill can lose.
-DEFAULT_FLUSH_PERIOD = 1.0
+#: Default chunk size in bytes (the MCAP C++ writer's default, used by rosbag2): the recorder's.
+DEFAULT_CHUNK_SIZE = Recording.chunk_size
+#: Default flush period in seconds, the most a hard kill can lose: the recorder's.
+DEFAULT_FLUSH_PERIOD = Recording.flush_period
 #: Chunk compressions `BagWriter` offers: a run's (`RunSpec.compression`).
 _COMPRESSION_TYPES = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD}
+
+
+def check_compression(compression: str) -> None:
+    """Refuse (BagError) a chunk compression `BagWriter` does not offer."""
+    if compression not in COMPRESSIONS:
+        raise BagError(f'compression must be one of {", ".join(COMPRESSIONS)}, '
+                       f'not {compression!r}')
 
 
 def _ros_distro() -> str:
@@ -158,9 +165,7 @@ class BagWriter:
                  chunk_size: int = DEFAULT_CHUNK_SIZE,
                  flush_period=DEFAULT_FLUSH_PERIOD, ros_distro=None, custom_data=None,
                  clock=time.monotonic, max_bag_size: int = 0, max_bag_duration: float = 0.0):
-        if compression not in COMPRESSIONS:
-            raise BagError(f'compression must be one of {", ".join(COMPRESSIONS)}, '
-                           f'not {compression!r}')
+        check_compression(compression)
         if int(chunk_size) <= 0:
             raise BagError(f'chunk_size must be positive, not {chunk_size}')
         if flush_period is not None and not flush_period > 0.0:

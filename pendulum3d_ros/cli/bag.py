@@ -43,7 +43,7 @@ from pendulum3d_ros.cli.options import (BAD_INPUT, bounded_int, exit_codes, exit
                                         non_negative, spec_option)
 from pendulum3d_ros.cli.summary_text import format_summary
 from pendulum3d_ros.core.exceptions import BagError, ParameterError
-from pendulum3d_ros.plumbing.jsonfile import write as write_json
+from pendulum3d_ros.core.jsonfile import write as write_json
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -346,7 +346,7 @@ def run_replay(args) -> int:
                                    domain_id=args.domain_id)
         answers = replay.Answers(torques=over_dds.torques, unanswered=over_dds.unanswered,
                                  resent_states=over_dds.resent_states)
-        rejected = over_dds.report.get('rejected') or {}
+        rejected = over_dds.report.rejected if over_dds.report else {}
         answers.refused = {k: v for k, v in rejected.items() if v}
         how = f'a controller node over DDS (log {over_dds.log})'
     else:

@@ -15,9 +15,9 @@ from pendulum3d_ros.cli.scenario_options import add_scenario_arguments
 from pendulum3d_ros.cli.summary_text import format_summary, format_table
 from pendulum3d_ros.core.config import SCENARIOS
 from pendulum3d_ros.core.controllers import ControllerKind
+from pendulum3d_ros.core.jsonfile import write as write_json
 from pendulum3d_ros.core.node_param_table import Mode
 from pendulum3d_ros.plumbing import run_spec
-from pendulum3d_ros.plumbing.jsonfile import write as write_json
 from pendulum3d_ros.plumbing.run_spec import FOXGLOVE_PORT, LIVE_RATE, RunSpec, spec_params
 from pendulum3d_ros.ros.environment import REALTIME_PRIORITY
 
@@ -51,10 +51,10 @@ def run_command(args) -> int:
     if outcome.interrupted:
         print('pendulum3d run: interrupted; the summary is of what ran', file=sys.stderr)
     if args.json:
-        write_json(args.json, outcome.summary)
+        write_json(args.json, outcome.report)
     if spec.record:
         recorder = outcome.reports.get('recorder')      # none: the recorder was killed
-        count = f'{recorder["messages"]} messages ' if recorder else ''
+        count = f'{recorder.messages} messages ' if recorder else ''
         print(f'recorded {count}in {args.record}', file=sys.stderr)
     return 0 if not outcome.messages else 1
 

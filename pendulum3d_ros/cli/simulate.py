@@ -12,7 +12,7 @@ from pendulum3d_ros.cli.scenario_options import add_scenario_arguments, scenario
 from pendulum3d_ros.cli.summary_text import format_summary, format_table
 from pendulum3d_ros.core.config import SCENARIOS
 from pendulum3d_ros.core.controllers import ControllerKind
-from pendulum3d_ros.plumbing.jsonfile import write as write_json
+from pendulum3d_ros.core.jsonfile import write as write_json
 
 
 def simulate_command(args) -> int:

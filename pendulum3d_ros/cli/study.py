@@ -22,8 +22,8 @@ import sys
 from pendulum3d_ros.cli.options import (BAD_INPUT, bounded_int, exit_codes, exit_codes_epilog,
                                         spec_option)
 from pendulum3d_ros.cli.scenario_options import parse_assignments
+from pendulum3d_ros.core import jsonfile
 from pendulum3d_ros.core.error_dynamics import DEFAULT_LIFT_LIMIT
-from pendulum3d_ros.plumbing import jsonfile
 
 
 def _write_json(path, document) -> None:

@@ -17,21 +17,17 @@ import difflib
 import enum
 import math
 import os
-from typing import Dict, List, Mapping, Optional, Tuple
+from typing import Dict, FrozenSet, List, Mapping, Optional, Tuple
 
-from pendulum3d_ros.core.controllers import ControllerKind
+from pendulum3d_ros.core.controllers import ControllerKind, GptsmcGains
 from pendulum3d_ros.core.exceptions import ParameterError
-from pendulum3d_ros.core.node_param_table import Mode
-from pendulum3d_ros.core.node_param_table import Scheduling, Summary
+from pendulum3d_ros.core.node_param_table import (COMPRESSIONS, Mode, PlantLoop, Recording, Run,
+                                                  Scheduling, Summary, Timing)
 from pendulum3d_ros.core.param_field import described, fields_of, Param
 from pendulum3d_ros.core.plant import Integrator
 from pendulum3d_ros.plumbing.plant_loop import check_timing
 import yaml
 
-#: The chunk compressions of a bag (bag/writer.py writes them).
-COMPRESSIONS = ('none', 'zstd')
-#: The bound of the plant's real-time factor (`rate`).
-MAX_RATE = 1e6
 #: The real-time factor of a run with a live server and neither mode nor rate given: a person
 #: watching it sees the offline result at the pace of the wall clock.
 LIVE_RATE = 1.0
@@ -51,7 +47,14 @@ def _param_of(cls, name: str) -> Param:
 
 
 _SETTLE_TOL = _param_of(Summary, 'settle_tol')
+#: [s] The T_c a bag records none of: the GPTSMC's default (the paper's).
+DEFAULT_T_C = _param_of(GptsmcGains, 'T_c').default
 _PRIORITY = _param_of(Scheduling, 'realtime_priority')
+# The bounds of the nodes' parameters the run sets: the plant's rate, duration and dt.
+_RATE, _DURATION, _DT = (_param_of(PlantLoop, 'rate'), _param_of(Run, 'duration'),
+                         _param_of(Timing, 'dt'))
+_SPLIT_SIZE = _param_of(Recording, 'max_bag_size')
+_SPLIT_TIME = _param_of(Recording, 'max_bag_duration')
 
 
 @dataclass(frozen=True)
@@ -70,19 +73,23 @@ class RunSpec:
                                       'time (the real-time factor; the result stays the '
                                       'offline one). Default: as fast as possible; with a live '
                                       f'server {LIVE_RATE:g} unless the mode is given',
-                                      0.0, MAX_RATE)
+                                      _RATE.low, _RATE.high)
     duration: Optional[float] = described(None, 'sim time [s], 0: until Ctrl-C (default: the '
-                                          "scenario file's)", 0.0, 1e7)
+                                          "scenario file's)", _DURATION.low, _DURATION.high)
     integrator: Optional[str] = described(None, "euler | rk4 (default: the scenario file's)")
-    dt: Optional[float] = described(None, "step [s] (default: the scenario file's)", 1e-6, 1.0)
+    dt: Optional[float] = described(None, "step [s] (default: the scenario file's)", _DT.low,
+                                    _DT.high)
     record: Optional[str] = described(None, 'a new bag folder to record every topic to '
                                       '(default: no recording)')
-    compression: str = described('none', 'chunk compression of the recording: none | zstd')
-    max_bag_size: int = described(0, 'split the recording into files of this many bytes, as '
-                                  'ros2 bag record --max-bag-size (0: one file)', 0, 2 ** 62)
-    max_bag_duration: float = described(0.0, 'split the recording every this many seconds of '
-                                        'log time, as ros2 bag record --max-bag-duration (0: '
-                                        'one file)', 0.0, 1e9)
+    compression: str = described(_param_of(Recording, 'compression').default, 'chunk '
+                                 'compression of the recording: ' + ' | '.join(COMPRESSIONS))
+    max_bag_size: int = described(_SPLIT_SIZE.default, 'split the recording into files of this '
+                                  'many bytes, as ros2 bag record --max-bag-size (0: one file)',
+                                  _SPLIT_SIZE.low, _SPLIT_SIZE.high)
+    max_bag_duration: float = described(_SPLIT_TIME.default, 'split the recording every this '
+                                        'many seconds of log time, as ros2 bag record '
+                                        '--max-bag-duration (0: one file)', _SPLIT_TIME.low,
+                                        _SPLIT_TIME.high)
     viz: bool = described(True, 'start the viz node (markers and transform for a 3D view)')
     composed: Optional[bool] = described(None, 'controller, reference and plant as three nodes '
                                          'in one process (default: in real time; lockstep '
@@ -256,6 +263,57 @@ def parse_assignments(items) -> Assignments:
 #: The fields the bag's custom_data holds (with T_c), what `bag metrics` reads back.
 RECORDED = ('scenario', 'controller', 'integrator', 'dt', 'duration', 'mode', 'rate',
             'settle_tol', 'composed', 'realtime_priority', 'parameters')
+
+
+@dataclass(frozen=True)
+class Recorded:
+    """
+    A run as its bag's custom_data describes it (``key=value`` texts both ways).
+
+    The spec's `RECORDED` fields, the law's T_c and, when a tool wrote it, the run report's
+    wall time. A key the bag lacks (a bag of an older version, another tool's) takes its
+    field's default; `given` names those it held.
+    """
+
+    spec: RunSpec
+    T_c: Optional[float] = None              # [s] None: not recorded (`t_c` is the default)
+    wall_time_s: Optional[float] = None      # [s] None: not recorded
+    given: FrozenSet[str] = frozenset()
+
+    def custom_data(self) -> Dict[str, str]:
+        """Return the texts the recorder writes into the bag (`of` reads them back)."""
+        texts = self.spec.texts()
+        data = {name: texts[name] for name in RECORDED}
+        for name in ('T_c', 'wall_time_s'):
+            if getattr(self, name) is not None:
+                data[name] = to_text(getattr(self, name))
+        return data
+
+    @classmethod
+    def of(cls, custom_data: Mapping[str, object], where: str = 'custom_data') -> 'Recorded':
+        """Return what `custom_data` records (other keys left out); ParameterError if unread."""
+        texts = {str(k): '' if v is None else str(v) for k, v in custom_data.items()}
+        spec = from_texts({k: texts[k] for k in RECORDED if k in texts}, where)
+        numbers = {name: _number(where, name, texts.get(name, ''))
+                   for name in ('T_c', 'wall_time_s')}
+        return cls(spec, **numbers, given=frozenset(k for k, v in texts.items() if v.strip()))
+
+    @property
+    def t_c(self) -> float:
+        """Return T_c [s]: the recorded one, else `DEFAULT_T_C`."""
+        return DEFAULT_T_C if self.T_c is None else self.T_c
+
+
+def _number(where: str, name: str, text: str) -> Optional[float]:
+    if not text.strip():
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise ParameterError(f'{where} {name}={text!r} is not a number') from None
+    if not math.isfinite(value):
+        raise ParameterError(f'{where} {name}={text!r} is not finite')
+    return value
 
 
 def with_scenario(spec: RunSpec, scenario) -> RunSpec:

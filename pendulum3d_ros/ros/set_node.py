@@ -1,6 +1,6 @@
 """The base of every node of the set: a completion future, scheduling wishes, a final report."""
 
-from pendulum3d_ros.plumbing import jsonfile
+from pendulum3d_ros.core import jsonfile
 from pendulum3d_ros.ros.node_process.executor import spin_until_done
 from rclpy.task import Future
 
@@ -18,8 +18,8 @@ class SetNode:
         """Run callbacks until done; a node with a loop of its own (real time) overrides it."""
         spin_until_done(executor, self.done)
 
-    def final_report(self) -> dict:
-        """Return what the node counted (rejections, ...): its final report."""
+    def final_report(self):
+        """Return what the node counted (rejections, ...): its final report's record."""
         return {}
 
     def close(self) -> None:

@@ -24,15 +24,15 @@ so no other process needs to read a per-step topic to summarize the run.
 from collections import Counter
 
 from pendulum3d_ros.core import config, node_param_table
+from pendulum3d_ros.core import jsonfile
 from pendulum3d_ros.core.control_step import ControlStep
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.summary import AnswerSummary, RunSummary
 from pendulum3d_ros.core.vec3 import norm
-from pendulum3d_ros.plumbing import jsonfile
 from pendulum3d_ros.plumbing.topic_table import SUMMARY_TOPIC
 from pendulum3d_ros.ros import diagnostics, msg_convert, param_declaration, qos, topics
-from pendulum3d_ros.ros.final_report import FinalReportFile
+from pendulum3d_ros.ros.final_report import ControllerReport, FinalReportFile, Process
 from pendulum3d_ros.ros.node_process.run import run
 from pendulum3d_ros.ros.set_node import SetNode
 from rcl_interfaces.msg import SetParametersResult
@@ -124,14 +124,15 @@ class Controller(FinalReportFile, param_declaration.ExplainedRefusals, Node, Set
             f'ignoring message ({sum(self.rejected.values())} so far): {error}',
             throttle_duration_sec=1.0)
 
-    def final_report(self) -> dict:
+    def final_report(self) -> ControllerReport:
         """Return the final report: refusals, dropped, lost, peak torque, laws, summary."""
         step = self.step
-        return {'rejected': {**self.rejected, 'not finite output': step.nonfinite},
-                'lost_commands': step.lost_commands, 'dropped_states': step.dropped_states,
-                'dropped_commands': step.dropped_commands, 'waiting_states': len(step.states),
-                'max_torque': self.max_torque, 'laws': self.laws,
-                'summary': self.answered.report()}
+        return ControllerReport(
+            rejected={**self.rejected, 'not finite output': step.nonfinite},
+            lost_commands=step.lost_commands, dropped_states=step.dropped_states,
+            dropped_commands=step.dropped_commands, waiting_states=len(step.states),
+            max_torque=self.max_torque, laws=self.laws, summary=self.answered.report(),
+            process=Process.now())
 
     def health(self) -> tuple:
         """Return the law's health for /diagnostics: the law, when anchored, ||s||, refusals."""

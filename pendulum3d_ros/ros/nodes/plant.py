@@ -21,7 +21,7 @@ from pendulum3d_ros.core.simulation import dt_nanoseconds, step_count
 from pendulum3d_ros.plumbing.plant_loop import LoopIO, PlantLoop
 from pendulum3d_ros.plumbing.topic_table import PROGRESS_TOPIC, SUMMARY_TOPIC, WORLD_FRAME
 from pendulum3d_ros.ros import diagnostics, msg_convert, param_declaration, qos, topics
-from pendulum3d_ros.ros.final_report import FinalReportFile
+from pendulum3d_ros.ros.final_report import FinalReportFile, PlantReport, Process
 from pendulum3d_ros.ros.node_process.run import run
 from pendulum3d_ros.ros.node_process.scheduling import scheduling
 from pendulum3d_ros.ros.node_process.signals import stop_if_asked
@@ -167,9 +167,9 @@ class Plant(FinalReportFile, param_declaration.ExplainedRefusals, Node, SetNode,
                 break
             executor.spin_once(timeout_sec=0.01 if wait is None else wait)
 
-    def final_report(self) -> dict:
+    def final_report(self) -> PlantReport:
         """Return the final report: the loop's counts and the process's scheduling."""
-        return {**self.loop.counts(), 'scheduling': scheduling()}
+        return PlantReport(**self.loop.counts(), scheduling=scheduling(), process=Process.now())
 
     def close(self) -> None:
         """Say what ran, also when stopped by a signal before the end (then the report)."""

@@ -50,7 +50,7 @@ from pendulum3d_ros.plumbing.scene import pose, to_world, TORQUE_SCALE
 from pendulum3d_ros.plumbing.topic_table import BODY_FRAME, WORLD_FRAME
 from pendulum3d_ros.ros import diagnostics, msg_convert, param_declaration, qos, topics
 from pendulum3d_ros.ros.cdr_templates import Template
-from pendulum3d_ros.ros.final_report import FinalReportFile
+from pendulum3d_ros.ros.final_report import FinalReportFile, Process, VizReport
 from pendulum3d_ros.ros.node_process.run import run
 from pendulum3d_ros.ros.node_process.signals import stop_if_asked
 from pendulum3d_ros.ros.polled_readers import PolledReaders
@@ -176,10 +176,9 @@ class Viz(PolledReaders, FinalReportFile, Node, SetNode):
             return 'WARN', f'{self.dropped} frames dropped', figures
         return 'OK', f'{self.drawn} frames drawn', figures
 
-    def final_report(self) -> dict:
+    def final_report(self) -> VizReport:
         """Return the final report: frames drawn, and those due but not drawn (live)."""
-        return {'frames_drawn': self.drawn, 'frames_dropped': self.dropped,
-                'every_frame': self.every_frame}
+        return VizReport(self.drawn, self.dropped, self.every_frame, Process.now())
 
 
 def _at(table: dict, ns: int):
