@@ -25,7 +25,7 @@ import numpy as np
 from pendulum3d_ros import bag
 from pendulum3d_ros.core.simulation import dt_nanoseconds
 from pendulum3d_ros.core.simulation import simulate
-from pendulum3d_ros.core.summary import METRIC_KEYS, RunSummary
+from pendulum3d_ros.core.summary import RunSummary, SETTLE_TOL
 from pendulum3d_ros.ros import final_report
 from pendulum3d_ros.ros.environment import executable
 from pendulum3d_ros.ros.msg_convert import torque_bytes, vector_bytes
@@ -594,12 +594,15 @@ def offline_states(scenario, switches=None):
     return {k * dt_ns: (p, w) for k, (p, w) in enumerate(zip(result.series.p, result.series.w))}
 
 
+#: The metric keys of a run's summary, in order (`simulate --json`'s last columns).
+METRIC_KEYS = ('settling_time_s', 'attitude_error_at_tc', 'final_attitude_error',
+               'max_sliding_norm', 'peak_torque_norm', 'overshoot_pct', 'torque_tv_after_settle')
 #: The keys of a run's whole summary, in order (`simulate --json`, `run --json`, `bag metrics`).
-SUMMARY_KEYS = ('scenario', 'controller', 'laws', 'integrator', 'dt', 'duration', 'steps',
+SUMMARY_KEYS = ('scenario', 'controller', 'integrator', 'dt', 'duration', 'laws', 'steps',
                 'unjoined', 'wall_time_s') + METRIC_KEYS
 
 
-def summarize_series(t, x1, s, u, T_c: float, settle_tol: float = 1e-3) -> dict:
+def summarize_series(t, x1, s, u, T_c: float, settle_tol: float = SETTLE_TOL) -> dict:
     """Return the metrics of whole series: a `RunSummary` fed every sample."""
     summary = RunSummary(T_c, settle_tol)
     for sample in zip(t, x1, s, u):

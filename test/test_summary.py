@@ -2,11 +2,11 @@
 
 import math
 
-from helpers import summarize_series, SUMMARY_KEYS
+from helpers import METRIC_KEYS, summarize_series, SUMMARY_KEYS
 from pendulum3d_ros.core import jsonfile
 from pendulum3d_ros.core.run_report import AnswerReport, Description
 from pendulum3d_ros.core.summary import (AnswerSummary, explain_unjoined, format_laws,
-                                         LatencyHistogram, law_list, METRIC_KEYS, RunSummary,
+                                         LatencyHistogram, law_list, RunSummary,
                                          StampJoin, summary_of, UNJOINED_WHY)
 import pytest
 

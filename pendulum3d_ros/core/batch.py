@@ -147,8 +147,8 @@ class BatchResult:
     """
     Per-trajectory outcome of a batch run.
 
-    `metrics` holds arrays of length N: the `summary.METRIC_KEYS` (NaN where the scalar summary
-    has None), crossings (180 degree passages of the attitude error), reanchors (lift limit
+    `metrics` holds arrays of length N: the fields of `run_report.Metrics` (NaN where the scalar
+    summary has None), crossings (180 degree passages of the attitude error), reanchors (lift limit
     exceeded: the law restarted). `series`, when recorded, maps t, p, w, x1, x2, s, u to
     arrays of shape (steps, N, 3) (t: (steps,)).
     """

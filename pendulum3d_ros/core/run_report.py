@@ -12,10 +12,10 @@ type checked; the nodes' own report records (`ros/final_report.py`) are made of 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Optional
 
-from pendulum3d_ros.core.jsonfile import document_of, FLAT, keys_of, OMITTED
+from pendulum3d_ros.core.jsonfile import document_of, FLAT, OMITTED
 
 
 @dataclass(frozen=True)
@@ -29,10 +29,6 @@ class Metrics:
     peak_torque_norm: Optional[float]
     overshoot_pct: Optional[float]
     torque_tv_after_settle: Optional[float]
-
-
-#: The metric keys, in the order of `simulate --json`.
-METRIC_KEYS = tuple(f.name for f in fields(Metrics))
 
 
 @dataclass(frozen=True)
@@ -102,7 +98,3 @@ class RunReport:
     def json(self) -> dict:
         """Return the report as its JSON object (`jsonfile` writes non-finite numbers null)."""
         return document_of(self)
-
-
-#: The keys of a run's whole summary (`simulate --json`, `run --json`, `bag metrics`).
-SUMMARY_KEYS = keys_of(RunReport)

@@ -21,7 +21,6 @@ from typing import Callable, Dict, Iterable, List, Optional, Tuple
 
 from pendulum3d_ros.core.run_report import AnswerReport, Description, Figures, Metrics, RunReport
 # The keys of the report record, read from here too.
-from pendulum3d_ros.core.run_report import METRIC_KEYS, SUMMARY_KEYS  # noqa: F401
 from pendulum3d_ros.core.vec3 import dot, FloatMath, sub, Vec, ZERO
 
 #: |x1| below which a run counts as settled, unless told otherwise: every run's default (the
@@ -107,7 +106,7 @@ class RunSummary:
 
     def metric_values(self) -> dict:
         """
-        Return the `METRIC_KEYS` with NaN where undefined: floats, or on a batch arrays of N.
+        Return the metrics (`run_report.Metrics`' fields), NaN where undefined: floats or arrays.
 
         (T_c past the end leaves attitude_error_at_tc one NaN for the whole batch.) ValueError
         before the first sample.
@@ -135,7 +134,7 @@ class RunSummary:
         }
 
     def metrics(self) -> dict:
-        """Return the `METRIC_KEYS` of a run fed floats, None where undefined."""
+        """Return the `run_report.Metrics` fields of a run fed floats, None where undefined."""
         return {key: None if math.isnan(value) else value
                 for key, value in self.metric_values().items()}
 
