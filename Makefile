@@ -56,22 +56,24 @@ demo: $(STAMP) $(AMENT)
 	$(VENV)/bin/pendulum3d demo
 
 # Parallel test workers (pytest-xdist): the DDS tests mostly wait on their nodes, and each
-# claims domains of its own (test/helpers.py). TEST_WORKERS=0 runs the suite in one process.
+# claims domains of its own (test/helpers/processes.py). TEST_WORKERS=0: one process.
 TEST_WORKERS ?= 2
 
 # Everything, as CI runs it; the slowest tests listed at the end.
 test: $(STAMP) $(AMENT)
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal --durations=15 test
 
-# The quick tier: no DDS (core, bag, analysis, the offline command line, the linters).
+# The quick offline tier: everything but the dds/ folders and test/system (test/conftest.py
+# marks them): test/core, bag, analysis, cli, ros (no node started) and test/lint.
 check: $(STAMP) $(AMENT)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal -m 'not dds' test
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal -m 'not dds and not system' test
 
 # The linters alone: flake8 and pep257 as ament configures them, the import floors.
 lint: $(STAMP)
-	$(PY) -m pytest -q test/test_flake8.py test/test_pep257.py test/test_import_contract.py
+	$(PY) -m pytest -q test/lint/test_flake8.py test/lint/test_pep257.py \
+	  test/lint/test_import_contract.py
 
-# The docs site (doc/), as rosdoc2 builds it with Sphinx; test/test_docs.py builds it with -W.
+# The docs site (doc/), as rosdoc2 builds it with Sphinx; test/system/test_docs.py builds it -W.
 docs: $(STAMP)
 	$(PY) -m sphinx -W --keep-going -b html doc build/doc/html
 

@@ -1,8 +1,14 @@
-"""Shared fixtures: DDS domains of their own for every test that starts nodes."""
+"""
+Shared fixtures (DDS domains of their own), and each test's tier set by its folder.
+
+Every test under a `dds/` folder starts nodes over DDS (marker `dds`); every test under
+`system/` tries the package as a whole (marker `system`). `make check` leaves both out.
+"""
 
 import os
+from pathlib import Path
 
-from helpers import claim_domains
+from helpers.processes import claim_domains
 from pendulum3d_ros.ros import environment
 import pytest
 
@@ -10,6 +16,20 @@ import pytest
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 environment.apply_to_this_process()
 os.environ.setdefault('MPLBACKEND', 'Agg')
+
+HERE = Path(__file__).resolve().parent
+#: Folder name -> the marker every test below that folder gets.
+TIERS = {'dds': pytest.mark.dds, 'system': pytest.mark.system}
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items):
+    """Mark each test with the tier of the folders it is in (before -m selects)."""
+    for item in items:
+        folders = item.path.resolve().relative_to(HERE).parts[:-1]
+        for folder in folders:
+            if folder in TIERS:
+                item.add_marker(TIERS[folder])
 
 
 @pytest.fixture

@@ -11,14 +11,11 @@ loopback DDS to check that its ``custom_data`` parameter reaches metadata.yaml.
 import argparse
 import json
 from pathlib import Path
-import signal
 import struct
 import subprocess
-import time
 
 from geometry_msgs.msg import Vector3Stamped
 from geometry_msgs.msg import WrenchStamped
-from helpers import claim_domains
 from matplotlib.image import imread
 import numpy as np
 from pendulum3d_ros import bag
@@ -60,7 +57,6 @@ LATCHED = bag.qos_profile_dict(history='keep_last', depth=1, durability='transie
 RELIABLE = bag.qos_profile_dict(history='keep_last', depth=10)
 DT_NS = 1_000_000
 START_LOG_NS = 1_700_000_000_000_000_000
-REPO = Path(__file__).resolve().parents[1]
 
 
 def vector_msg(ns: int, v) -> Vector3Stamped:
@@ -265,13 +261,13 @@ def test_cli_bag_metrics_prints_and_writes_json(tmp_path, capsys):
     assert run_cli(['bag', 'metrics', str(tmp_path / 'nothing')]) == 2
 
 
-def test_cli_module_bag_metrics_in_a_process(tmp_path):
+def test_cli_module_bag_metrics_in_a_process(tmp_path, domain_id):
     bag_dir = write_run_bag(tmp_path / 'run', synthetic_series(), custom_data={})
     out = tmp_path / 'summary.json'
     done = subprocess.run(
         [str(executable('pendulum3d')), 'bag', 'metrics', str(bag_dir),
          '--json', str(out), '--settle-tol', '0.01'],
-        capture_output=True, text=True, timeout=120, env=ros_environment(domain_id=DOMAIN_ID))
+        capture_output=True, text=True, timeout=120, env=ros_environment(domain_id=domain_id))
     assert done.returncode == 0, done.stderr
     assert '(scenario unknown) / gptsmc' in done.stdout
     assert 'T_c = 4.0' in done.stderr
@@ -437,59 +433,6 @@ def test_custom_data_round_trip_through_metadata_yaml_and_mcap_record(tmp_path):
     record = yaml.safe_load(records[0].metadata['serialized_metadata'])
     assert record['custom_data'] == CUSTOM
     assert recording.read_recording(bag_dir, ()).custom_data == CUSTOM
-
-
-# Fast DDS refuses domain ids above 232 (its port formula overflows), so of 231-240 only two.
-DOMAIN_ID = claim_domains()
-
-
-def _recorder(tmp_path, name, *parameters):
-    env = ros_environment(domain_id=DOMAIN_ID)
-    env['PYTHONUNBUFFERED'] = '1'
-    log = open(tmp_path / f'{name}.log', 'w')
-    command = [str(executable('recorder')), '--ros-args',
-               '-p', f'output:={tmp_path / name}']
-    for parameter in parameters:
-        command += ['-p', parameter]
-    return subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT), log
-
-
-@pytest.mark.dds
-def test_recorder_writes_its_custom_data_parameter(tmp_path):
-    process, log = _recorder(
-        tmp_path, 'run', 'custom_data:=[scenario=upright, controller=gptsmc, dt=0.001, '
-        'T_c=4.0, note=a=b]')
-    try:
-        deadline = time.monotonic() + 20.0
-        while 'recording to' not in (tmp_path / 'run.log').read_text():
-            assert process.poll() is None, (tmp_path / 'run.log').read_text()
-            assert time.monotonic() < deadline, 'the recorder did not start'
-            time.sleep(0.05)
-        process.send_signal(signal.SIGINT)
-        assert process.wait(20.0) == 0, (tmp_path / 'run.log').read_text()
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
-        log.close()
-    expected = {'scenario': 'upright', 'controller': 'gptsmc', 'dt': '0.001', 'T_c': '4.0',
-                'note': 'a=b'}
-    assert bag.read_metadata(tmp_path / 'run')['custom_data'] == expected
-
-
-@pytest.mark.dds
-def test_recorder_refuses_a_malformed_custom_data_item(tmp_path):
-    process, log = _recorder(tmp_path, 'run', 'custom_data:=[scenario=upright, T_c]')
-    try:
-        assert process.wait(20.0) == 2
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
-        log.close()
-    text = (tmp_path / 'run.log').read_text()
-    assert "item 'T_c' is not key=value" in text
-    assert not (tmp_path / 'run').exists()
 
 
 # --------------------------------------------------------------------------------------------

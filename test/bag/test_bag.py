@@ -15,9 +15,9 @@ import argparse
 from pathlib import Path
 import shutil
 
-from helpers import assert_metadata_matches_file, LATCHED, load_metadata, make_message
-from helpers import messages_of_complete_chunks, rosbags_messages, stamp_ns, STEP_NS, TOPICS
-from helpers import VOLATILE, write_bag
+from helpers.bags import (assert_metadata_matches_file, LATCHED, load_metadata, make_message,
+                          messages_of_complete_chunks, rosbags_messages, stamp_ns, STEP_NS, TOPICS,
+                          VOLATILE, write_bag)
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk

@@ -12,7 +12,8 @@ reader.
 
 from pathlib import Path
 
-from helpers import messages_of_complete_chunks, write_bag
+from helpers.bags import messages_of_complete_chunks, write_bag
+from helpers.paths import FIXTURES
 from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
 from pendulum3d_ros import bag
@@ -21,8 +22,6 @@ from pendulum3d_ros.core.exceptions import BagError
 import pytest
 from rosbags.rosbag2 import Reader as RosbagsReader
 import yaml
-
-FIXTURES = Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
 
 
 def fixture(name: str) -> Path:

@@ -15,7 +15,8 @@ import csv
 import struct
 import tracemalloc
 
-from helpers import merge_into_split_bag, PROBE, START_NS, typestore, VECTOR, write_rosbags_bag
+from helpers.foreign_bags import (merge_into_split_bag, PROBE, START_NS, typestore, VECTOR,
+                                  write_rosbags_bag)
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk

@@ -13,13 +13,12 @@ frames' `frame:<id>` entries): a series without `enabled: true` is not drawn the
 
 import json
 from numbers import Real
-from pathlib import Path
 import re
 
+from helpers.paths import REPO
 from pendulum3d_ros.bag.layout import layout, LAYOUT_NAME, layout_text, write_layout
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
 PANEL_TYPES = {'3D', 'Plot', 'DiagnosticSummary'}
 FOLLOW_MODES = {'follow-pose', 'follow-position', 'follow-none'}    # IRenderer.ts FollowMode
 LEGENDS = {'floating', 'top', 'left'}                               # PlotLegendDisplay
@@ -94,7 +93,7 @@ def _splits(node) -> list:
 
 @pytest.fixture(scope='module')
 def data():
-    return json.loads((ROOT / 'foxglove' / LAYOUT_NAME).read_text(encoding='utf-8'))
+    return json.loads((REPO / 'foxglove' / LAYOUT_NAME).read_text(encoding='utf-8'))
 
 
 def test_the_mirror_refuses_the_sdk_format_as_lichtblick_did():

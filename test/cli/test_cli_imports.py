@@ -11,7 +11,7 @@ from pathlib import Path
 import subprocess
 import sys
 
-from helpers import write_decaying_run
+from helpers.bags import write_decaying_run
 import pytest
 
 HEAVY = ('rclpy', 'matplotlib', 'numpy', 'mcap', 'pendulum3d_ros.analysis.study')

@@ -10,7 +10,7 @@ cut off) or 0, and nothing on stderr: no traceback, no "Exception ignored" at ex
 import os
 import subprocess
 
-from helpers import write_decaying_run
+from helpers.bags import write_decaying_run
 from pendulum3d_ros.cli.main import CLOSED_PIPE
 from pendulum3d_ros.ros.environment import executable
 import pytest

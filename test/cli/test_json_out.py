@@ -15,13 +15,12 @@ import math
 from pathlib import Path
 from types import SimpleNamespace
 
+from helpers.paths import REPO
 import numpy as np
 from pendulum3d_ros.cli.main import main
 from pendulum3d_ros.core import config, jsonfile
 from pendulum3d_ros.core.simulation import simulate
 from pendulum3d_ros.ros import launch
-
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def replace(monkeypatch, name: str, stand_in, *modules: str) -> None:
@@ -121,7 +120,7 @@ def test_study(tmp_path, monkeypatch):
 
 
 def test_no_command_writes_json_itself():
-    for path in sorted((ROOT / 'pendulum3d_ros' / 'cli').glob('*.py')):
+    for path in sorted((REPO / 'pendulum3d_ros' / 'cli').glob('*.py')):
         text = path.read_text()
         assert 'json.dump' not in text, path.name
 

@@ -41,19 +41,16 @@ off by 1e-2, moves p by 2e-10).
 One evaluation of a law on a batch, against the same law on each row: within LAW_ULPS units in
 the last place of the row's scale, max(1, peak |value|), per component (measured: 3; 0 with
 every dispatched feature disabled on the AMD EPYC here, 1 on another machine). Bit equality is
-no claim: it depends on how numpy's exp and power round on the CPU at hand. The last test
-re-runs these cross-checks in subprocesses under numpy's default dispatch, with each feature it
-dispatches to on this CPU disabled in turn, and with all of them disabled.
+no claim: it depends on how numpy's exp and power round on the CPU at hand.
+test/system/test_cpu_dispatch.py re-runs these cross-checks in subprocesses under numpy's
+default dispatch, with each feature it dispatches to on this CPU disabled in turn, and with all
+of them disabled.
 """
 
 from dataclasses import dataclass, replace
 import math
 import os
-from pathlib import Path
 import pickle
-import re
-import subprocess
-import sys
 from typing import Dict, Tuple
 
 import numpy as np
@@ -85,10 +82,9 @@ METRICS = ('settling_time_s', 'attitude_error_at_tc', 'final_attitude_error',
 
 # A law on a batch against the same law on each row: ulps of the row's scale (docstring).
 LAW_ULPS = 16
-# The re-runs under other CPU dispatch (last test): set in their environment, so they do not
-# start others; and the scalar references of this process, which they reuse (the scalar core
-# does not use numpy, so they do not depend on numpy's dispatch).
-RERUN_ENV = 'PENDULUM3D_BATCH_DISPATCH_RERUN'
+# The re-runs of CROSS_CHECKS under other CPU dispatch (test/system/test_cpu_dispatch.py) reuse
+# the scalar references of the process that starts them (the scalar core does not use numpy, so
+# they do not depend on numpy's dispatch).
 REFERENCES_ENV = 'PENDULUM3D_BATCH_REFERENCES'
 CROSS_CHECKS = ('the_scalar_core', 'bit_for_bit', 'equal_the_scalar_functions')
 LAWS = ('gptsmc', 'gsmc', 'gfntsmc')
@@ -113,22 +109,22 @@ class Reference:
     reanchors: int
 
 
-_references: Dict[tuple, Reference] = {}
+scalar_references: Dict[tuple, Reference] = {}
 if os.environ.get(REFERENCES_ENV):
     with open(os.environ[REFERENCES_ENV], 'rb') as stream:
-        _references.update(pickle.load(stream))
+        scalar_references.update(pickle.load(stream))
 
 
 def scalar_run(scenario, row_p: Tuple[float, ...], row_w: Tuple[float, ...],
                lift_limit) -> Reference:
     """Return the scalar core's run from one start (each computed once per process)."""
     key = (scenario, row_p, row_w, lift_limit)
-    if key not in _references:
+    if key not in scalar_references:
         run = simulate(replace(scenario, initial_state=(row_p, row_w)), lift_limit=lift_limit)
-        _references[key] = Reference({name: np.array(getattr(run.series, name))
-                                      for name in SERIES + ('t',)},
-                                     run.summary, run.crossings, run.reanchors)
-    return _references[key]
+        scalar_references[key] = Reference({name: np.array(getattr(run.series, name))
+                                            for name in SERIES + ('t',)},
+                                           run.summary, run.crossings, run.reanchors)
+    return scalar_references[key]
 
 
 def regimes(scenario, x1_norm: np.ndarray) -> np.ndarray:
@@ -384,75 +380,3 @@ def test_the_laws_on_a_batch_equal_the_scalar_functions(kind, parameters):
 def test_bad_initial_conditions_refused(p0, w0, match):
     with pytest.raises(ParameterError, match=match):
         batch.simulate_batch(load_scenario('upright', duration=0.01), p0, w0)
-
-
-def dispatched_cpu_features():
-    """Return the CPU features numpy dispatches to here: found, and not in its baseline."""
-    # What numpy.show_runtime() lists as 'found' (numpy 2: numpy._core).
-    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
-    return [feature for feature in __cpu_dispatch__ if __cpu_features__.get(feature)]
-
-
-def cross_check_count() -> int:
-    """Return how many tests of this module the names in CROSS_CHECKS select."""
-    count = 0
-    for name, test in globals().items():
-        if name.startswith('test_') and any(mark in name for mark in CROSS_CHECKS):
-            cases = 1
-            for mark in getattr(test, 'pytestmark', []):
-                if mark.name == 'parametrize':
-                    cases *= len(mark.args[1])
-            count += cases
-    return count
-
-
-def dispatch_settings():
-    """
-    Return [(id, NPY_DISABLE_CPU_FEATURES)]: default, each dispatched feature off, all off.
-
-    Read from numpy at run time; settings that disable the same features are listed once.
-    """
-    features = dispatched_cpu_features()
-    settings = [('default', ())] + [(f'without-{f}', (f,)) for f in features] + [
-        ('baseline-only', tuple(features))]
-    unique = {}
-    for name, disabled in settings:
-        unique.setdefault(frozenset(disabled), (name, ' '.join(disabled)))
-    return list(unique.values())
-
-
-@pytest.mark.timeout(900)
-@pytest.mark.parametrize('disabled', [d for _, d in dispatch_settings()],
-                         ids=[name for name, _ in dispatch_settings()])
-def test_the_cross_checks_hold_under_every_cpu_dispatch(tmp_path, disabled):
-    """
-    Re-run this module's cross-checks in a subprocess with numpy dispatching less.
-
-    Where numpy dispatches no feature beyond its baseline there is only the default setting,
-    and it still runs.
-    """
-    if os.environ.get(RERUN_ENV):
-        pytest.skip('this is a re-run: it starts no other')
-    references = tmp_path / 'references.pickle'
-    with open(references, 'wb') as stream:
-        pickle.dump(_references, stream)
-    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=disabled, **{
-        RERUN_ENV: '1', REFERENCES_ENV: str(references)})
-    env.pop('NPY_ENABLE_CPU_FEATURES', None)       # numpy refuses both at once
-    features = dispatched_cpu_features()
-    still_on = subprocess.run(
-        [sys.executable, '-c', 'import sys\n'
-         'from numpy._core._multiarray_umath import __cpu_features__ as on\n'
-         'print(" ".join(f for f in sys.argv[1:] if on[f]))', *features],
-        env=env, capture_output=True, text=True, check=True).stdout.split()
-    assert still_on == [f for f in features if f not in disabled.split()], (
-        f'NPY_DISABLE_CPU_FEATURES="{disabled}" left {still_on} on')
-    done = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider',
-                           '-k', ' or '.join(CROSS_CHECKS), __file__],
-                          cwd=Path(__file__).resolve().parents[1], env=env,
-                          capture_output=True, text=True, timeout=850)
-    output = done.stdout[-6000:] + done.stderr[-3000:]
-    assert done.returncode == 0, f'NPY_DISABLE_CPU_FEATURES="{disabled}":\n{output}'
-    passed = re.search(r'(\d+) passed', done.stdout)
-    assert passed and int(passed.group(1)) == cross_check_count(), output
-    assert 'skipped' not in done.stdout, output

@@ -9,7 +9,6 @@ with the centroid reading against the offline run.
 
 import warnings
 
-from helpers import run_keeping_samples
 import numpy as np
 from pendulum3d_ros.core.batch import simulate_batch
 from pendulum3d_ros.core.config import load_scenario
@@ -17,7 +16,7 @@ from pendulum3d_ros.core.exceptions import NotABodyWarning, ParameterError
 from pendulum3d_ros.core.perturbation import Perturbation, true_plant
 from pendulum3d_ros.core.plant import (body_violation, centroidal_inertia, parallel_axis,
                                        PlantParams, principal_moments)
-from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
+from pendulum3d_ros.core.simulation import simulate
 import pytest
 
 CENTROID = {'perturbation.inertia_about': 'centroid'}
@@ -82,24 +81,3 @@ def test_the_batch_engine_runs_the_centroid_reading_as_the_offline_simulator():
     np.testing.assert_allclose(batch.final_w[0], offline[1], rtol=0, atol=1e-12)
     pivot = simulate(load_scenario('upright', duration=1.0)).final_state
     assert np.abs(np.subtract(pivot[1], offline[1])).max() > 1e-3     # the reading acted
-
-
-@pytest.mark.dds
-def test_a_centroid_lockstep_run_equals_the_centroid_offline_run(domain_id, tmp_path):
-    duration = 1.0
-    outcome = run_keeping_samples('upright', duration=duration, domain=domain_id,
-                                  logs=str(tmp_path), viz=False,
-                                  parameters={**CENTROID, 'torque_timeout': 120.0})
-    assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
-    series = simulate(load_scenario('upright', duration=duration, parameters=CENTROID)).series
-    pivot = simulate(load_scenario('upright', duration=duration)).series
-    dt_ns = dt_nanoseconds(0.001)
-    for topic, name in (('torque', 'u'), ('attitude_mrp', 'p'), ('x1', 'x1')):
-        got = outcome.samples[topic]
-        assert len(got) > 10, topic
-        worst = max(np.abs(np.subtract(v, getattr(series, name)[ns // dt_ns])).max()
-                    for ns, v in got.items())
-        assert worst < 1e-9, (topic, worst)
-    last = max(outcome.samples['attitude_mrp'])
-    assert np.abs(np.subtract(outcome.samples['attitude_mrp'][last],
-                              pivot.p[last // dt_ns])).max() > 1e-6

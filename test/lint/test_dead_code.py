@@ -1,10 +1,10 @@
 """No dead code: vulture finds no function, method, property or class that nothing uses."""
 
-from pathlib import Path
 import subprocess
 import sys
 
-ROOT = Path(__file__).resolve().parents[1]
+from helpers.paths import REPO
+
 # Called by a library by name, not by this code: foxglove-sdk's ServerListener.
 CALLED_BY_NAME = ('on_subscribe',)
 KINDS = ('unused function', 'unused method', 'unused class', 'unused property')
@@ -16,8 +16,8 @@ def test_vulture_finds_no_unused_function_method_class_or_property():
     found = subprocess.run(
         [sys.executable, '-m', 'vulture', 'pendulum3d_ros', 'launch', 'benchmarks', 'test',
          'doc/conf.py', '--min-confidence', '60', '--ignore-names', ','.join(CALLED_BY_NAME),
-         '--ignore-decorators', '@pytest.fixture'],
-        cwd=ROOT, capture_output=True, text=True, timeout=300)
+         '--ignore-decorators', '@pytest.fixture,@pytest.hookimpl'],
+        cwd=REPO, capture_output=True, text=True, timeout=300)
     assert found.returncode in (0, 3), found.stderr          # 3: vulture found something
     dead = [line for line in found.stdout.splitlines() if any(k in line for k in KINDS)]
     assert dead == []

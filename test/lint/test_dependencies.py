@@ -12,13 +12,13 @@ installed with `PIP_LINE` (versions from requirements.txt), which the README quo
 """
 
 import ast
-from pathlib import Path
 import re
 import sys
 import xml.etree.ElementTree as ElementTree
 
+from helpers.paths import REPO
 
-ROOT = Path(__file__).resolve().parents[1]
+
 SCANNED = ('pendulum3d_ros', 'launch')
 
 # ROS packages: the import name is the package name, and a package name is its own rosdep key.
@@ -54,7 +54,7 @@ PIP_ONLY = {
 
 def _pins() -> dict:
     pins = {}
-    for line in (ROOT / 'requirements.txt').read_text(encoding='utf-8').splitlines():
+    for line in (REPO / 'requirements.txt').read_text(encoding='utf-8').splitlines():
         match = re.match(r'^\s*([A-Za-z0-9_.\-]+)\s*==\s*([^\s#;]+)', line)
         if match:
             pins[match.group(1).lower().replace('_', '-')] = match.group(2)
@@ -74,7 +74,7 @@ def imports() -> dict:
     """Return {top-level import name: sorted files importing it} over the scanned folders."""
     found = {}
     for folder in SCANNED:
-        for path in sorted((ROOT / folder).rglob('*.py')):
+        for path in sorted((REPO / folder).rglob('*.py')):
             tree = ast.parse(path.read_text(encoding='utf-8'), filename=str(path))
             for node in ast.walk(tree):
                 if isinstance(node, ast.Import):
@@ -87,13 +87,13 @@ def imports() -> dict:
                     top = name.split('.')[0]
                     if top == 'pendulum3d_ros' or top in sys.stdlib_module_names:
                         continue
-                    found.setdefault(top, set()).add(str(path.relative_to(ROOT)))
+                    found.setdefault(top, set()).add(str(path.relative_to(REPO)))
     return {name: sorted(files) for name, files in found.items()}
 
 
 def exec_depends() -> set:
     """Return the keys of package.xml's exec_depend and depend tags."""
-    root = ElementTree.parse(ROOT / 'package.xml').getroot()
+    root = ElementTree.parse(REPO / 'package.xml').getroot()
     return {element.text.strip() for tag in ('exec_depend', 'depend')
             for element in root.iter(tag)}
 
@@ -136,7 +136,7 @@ def test_every_exec_depend_is_imported():
 
 
 def test_pip_only_requirements_are_not_rosdep_keys_in_package_xml():
-    root = ElementTree.parse(ROOT / 'package.xml').getroot()
+    root = ElementTree.parse(REPO / 'package.xml').getroot()
     every_key = {element.text.strip() for element in root.iter()
                  if element.tag.endswith('depend') and element.text}
     for name, dist in PIP_ONLY.items():
@@ -153,7 +153,7 @@ def test_pip_line_is_pinned():
 
 
 def test_readme_quotes_the_pip_line():
-    readme = (ROOT / 'README.md').read_text(encoding='utf-8')
+    readme = (REPO / 'README.md').read_text(encoding='utf-8')
     line = pip_line()
     assert line in readme, f'README.md must quote the pip-only install line: {line}'
 
@@ -168,7 +168,7 @@ ROSDEP_DISTRIBUTIONS = {'matplotlib': 'matplotlib', 'numpy': 'numpy', 'scipy': '
 def _setup_keywords() -> dict:
     import setuptools  # noqa: F401 (first: distutils is then setuptools' own)
     from distutils.core import run_setup
-    return vars(run_setup(str(ROOT / 'setup.py'), stop_after='init'))
+    return vars(run_setup(str(REPO / 'setup.py'), stop_after='init'))
 
 
 def test_pip_install_brings_every_imported_distribution():

@@ -5,9 +5,9 @@ import shutil
 import subprocess
 import sys
 
+from helpers.paths import REPO
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
 LINT_IMPORTS = Path(sys.executable).with_name('lint-imports')
 
 
@@ -17,7 +17,7 @@ def lint_imports(tree: Path) -> subprocess.CompletedProcess:
 
 
 def test_the_tree_keeps_the_contract():
-    done = lint_imports(ROOT)
+    done = lint_imports(REPO)
     assert done.returncode == 0, done.stdout + done.stderr
     assert 'Contracts: 2 kept, 0 broken.' in done.stdout
 
@@ -28,8 +28,8 @@ def test_the_tree_keeps_the_contract():
     ('core/attitude.py', 'from geometry_msgs.msg import Vector3', 'never import rclpy'),
 ])
 def test_an_upward_or_ros_import_breaks_it(tmp_path, module, line, contract):
-    shutil.copytree(ROOT / 'pendulum3d_ros', tmp_path / 'pendulum3d_ros')
-    shutil.copy(ROOT / '.importlinter', tmp_path)
+    shutil.copytree(REPO / 'pendulum3d_ros', tmp_path / 'pendulum3d_ros')
+    shutil.copy(REPO / '.importlinter', tmp_path)
     target = tmp_path / 'pendulum3d_ros' / module
     target.write_text(target.read_text() + f'\n{line}  # noqa\n')
     done = lint_imports(tmp_path)

@@ -24,12 +24,12 @@ import xml.etree.ElementTree as ElementTree
 
 from ament_index_python.packages import (get_package_prefix, get_package_share_directory,
                                          get_packages_with_prefixes)
+from helpers.paths import REPO
 import pendulum3d_ros
 from pendulum3d_ros.ros.environment import ros_environment
 import pytest
 import setuptools  # noqa: F401 (before distutils: setuptools' own copy, as colcon runs it)
 
-ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = 'pendulum3d_ros'
 PREFIX = Path(sys.prefix)
 EXECUTABLES = {'plant', 'controller', 'reference', 'recorder', 'composed', 'viz', 'pendulum3d'}
@@ -39,11 +39,11 @@ def _data_files() -> dict:
     """Return setup.py's data_files as {path in the prefix: source path in the checkout}."""
     cwd = os.getcwd()
     try:
-        os.chdir(ROOT)
-        distribution = run_setup(str(ROOT / 'setup.py'), stop_after='init')
+        os.chdir(REPO)
+        distribution = run_setup(str(REPO / 'setup.py'), stop_after='init')
     finally:
         os.chdir(cwd)
-    return {f'{folder}/{Path(source).name}': ROOT / source
+    return {f'{folder}/{Path(source).name}': REPO / source
             for folder, sources in distribution.data_files for source in sources}
 
 
@@ -106,9 +106,9 @@ def test_ros2_launch_finds_the_launch_file_by_package():
 def test_the_share_folder_is_this_checkouts():
     share = Path(get_package_share_directory(PACKAGE))
     linked = (share / 'package.xml').resolve().parent
-    if linked != ROOT:
+    if linked != REPO:
         # Worktrees sharing one .venv: `make setup` linked it into the checkout it ran in.
-        pytest.skip(f'{PREFIX} is the ament prefix of {linked}, not of {ROOT}')
+        pytest.skip(f'{PREFIX} is the ament prefix of {linked}, not of {REPO}')
     for path, source in _data_files().items():
         assert filecmp.cmp(PREFIX / path, source, shallow=False), path
 

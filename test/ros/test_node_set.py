@@ -13,15 +13,15 @@ from pathlib import Path
 import sys
 import types
 
+from helpers.paths import REPO
 from pendulum3d_ros.core.config import scenario_path
 from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.ros import launch as launcher
 from pendulum3d_ros.ros import node_set, processes
 from pendulum3d_ros.ros.node_set import from_launch_arguments, LAUNCH_ARGUMENTS, NodeSet
 import pytest
-import rclpy
 
-LAUNCH_FILE = Path(__file__).resolve().parents[1] / 'launch' / 'pendulum3d.launch.py'
+LAUNCH_FILE = REPO / 'launch' / 'pendulum3d.launch.py'
 # The issue's command: ros2 launch pendulum3d_ros pendulum3d.launch.py scenario:=tracking
 # controller:=gsmc record:=B
 ISSUE = {'scenario': 'tracking', 'controller': 'gsmc', 'record': 'B'}
@@ -189,43 +189,6 @@ def test_the_launch_file_uses_no_substitution_that_some_jazzy_release_refuses():
                 for alias in node.names}
     assert 'node_set' in imported and 'OpaqueFunction' in imported
     assert imported.isdisjoint({'PathJoinSubstitution', 'PythonExpression', 'ParameterValue'})
-
-
-@pytest.fixture
-def context(domain_id):
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    yield context
-    rclpy.try_shutdown(context=context)
-
-
-@pytest.mark.dds
-@pytest.mark.parametrize('node, name, value', [
-    ('controller', 'controller', 'gsmc'),
-    ('controller', 'state_queue_depth', 1),
-    ('plant', 'mode', 'realtime'),
-    ('plant', 'wait_for_recorders', 1),
-    ('recorder', 'custom_data', None),
-    ('reference', 'dt', 0.002),
-])
-def test_rcl_gives_each_node_its_override_over_the_scenario_file(
-        context, tmp_path, node, name, value):
-    nodes = from_launch_arguments({**ISSUE, 'record': str(tmp_path / 'B'), 'mode': 'realtime',
-                                   'dt': '0.002'})
-    files = nodes.params_files(nodes.write_overrides(tmp_path))
-    arguments = ['--ros-args'] + [a for f in files for a in ('--params-file', f)]
-    ros = rclpy.create_node(node, context=context, cli_args=arguments,
-                            start_parameter_services=False,
-                            automatically_declare_parameters_from_overrides=True)
-    try:
-        got = ros.get_parameter(name).value
-        if name == 'custom_data':
-            assert list(got) == nodes.overrides()['recorder']['custom_data']
-            assert 'controller=gsmc' in got
-        else:
-            assert got == value
-    finally:
-        ros.destroy_node()
 
 
 def test_the_rate_and_the_live_view_reach_the_plant_and_the_viz():

@@ -1,11 +1,11 @@
 """The one topic table against what the nodes really create and what the README shows."""
 
-from pathlib import Path
 
+from helpers.paths import REPO
 from pendulum3d_ros.core.topics import markdown_table, published_by, TOPICS
 from pendulum3d_ros.ros import qos, topics
 
-README = Path(__file__).resolve().parents[1] / 'README.md'
+README = REPO / 'README.md'
 
 
 def test_readme_shows_the_table():

@@ -16,13 +16,13 @@ import shutil
 import subprocess
 import sys
 
+from helpers.paths import REPO
 from pendulum3d_ros.bag.layout import LAYOUT_NAME, layout_text
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.simulation import simulate
 import pytest
 
 PACKAGE = 'pendulum3d_ros'
-REPO = Path(__file__).resolve().parents[1]
 EXECUTABLES = ('plant', 'controller', 'reference', 'recorder', 'composed', 'viz', 'pendulum3d')
 COPY_IGNORE = shutil.ignore_patterns(
     '.venv', '.git', 'build', 'install', 'log', 'runs', '*.egg-info', '__pycache__',
@@ -160,7 +160,6 @@ def test_installed_pendulum3d_help_runs(prefix, installed_environment):
     assert 'param' in done.stdout
 
 
-@pytest.mark.dds
 def test_installed_nodes_close_the_loop(prefix, installed_environment, domain_id, tmp_path):
     """`pendulum3d run` of the install starts install/lib/pendulum3d_ros/{plant,...}."""
     env = dict(installed_environment, ROS_DOMAIN_ID=str(domain_id))

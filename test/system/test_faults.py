@@ -6,17 +6,15 @@ expected one.
 """
 
 import json
-from pathlib import Path
 import subprocess
 import sys
 
-from helpers import claim_domains
+from helpers.paths import REPO
+from helpers.processes import claim_domains
 from pendulum3d_ros.ros.environment import ros_environment
-import pytest
 
-pytestmark = pytest.mark.dds
 
-SCRIPT = Path(__file__).resolve().parents[1] / 'benchmarks' / 'faults.py'
+SCRIPT = REPO / 'benchmarks' / 'faults.py'
 
 
 def test_quick_campaign_has_no_crash_hang_or_silent_loss(tmp_path):

@@ -13,7 +13,7 @@ import signal
 import subprocess
 import sys
 
-from helpers import busy_processes, ROSOUT_COMPLAINT
+from helpers.processes import busy_processes, ROSOUT_COMPLAINT
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.core.config import load_scenario
@@ -26,7 +26,6 @@ from pendulum3d_ros.ros.processes import node_pids, reports
 from pendulum3d_ros.ros.qos import HISTORY
 import pytest
 
-pytestmark = pytest.mark.dds
 
 METRICS = ('steps', 'settling_time_s', 'attitude_error_at_tc', 'final_attitude_error',
            'max_sliding_norm', 'peak_torque_norm', 'overshoot_pct', 'torque_tv_after_settle')

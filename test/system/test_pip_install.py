@@ -18,11 +18,11 @@ import shutil
 import subprocess
 import sys
 
+from helpers.paths import REPO
 from pendulum3d_ros.ros.environment import ros_environment
 import pytest
-from test_colcon_build import COPY_IGNORE
+from system.test_colcon_build import COPY_IGNORE
 
-REPO = Path(__file__).resolve().parents[1]
 INSTALL_TIMEOUT = 600
 
 
@@ -79,7 +79,6 @@ def test_without_rclpy_run_says_what_is_missing_in_one_line(venv, tmp_path):
     assert "pip install 'pendulum3d_ros[ros]'" in lines[0]
 
 
-@pytest.mark.dds
 def test_with_the_ros_extra_run_closes_the_loop(venv, tmp_path, domain_id):
     _pip_install(venv, f'{venv.parent / "src"}[ros]')
     env = ros_environment(domain_id, base=_clean_environment())

@@ -6,12 +6,11 @@ import re
 import subprocess
 import sys
 
+from helpers.paths import REPO
 from pendulum3d_ros.core.topics import markdown_table
 from pendulum3d_ros.ros.environment import ros_environment
-import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-README = (ROOT / 'README.md').read_text(encoding='utf-8')
+README = (REPO / 'README.md').read_text(encoding='utf-8')
 # A fenced sh block right after `<!-- runnable -->` (offline) or `<!-- runnable: dds -->`.
 BLOCK = re.compile(r'<!-- runnable(: dds)? -->\n```sh\n(.*?)```', re.S)
 
@@ -30,7 +29,7 @@ def run_block(text: str, folder: Path, env: dict) -> None:
     shim.write_text(f'#!/bin/sh\nexec "{sys.executable}" -m pendulum3d_ros.cli "$@"\n')
     shim.chmod(0o755)
     env = {**env, 'PATH': str(bin_dir) + os.pathsep + env['PATH'],
-           'PYTHONPATH': os.pathsep.join(filter(None, (str(ROOT), env.get('PYTHONPATH'))))}
+           'PYTHONPATH': os.pathsep.join(filter(None, (str(REPO), env.get('PYTHONPATH'))))}
     result = subprocess.run(['bash', '-e', '-o', 'pipefail', '-c', text], cwd=folder, env=env,
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, (
@@ -57,7 +56,6 @@ def test_the_offline_commands_run(tmp_path):
     assert (tmp_path / 'upright.json').is_file()
 
 
-@pytest.mark.dds
 def test_the_commands_over_dds_run(tmp_path, domain_id):
     for text in blocks(dds=True):
         run_block(text, tmp_path, ros_environment(domain_id))

@@ -13,7 +13,7 @@ import os
 import signal
 import subprocess
 
-from helpers import offline_states
+from helpers.runs import offline_states
 import numpy as np
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.metrics import bag_metrics
@@ -24,7 +24,6 @@ from pendulum3d_ros.ros.environment import executable, ros_environment
 import pytest
 import yaml
 
-pytestmark = pytest.mark.dds
 
 DURATION = 1.0
 SUBNET = '198.18.0'

@@ -10,11 +10,10 @@ import os
 import subprocess
 import sys
 
-from helpers import claim_domains
+from helpers.processes import claim_domains
 from pendulum3d_ros.ros.environment import executable, ros_environment
 import pytest
 
-pytestmark = pytest.mark.dds
 
 DOMAIN_ID = claim_domains()
 TIMEOUT = 20.0

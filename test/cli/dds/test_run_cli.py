@@ -15,7 +15,7 @@ import signal
 import subprocess
 import time
 
-from helpers import finish, node_pid, pendulum3d, wait_for_log
+from helpers.processes import finish, node_pid, pendulum3d, wait_for_log
 from pendulum3d_ros import bag
 from pendulum3d_ros.cli.main import build_parser
 from pendulum3d_ros.cli.run import spec_from_args
@@ -25,8 +25,6 @@ from pendulum3d_ros.ros.environment import executable, ros_environment
 from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.progress import ProgressLine
 import pytest
-
-pytestmark = pytest.mark.dds
 
 
 @pytest.fixture

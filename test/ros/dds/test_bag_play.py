@@ -22,7 +22,8 @@ import subprocess
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from helpers import merge_into_split_bag, STRING, VECTOR, WRENCH, write_rosbags_bag
+from helpers.foreign_bags import merge_into_split_bag, STRING, VECTOR, WRENCH, write_rosbags_bag
+from helpers.paths import FIXTURES
 from mcap.reader import make_reader
 from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.cli.main import main as cli_main
@@ -34,19 +35,15 @@ from pendulum3d_ros.ros.launch import run_closed_loop
 from pendulum3d_ros.ros.player import Prefetch
 import pytest
 import rclpy
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from rosbags.rosbag2 import Reader as RosbagsReader
 from std_msgs.msg import String
 import yaml
 
-pytestmark = pytest.mark.dds
 
-FIXTURES = Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
 TIMEOUT = 60.0
 AFTER_EXIT = 10.0
 TYPES = {'/x1': VECTOR, '/s': VECTOR, '/torque': WRENCH, '/active_controller': STRING}
@@ -83,20 +80,6 @@ def mcap_by_topic(bag_dir) -> dict:
             for _, channel, message in make_reader(stream).iter_messages(log_time_order=True):
                 out.setdefault(channel.topic, []).append(message.data)
     return out
-
-
-@pytest.fixture
-def context(domain_id, monkeypatch):
-    """Return a private rclpy context on the test's domain (this process's nodes)."""
-    env = environment.ros_environment(domain_id)
-    for name in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'AMENT_PREFIX_PATH',
-                 'FASTRTPS_DEFAULT_PROFILES_FILE'):
-        if name in env:
-            monkeypatch.setenv(name, env[name])
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 def spin_until(executor, predicate, what: str, process=None, timeout=TIMEOUT) -> None:

@@ -11,9 +11,7 @@ from pendulum3d_ros import bag
 from pendulum3d_ros.cli.main import main
 from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.ros.launch import run_closed_loop
-import pytest
 
-pytestmark = pytest.mark.dds
 
 DURATION = 3.0
 OK, WARN, ERROR = 0, 1, 2

@@ -35,7 +35,6 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 import yaml
 
-pytestmark = pytest.mark.dds
 # foxglove-sdk 0.30 speaks the WebSocket protocol under this name (the older servers'
 # foxglove.websocket.v1 is refused: "Missing expected sec-websocket-protocol header").
 SUBPROTOCOL = 'foxglove.sdk.v1'

@@ -16,13 +16,13 @@ import subprocess
 import sys
 import time
 
-from helpers import load_metadata, wait_for_log
+from helpers.bags import load_metadata
+from helpers.processes import wait_for_log
 from pendulum3d_ros.ros.environment import executable, ros_environment
 from pendulum3d_ros.ros.node_set import NodeSet, STOP_TIMEOUT
 from pendulum3d_ros.ros.processes import node_command, node_pids
 import pytest
 
-pytestmark = pytest.mark.dds
 
 # Starts each command of argv[1] (JSON: [[log path, command...], ...]) and waits for good.
 LAUNCHER = """

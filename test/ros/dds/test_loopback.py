@@ -16,11 +16,9 @@ import subprocess
 import sys
 import time
 
-from helpers import finish, node_pid, pendulum3d, wait_for_log
+from helpers.processes import finish, node_pid, pendulum3d, wait_for_log
 from pendulum3d_ros.ros.environment import executable, LOOPBACK_PROFILE, ros_environment
-import pytest
 
-pytestmark = pytest.mark.dds
 
 NODES = ('plant', 'controller', 'reference', 'recorder', 'viz')
 

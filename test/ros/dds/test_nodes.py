@@ -16,7 +16,8 @@ import threading
 import time
 
 from geometry_msgs.msg import WrenchStamped
-from helpers import exit_code, offline_states, ROSOUT_COMPLAINT, run_keeping_samples
+from helpers.processes import exit_code, ROSOUT_COMPLAINT
+from helpers.runs import offline_states, run_keeping_samples
 from nav_msgs.msg import Odometry
 import numpy as np
 from pendulum3d_ros.analysis.metrics import bag_metrics
@@ -36,7 +37,6 @@ from pendulum3d_ros.ros.param_client import ParameterClient, set_parameters
 from pendulum3d_ros.ros.processes import node_pids, reports
 import pytest
 
-pytestmark = pytest.mark.dds
 
 DURATION = 2.0
 # Runs compared with the offline simulator must not depend on the shared machine's timing:

@@ -13,7 +13,6 @@ from pendulum3d_ros.ros import environment
 from pendulum3d_ros.ros.environment import executable
 import pytest
 
-pytestmark = pytest.mark.dds
 
 TIMEOUT = 120
 

@@ -7,15 +7,13 @@ plant node's ``perturbation.*`` parameters: the law's torque, x1 and s, the true
 1e-9, and the state the plant sends is the offline run's measurement of its true state.
 """
 
-from helpers import run_keeping_samples
+from helpers.runs import run_keeping_samples
 import numpy as np
 from pendulum3d_ros.core.attitude import quat_to_mrp, via_quaternion
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.perturbation import Sensor
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
-import pytest
 
-pytestmark = pytest.mark.dds
 
 DURATION = 1.5
 PERTURBATION = {'perturbation.saturation': 40.0, 'perturbation.attitude_noise': 1e-3,

@@ -12,9 +12,11 @@ from pathlib import Path
 import signal
 import time
 
-from helpers import assert_metadata_matches_file, claim_domains, DATA_QOS, make_message
-from helpers import messages_of_complete_chunks, RecorderProcess, rosbags_messages, stamp_ns
-from helpers import TIMEOUT, TOPICS, wait_acked, wait_matched, wait_until
+from helpers.bags import (assert_metadata_matches_file, make_message, messages_of_complete_chunks,
+                          rosbags_messages, stamp_ns, TOPICS)
+from helpers.processes import claim_domains
+from helpers.recorder import (DATA_QOS, RecorderProcess, TIMEOUT, wait_acked, wait_matched,
+                              wait_until)
 from mcap_ros2.reader import read_ros2_messages
 from pendulum3d_ros import bag
 from pendulum3d_ros.bag.layout import LAYOUT_NAME, layout_text
@@ -30,7 +32,6 @@ from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-pytestmark = pytest.mark.dds
 
 DOMAIN_ID = claim_domains()
 # The latched topic: reliable + transient local, as the controller publishes it.

@@ -14,9 +14,11 @@ import subprocess
 import sys
 import time
 
-from helpers import (claim_domains, DATA_QOS, make_message, RecorderProcess, rosbags_messages,
-                     WITHOUT_HEALTH)
-from helpers import TIMEOUT, TOPICS, wait_acked, wait_matched, wait_until
+from helpers.bags import make_message, rosbags_messages, TOPICS
+from helpers.paths import REPO
+from helpers.processes import claim_domains
+from helpers.recorder import (DATA_QOS, RecorderProcess, TIMEOUT, wait_acked, wait_matched,
+                              wait_until, WITHOUT_HEALTH)
 from mcap.reader import make_reader
 from pendulum3d_ros import bag
 from pendulum3d_ros.ros.environment import ros_environment
@@ -26,10 +28,8 @@ from rclpy.context import Context
 from rclpy.signals import SignalHandlerOptions
 import yaml
 
-pytestmark = pytest.mark.dds
 
 DOMAIN_ID = claim_domains()
-REPO = Path(__file__).resolve().parents[1]
 MAIN = ('import sys; sys.argv[0] = "recorder"; '
         'from pendulum3d_ros.ros.nodes.recorder import main; sys.exit(main())')
 

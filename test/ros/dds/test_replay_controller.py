@@ -11,6 +11,7 @@ the law) equals the first torque of the offline simulator's run with that law.
 import csv
 from pathlib import Path
 
+from helpers.paths import FIXTURES
 from pendulum3d_ros.cli.main import main as cli_main
 from pendulum3d_ros.core.config import load_scenario
 from pendulum3d_ros.core.run_spec import RunSpec
@@ -21,10 +22,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore
 from rosbags.typesys import Stores
 
-pytestmark = pytest.mark.dds
 
 SCENARIOS = ('upright', 'tracking')
-FIXTURES = Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
 
 
 @pytest.fixture(scope='module')

@@ -3,7 +3,7 @@
 import json
 import subprocess
 
-from helpers import run_keeping_samples
+from helpers.runs import run_keeping_samples
 from pendulum3d_ros import bag
 from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.core.exceptions import ParameterError
@@ -15,8 +15,6 @@ from pendulum3d_ros.ros.node_set import NodeSet, OVERRIDES
 import pytest
 from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory
-
-pytestmark = pytest.mark.dds
 
 
 def test_bag_metrics_equal_the_run_summary(domain_id, tmp_path):

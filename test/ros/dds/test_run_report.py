@@ -8,12 +8,9 @@ NaN and infinity, and checked against the report schema (`ros/final_report.py`).
 
 import json
 
-from helpers import finish, pendulum3d
+from helpers.processes import finish, pendulum3d
 from pendulum3d_ros.ros import final_report
 from pendulum3d_ros.ros.environment import ros_environment
-import pytest
-
-pytestmark = pytest.mark.dds
 
 
 def _refuse(word):

@@ -9,13 +9,11 @@ bag's first instant; the two bags hold the same frames, byte for byte.
 
 import struct
 
-from helpers import busy_processes
+from helpers.processes import busy_processes
 from pendulum3d_ros import bag
 from pendulum3d_ros.core.run_spec import RunSpec
 from pendulum3d_ros.ros.launch import run_closed_loop
-import pytest
 
-pytestmark = pytest.mark.dds
 
 DURATION = 5.0
 RATE = 50.0                    # the viz node's default rate [Hz of sim time]

@@ -11,6 +11,7 @@ import json
 from pathlib import Path
 import re
 
+from helpers.paths import REPO
 import imageio_ffmpeg
 import numpy as np
 from pendulum3d_ros import bag
@@ -22,8 +23,6 @@ from pendulum3d_ros.ros.launch import run_closed_loop
 from PIL import Image
 import pytest
 
-pytestmark = pytest.mark.dds
-ROOT = Path(__file__).resolve().parents[1]
 DURATION = 1.5
 BODY = (0xf2, 0x8e, 0x2b)        # the centre of mass marker's colour in animate.py
 PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
@@ -89,7 +88,7 @@ def _layout_references(data: dict) -> dict:
 
 def test_layout_paths_exist_in_the_recorded_schemas(recorded):
     text = (recorded / LAYOUT_NAME).read_text()
-    assert text == (ROOT / 'foxglove' / LAYOUT_NAME).read_text() == layout_text()
+    assert text == (REPO / 'foxglove' / LAYOUT_NAME).read_text() == layout_text()
     refs = _layout_references(json.loads(text))
     assert len(refs['paths']) == 1 + 3 + 3 + 6 and refs['topics'] == ['/viz/markers']
     summary = {t.name: t for t in bag.summarize(recorded).topics}

@@ -1,0 +1,1 @@
+"""Tests of pendulum3d_ros.analysis: figures, metrics, studies, offline."""

@@ -1,0 +1,1 @@
+"""Analysis results checked on the nodes over real DDS."""

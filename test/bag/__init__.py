@@ -1,0 +1,1 @@
+"""Tests of pendulum3d_ros.bag: MCAP bags written, read, converted, offline."""

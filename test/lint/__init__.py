@@ -1,0 +1,1 @@
+"""The linters: flake8, pep257, the import floors, dead code, declared dependencies."""

@@ -1,0 +1,1 @@
+"""The nodes over real DDS: each test starts real rclpy nodes on loopback."""
