@@ -36,7 +36,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- Run-time Python packages rosdep has no key for (not in rosdistro rosdep/python.yaml):
        mcap, mcap-ros2-support, zstandard, foxglove-sdk and imageio-ffmpeg, installed with pip at the versions of
-       requirements.txt (the line is in README.md; test/test_dependencies.py PIP_ONLY). -->
+       requirements.txt (the line is in README.md; test/lint/test_dependencies.py PIP_ONLY). -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -15,7 +15,7 @@ the quaternion round trip; and exact fast forms of the products with zeros (belo
 The results equal the scalar core's bit for bit where numpy's exp and power round as the C
 library's, and not always elsewhere: with AVX-512 numpy dispatches its own, one ulp off in
 about one result in twenty, and the laws that are not Lipschitz (GFNTSMC's |xi'|^(1/2), the
-exact GPTSMC's |x1|^-p1 once converged) amplify that bit. `test/test_batch.py` checks every
+exact GPTSMC's |x1|^-p1 once converged) amplify that bit. `test/core/test_batch.py` checks every
 series of full runs of all three laws and both integrators against the scalar core, to 1e-10
 of its scale while the law is Lipschitz and within bounds measured for the other regimes, and
 the metrics; its docstring states the claim.
@@ -164,7 +164,7 @@ def batch_lift_mrp(q: BVec, previous: Optional[BVec],
 # of skew matrices, of the identity and of a diagonal inertia. The forms below drop exactly
 # those terms and keep every other operation in the scalar function's order, so the results
 # are the same to the last bit (x + 0 = x, 0 x + y = y, (-a) b = -(a b) in IEEE arithmetic,
-# up to the sign of a zero); test/test_batch.py compares them with the generic evaluation.
+# up to the sign of a zero); test/core/test_batch.py compares them with the generic evaluation.
 
 def _dcm_factors(p: BVec):
     """Return (8 k, -4 (1 - p'p) k), k = 1 / (1 + p'p)^2: the factors of eq. (10)'s DCM."""

@@ -12,7 +12,7 @@ reader.
 
 from pathlib import Path
 
-from helpers.bags import messages_of_complete_chunks, write_bag
+from helpers.bags import messages_of_complete_chunks, rosbags_raw, write_bag
 from helpers.paths import FIXTURES
 from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
@@ -20,7 +20,6 @@ from pendulum3d_ros import bag
 from pendulum3d_ros.cli.main import main as cli_main
 from pendulum3d_ros.core.exceptions import BagError
 import pytest
-from rosbags.rosbag2 import Reader as RosbagsReader
 import yaml
 
 
@@ -29,17 +28,6 @@ def fixture(name: str) -> Path:
     if not (path / 'metadata.yaml').is_file():
         pytest.skip(f'rosbag2 fixture {path} is not there (../shared/fixtures beside the repo)')
     return path
-
-
-def rosbags_read(bag_dir):
-    """Return [(topic, log time, bytes)] and {topic: count} as rosbags reads a bag."""
-    with RosbagsReader(bag_dir) as reader:
-        messages = [(c.topic, t, bytes(d)) for c, t, d in reader.messages()]
-        counts = {}
-        for connection in reader.connections:
-            counts[connection.topic] = counts.get(connection.topic, 0) + connection.msgcount
-        assert reader.message_count == len(messages)
-    return messages, counts
 
 
 def mcap_read(bag_dir):
@@ -92,8 +80,8 @@ def test_a_split_foreign_bag_merges_into_one_file(tmp_path):
     assert convert(source, tmp_path / 'merged', '--compression', 'none') == 0
     metadata = check_output(tmp_path / 'merged')
     assert metadata['relative_file_paths'] == ['merged_0.mcap']
-    expected, expected_counts = rosbags_read(source)
-    got, counts = rosbags_read(tmp_path / 'merged')
+    expected, expected_counts = rosbags_raw(source, check_total=True)
+    got, counts = rosbags_raw(tmp_path / 'merged', check_total=True)
     assert len(expected) == 6074
     assert counts == expected_counts
     assert per_topic(got) == per_topic(expected) == per_topic(mcap_read(source))
@@ -105,7 +93,7 @@ def test_a_split_foreign_bag_merges_into_one_file(tmp_path):
 
 def test_one_file_splits_by_size_and_by_duration(tmp_path):
     written = write_bag(tmp_path / 'source', count=400)
-    expected, _ = rosbags_read(tmp_path / 'source')
+    expected, _ = rosbags_raw(tmp_path / 'source', check_total=True)
     assert convert(tmp_path / 'source', tmp_path / 'by_size', '--max-bag-size', 20_000,
                    '--compression', 'zstd') == 0
     assert convert(tmp_path / 'source', tmp_path / 'by_time', '--max-bag-duration',
@@ -113,7 +101,7 @@ def test_one_file_splits_by_size_and_by_duration(tmp_path):
     for name in ('by_size', 'by_time'):
         metadata = check_output(tmp_path / name)
         assert len(metadata['relative_file_paths']) >= 3, name
-        got, _ = rosbags_read(tmp_path / name)
+        got, _ = rosbags_raw(tmp_path / name, check_total=True)
         assert per_topic(got) == per_topic(expected), name
     assert len(expected) == len(written)
     for entry in metadata_of(tmp_path / 'by_time')['files']:
@@ -127,14 +115,14 @@ def test_topics_and_a_window_are_kept(tmp_path):
     assert convert(source, tmp_path / 'cut', '--topics', '/topic', '--start', '1',
                    '--end', '3') == 0
     check_output(tmp_path / 'cut')
-    got, counts = rosbags_read(tmp_path / 'cut')
+    got, counts = rosbags_raw(tmp_path / 'cut', check_total=True)
     wanted = [m for m in expected
               if m[0] == '/topic' and first + 1e9 <= m[1] <= first + 3e9]
     assert 0 < len(wanted) < 10
     assert got == wanted and counts == {'/topic': len(wanted)}
     assert convert(source, tmp_path / 'dropped', '--exclude-topics', '/rosout') == 0
     metadata = check_output(tmp_path / 'dropped')
-    got, _ = rosbags_read(tmp_path / 'dropped')
+    got, _ = rosbags_raw(tmp_path / 'dropped', check_total=True)
     assert got == [m for m in expected if m[0] != '/rosout']
     names = [t['topic_metadata']['name'] for t in metadata['topics_with_message_count']]
     assert names == ['/parameter_events', '/topic']       # the empty topic stays listed
@@ -150,7 +138,7 @@ def test_types_not_installed_compress_and_decode_from_the_schema(tmp_path):
         summary = make_reader(stream).get_summary()
     assert {c.compression for c in summary.chunk_indexes} == {'zstd'}
     expected = mcap_read(source)
-    got, _ = rosbags_read(tmp_path / 'zstd')
+    got, _ = rosbags_raw(tmp_path / 'zstd', check_total=True)
     assert got == expected and len(got) == 7
     types = {m.schema.name for m in read_ros2_messages(str(tmp_path / 'zstd' / 'zstd_0.mcap'))}
     assert types == {'test_msgs/msg/BasicTypes', 'test_msgs/msg/Arrays'}
@@ -210,5 +198,5 @@ def test_a_killed_recording_converts_up_to_its_last_chunk(tmp_path):
     assert 0 < len(kept) < 40 * 6
     assert convert(tmp_path / 'run', tmp_path / 'whole') == 0
     check_output(tmp_path / 'whole')
-    got, _ = rosbags_read(tmp_path / 'whole')
+    got, _ = rosbags_raw(tmp_path / 'whole', check_total=True)
     assert [(t, d) for _, t, d in got] == kept

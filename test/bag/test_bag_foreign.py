@@ -15,6 +15,7 @@ import csv
 import struct
 import tracemalloc
 
+from helpers.bags import rosbags_raw
 from helpers.foreign_bags import (merge_into_split_bag, PROBE, START_NS, typestore, VECTOR,
                                   write_rosbags_bag)
 from mcap.data_stream import ReadDataStream
@@ -27,18 +28,7 @@ from pendulum3d_ros.analysis.metrics import bag_metrics
 from pendulum3d_ros.bag.reader import _chunk_records
 from pendulum3d_ros.core.exceptions import BagError
 import pytest
-from rosbags.rosbag2 import Reader as RosbagsReader
 import yaml
-
-
-def rosbags_read(bag_dir):
-    """(topic, log time, raw bytes) of every message, as rosbags reads the bag, and counts."""
-    with RosbagsReader(bag_dir) as reader:
-        messages = [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
-        counts = {}
-        for connection in reader.connections:
-            counts[connection.topic] = counts.get(connection.topic, 0) + connection.msgcount
-    return messages, counts
 
 
 @pytest.fixture
@@ -61,7 +51,7 @@ def test_rosbags_bag_with_a_type_not_installed_reads_like_rosbags_reads_it(tmp_p
     with pytest.raises(BagError, match='not installed'):
         bag.message_definition(PROBE)           # the type is nowhere here
     got = list(bag.read_messages(tmp_path / 'foreign'))
-    expected, counts = rosbags_read(tmp_path / 'foreign')
+    expected, counts = rosbags_raw(tmp_path / 'foreign')
     assert [(m.topic, m.log_time, m.data) for m in got] == expected
     assert sorted(expected, key=lambda e: e[1]) == sorted(written, key=lambda e: e[1])
     probes = [m for m in got if m.topic == '/probe']
@@ -87,7 +77,7 @@ def test_export_of_a_type_not_installed(tmp_path):
     with open(tmp_path / 'csv' / 'probe.csv', newline='', encoding='utf-8') as stream:
         rows = list(csv.DictReader(stream))
     store = typestore()
-    expected, _ = rosbags_read(tmp_path / 'foreign')
+    expected, _ = rosbags_raw(tmp_path / 'foreign')
     probes = [(t, raw) for topic, t, raw in expected if topic == '/probe']
     assert len(rows) == len(probes) == 12
     # counts has 0..3 elements: columns counts.0..counts.2 appear after the first rows.
@@ -106,7 +96,7 @@ def test_export_of_a_type_not_installed(tmp_path):
 def test_split_rosbags_bag_reads_as_one_bag_in_log_time_order(split_rosbags_bag):
     bag_dir, written = split_rosbags_bag
     got = list(bag.read_messages(bag_dir))
-    by_file, counts = rosbags_read(bag_dir)
+    by_file, counts = rosbags_raw(bag_dir)
     # rosbags reads the files one after the other; one bag in log time order is its sort.
     expected = sorted(by_file, key=lambda e: e[1])
     assert expected != by_file            # the files overlap: a merge is needed
@@ -197,7 +187,7 @@ def test_writer_splits_by_size_into_complete_files(tmp_path):
             # Split at the first message once the written chunks reach the size.
             assert 40_000 <= path.stat().st_size <= 40_000 + 2 * 8_000 + 4_000
     assert total == metadata['message_count'] == len(written)
-    expected, counts = rosbags_read(tmp_path / 'run')
+    expected, counts = rosbags_raw(tmp_path / 'run')
     assert expected == sorted(written, key=lambda e: e[1])
     assert counts == {'/x1': 3000, '/s': 3000}
     got = list(bag.read_messages(tmp_path / 'run'))
@@ -243,7 +233,7 @@ def test_killed_split_recording_reads_then_reindexes(tmp_path):
     metadata = bag.reindex(run)
     assert metadata['relative_file_paths'] == [f.name for f in files]
     assert metadata['message_count'] == len(got)
-    expected, _ = rosbags_read(run)
+    expected, _ = rosbags_raw(run)
     assert expected == [(m.topic, m.log_time, m.data) for m in got]
     assert 'no summary' not in bag.info(run)
 
@@ -351,9 +341,9 @@ def test_every_bag_command_on_a_split_foreign_bag(split_rosbags_bag, tmp_path, c
     # No attitude and no x2 in this bag: the sliding variable and the torque only.
     assert [p.rsplit('/', 1)[1] for p in plotted] == ['run_fig4_sliding.png',
                                                       'run_fig5_torque.png']
-    before, _ = rosbags_read(bag_dir)
+    before, _ = rosbags_raw(bag_dir)
     assert f'{len(written)} messages on 5 topics' in run('reindex', str(bag_dir))
-    after, _ = rosbags_read(bag_dir)
+    after, _ = rosbags_raw(bag_dir)
     assert after == before
 
 

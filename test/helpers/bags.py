@@ -154,6 +154,22 @@ def write_decaying_run(path, steps: int, ratio: float, T_c: str) -> Path:
     return path
 
 
+def rosbags_raw(bag_dir, check_total=False):
+    """
+    Return [(topic, log time, bytes)] and {topic: count} as rosbags reads a bag.
+
+    With `check_total`, the total of the bag's metadata must be the count of messages read.
+    """
+    with RosbagsReader(bag_dir) as reader:
+        messages = [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
+        counts = {}
+        for connection in reader.connections:
+            counts[connection.topic] = counts.get(connection.topic, 0) + connection.msgcount
+        if check_total:
+            assert reader.message_count == len(messages)
+    return messages, counts
+
+
 def rosbags_messages(bag_dir):
     """Decode a bag with rosbags: its reader and a type store built from the bag's schemas."""
     typestore = get_typestore(Stores.EMPTY)

@@ -1,17 +1,21 @@
 """The recorder node in a subprocess, and waiting on its subscriptions and acks."""
 
+import contextlib
 from pathlib import Path
 import subprocess
 import time
 
 from pendulum3d_ros.ros import final_report
-from pendulum3d_ros.ros.environment import executable
+from pendulum3d_ros.ros.environment import executable, ros_environment
 import pytest
+import rclpy
+from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy
 from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 
 TIMEOUT = 20.0
@@ -28,21 +32,48 @@ DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 WITHOUT_HEALTH = ('-p', 'exclude_topics:=[/rosout, /parameter_events, /diagnostics]')
 
 
+def recorder_environment(domain_id: int, monkeypatch) -> dict:
+    """Return the environment of a recorder process on `domain_id`; apply it to this process."""
+    env = ros_environment(domain_id=domain_id)
+    for name in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'AMENT_PREFIX_PATH'):
+        monkeypatch.setenv(name, env[name])
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+@contextlib.contextmanager
+def publisher_node(name: str):
+    """Yield a node `name` in a private context of this process (on its environment's domain)."""
+    context = Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node(name, context=context)
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
 class RecorderProcess:
     """The recorder in a subprocess, its log in a file."""
+
+    #: Where the process starts (None: the test's working directory).
+    cwd = None
 
     def __init__(self, env, output: Path, log: Path, *parameters):
         self.output = output
         self.log = log
-        command = [str(executable('recorder')), '--ros-args',
+        command = [*self.program(), '--ros-args',
                    '-p', f'output:={output}', '-p', 'discovery_period:=0.1', *WITHOUT_HEALTH]
         for parameter in parameters:
             command += ['-p', parameter]
         self._log_stream = open(log, 'w')
         self.reports = final_report.clear(log.parent / f'{log.stem}-reports')
         env = {**env, final_report.REPORTS_ENV: str(self.reports)}
-        self.process = subprocess.Popen(command, env=env, stdout=self._log_stream,
+        self.process = subprocess.Popen(command, env=env, cwd=self.cwd, stdout=self._log_stream,
                                         stderr=subprocess.STDOUT)
+
+    def program(self) -> list:
+        """Return the command that starts the recorder, before its ROS arguments."""
+        return [str(executable('recorder'))]
 
     def text(self) -> str:
         return self.log.read_text()

@@ -15,22 +15,18 @@ import time
 from helpers.bags import (assert_metadata_matches_file, make_message, messages_of_complete_chunks,
                           rosbags_messages, stamp_ns, TOPICS)
 from helpers.processes import claim_domains
-from helpers.recorder import (DATA_QOS, RecorderProcess, TIMEOUT, wait_acked, wait_matched,
-                              wait_until)
+from helpers.recorder import (DATA_QOS, publisher_node, recorder_environment, RecorderProcess,
+                              TIMEOUT, wait_acked, wait_matched, wait_until)
 from mcap_ros2.reader import read_ros2_messages
 from pendulum3d_ros import bag
 from pendulum3d_ros.bag.layout import LAYOUT_NAME, layout_text
 from pendulum3d_ros.ros import final_report
 from pendulum3d_ros.ros.convert import message_class
-from pendulum3d_ros.ros.environment import ros_environment
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.qos import DurabilityPolicy
 from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 
 DOMAIN_ID = claim_domains()
@@ -44,22 +40,14 @@ SIM_TIME_NS = 100_500_000_000
 @pytest.fixture
 def ros_env(monkeypatch):
     """Return the environment for the recorder process; apply it to this process too."""
-    env = ros_environment(domain_id=DOMAIN_ID)
-    for name in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'AMENT_PREFIX_PATH'):
-        monkeypatch.setenv(name, env[name])
-    env['PYTHONUNBUFFERED'] = '1'
-    return env
+    return recorder_environment(DOMAIN_ID, monkeypatch)
 
 
 @pytest.fixture
 def node(ros_env):
     """Return a publisher node in a private context of this process."""
-    context = Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    publisher_node = rclpy.create_node('bag_test_publisher', context=context)
-    yield publisher_node
-    publisher_node.destroy_node()
-    rclpy.try_shutdown(context=context)
+    with publisher_node('bag_test_publisher') as publisher:
+        yield publisher
 
 
 @pytest.fixture

@@ -8,24 +8,18 @@ rosbags, reading every file metadata.yaml lists, must find every message publish
 """
 
 import os
-from pathlib import Path
 import signal
-import subprocess
 import sys
 import time
 
 from helpers.bags import make_message, rosbags_messages, TOPICS
 from helpers.paths import REPO
 from helpers.processes import claim_domains
-from helpers.recorder import (DATA_QOS, RecorderProcess, TIMEOUT, wait_acked, wait_matched,
-                              wait_until, WITHOUT_HEALTH)
+from helpers.recorder import (DATA_QOS, publisher_node, recorder_environment, RecorderProcess,
+                              TIMEOUT, wait_acked, wait_matched, wait_until)
 from mcap.reader import make_reader
 from pendulum3d_ros import bag
-from pendulum3d_ros.ros.environment import ros_environment
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.signals import SignalHandlerOptions
 import yaml
 
 
@@ -37,36 +31,24 @@ MAIN = ('import sys; sys.argv[0] = "recorder"; '
 class TreeRecorder(RecorderProcess):
     """The recorder of this source tree (not the installed executable) in a subprocess."""
 
-    def __init__(self, env, output: Path, log: Path, *parameters):
-        self.output = output
-        self.log = log
-        command = [sys.executable, '-c', MAIN, '--ros-args', '-p', f'output:={output}',
-                   '-p', 'discovery_period:=0.1', *WITHOUT_HEALTH]
-        for parameter in parameters:
-            command += ['-p', parameter]
-        self._log_stream = open(log, 'w')
-        self.process = subprocess.Popen(command, env=env, cwd=REPO, stdout=self._log_stream,
-                                        stderr=subprocess.STDOUT)
+    cwd = REPO
+
+    def program(self) -> list:
+        """Return the command that starts this tree's recorder."""
+        return [sys.executable, '-c', MAIN]
 
 
 @pytest.fixture
 def ros_env(monkeypatch):
-    env = ros_environment(domain_id=DOMAIN_ID)
-    for name in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'AMENT_PREFIX_PATH'):
-        monkeypatch.setenv(name, env[name])
-    env['PYTHONUNBUFFERED'] = '1'
+    env = recorder_environment(DOMAIN_ID, monkeypatch)
     env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(REPO), env.get('PYTHONPATH')]))
     return env
 
 
 @pytest.fixture
 def node(ros_env):
-    context = Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    publisher_node = rclpy.create_node('split_test_publisher', context=context)
-    yield publisher_node
-    publisher_node.destroy_node()
-    rclpy.try_shutdown(context=context)
+    with publisher_node('split_test_publisher') as publisher:
+        yield publisher
 
 
 @pytest.mark.parametrize('parameters', [
