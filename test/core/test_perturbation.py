@@ -1,12 +1,14 @@
 """
 The perturbations of core/perturbation.py against independent references.
 
-The reference loop is written out here by hand, from the core's pieces (ControlStep, the
-plant's step): the loop as it was before perturbations existed, with a queue for the delay
-and a plant of its own for the model error. Zero perturbation equals it bit for bit; each
-perturbation does what it says against numpy/scipy computing the same thing another way; and
-a batch row equals the scalar run with the same noise seed (to 1e-10 of the scale here, bit
-for bit where numpy's dispatch is narrowed to the C library's rounding, the last test).
+The reference is the core's pieces replayed open loop on a run's own series: the plant's step
+from the start under the applied torques (the attitudes the run must have), and ControlStep,
+the controller node's step, on the states the law saw (the torques it must have answered).
+Zero perturbation is both bit for bit; the delay and the model error are what they say there;
+each perturbation does what it says against numpy/scipy computing the same thing another way;
+a batch row equals the scalar run with the same noise seed (to 1e-10 of the scale here, bit for
+bit where numpy's dispatch is narrowed to the C library's rounding, the last test); and the
+plant node applies them as the offline simulator (test/ros/dds/test_perturbation_dds.py).
 """
 
 from dataclasses import replace
@@ -24,7 +26,6 @@ from pendulum3d_ros.core.exceptions import ParameterError
 from pendulum3d_ros.core.perturbation import (Perturbation, rotation_matrix, saturate, Sensor,
                                               true_plant, with_value)
 from pendulum3d_ros.core.plant import step
-from pendulum3d_ros.core.plant_loop import MATCH_GRACE, Mode, PlantLoop
 from pendulum3d_ros.core.simulation import dt_nanoseconds, simulate
 import pytest
 from scipy.spatial.transform import Rotation
@@ -38,21 +39,27 @@ def scenario(law='gsmc', duration=1.0, **perturbation):
     return load_scenario('upright', controller=law, duration=duration, parameters=parameters)
 
 
-def hand_run(sc, delay=0, plant=None):
-    """Return the applied torques and states of the loop run by hand (the module docstring)."""
+def plant_replay(sc, applied, plant=None):
+    """Return the attitudes core.plant's step gives from the start under `applied`, open loop."""
+    dt_ns = dt_nanoseconds(sc.dt)
+    x, ps = sc.initial_state, []
+    for k, u in enumerate(applied):
+        ps.append(x[0])
+        x = step(k * dt_ns * 1e-9, x, tuple(u), dt_ns * 1e-9, plant or sc.plant, sc.integrator)
+    return np.array(ps)
+
+
+def law_replay(sc, p, w):
+    """Return the torques ControlStep answers to the states (p, w), open loop, unmeasured."""
     control = ControlStep(sc.controller, sc.plant)
     dt_ns = dt_nanoseconds(sc.dt)
-    x, queue, us, ps = sc.initial_state, [(0.0, 0.0, 0.0)] * delay, [], []
-    for k in range(int(round(sc.duration / sc.dt))):
-        t = k * dt_ns * 1e-9
-        command = sc.reference.at(t)
+    us = []
+    for k, state in enumerate(zip(p, w)):
+        command = sc.reference.at(k * dt_ns * 1e-9)
         seen = replace(command, p=via_quaternion(command.p))
-        queue.append(control.answer(k * dt_ns, via_quaternion(x[0]), x[1], seen).output.u)
-        u = queue.pop(0)
-        us.append(u)
-        ps.append(x[0])
-        x = step(t, x, u, dt_ns * 1e-9, plant or sc.plant, sc.integrator)
-    return np.array(us), np.array(ps)
+        us.append(control.answer(k * dt_ns, via_quaternion(tuple(state[0])), tuple(state[1]),
+                                 seen).output.u)
+    return np.array(us)
 
 
 def arrays(result):
@@ -67,10 +74,11 @@ def digest(result) -> str:
 def test_zero_perturbation_is_the_loop_as_before_bit_for_bit(law):
     sc = scenario(law)
     result = simulate(sc)
-    u, p = hand_run(sc)
-    assert np.array_equal(arrays(result)['u_applied'], u)
-    assert np.array_equal(arrays(result)['u'], u)
-    assert np.array_equal(arrays(result)['p'], p)
+    a = arrays(result)
+    u = law_replay(sc, a['p'], a['w'])
+    assert np.array_equal(a['u_applied'], u)
+    assert np.array_equal(a['u'], u)
+    assert np.array_equal(a['p'], plant_replay(sc, u))
     # Every field written out at its zero (or scale 1) is the same run, hash for hash.
     explicit = scenario(law, saturation=0.0, delay_steps=0, mass_scale=1.0, inertia_scale=1.0,
                         inertia_rotation=0.0, r_cm_scale=1.0, attitude_noise=0.0,
@@ -126,9 +134,9 @@ def test_delay_zero_is_today_and_one_shifts_the_applied_torque_by_a_step():
     assert digest(simulate(replace(sc0, perturbation=Perturbation(delay_steps=0)))) == \
         digest(simulate(sc0))
     a = arrays(simulate(sc1))
-    u, p = hand_run(sc0, delay=1)
-    assert np.array_equal(a['u_applied'], u)
-    assert np.array_equal(a['p'], p)
+    u = law_replay(sc0, a['p'], a['w'])
+    assert np.array_equal(a['u_applied'], np.concatenate([np.zeros((1, 3)), u[:-1]]))
+    assert np.array_equal(a['p'], plant_replay(sc0, a['u_applied']))
     assert np.array_equal(a['u_applied'][0], [0.0, 0.0, 0.0])
     assert np.array_equal(a['u_applied'][1:], a['u'][:-1])
 
@@ -141,10 +149,11 @@ def test_model_error_acts_on_the_plant_only():
                     inertia=((0.9 * 5.3, 0, 0), (0, 0.9 * 9.5, 0), (0, 0, 0.9 * 14.5)),
                     disturbance=replace(nominal.disturbance, amplitude=(0.3, 0.3, 0.3),
                                         frequency=1.0))
-    u, p = hand_run(sc, plant=plant)
     a = arrays(simulate(sc))
-    np.testing.assert_allclose(a['p'], p, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(a['u_applied'], u, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a['p'], plant_replay(sc, a['u_applied'], plant), rtol=0,
+                               atol=1e-12)
+    np.testing.assert_allclose(a['u_applied'], law_replay(sc, a['p'], a['w']), rtol=0,
+                               atol=1e-9)
     assert not np.allclose(a['p'], arrays(simulate(scenario('gsmc')))['p'], atol=1e-6)
 
 
@@ -270,52 +279,6 @@ def test_the_true_error_under_noise_is_the_attitude_not_the_measurement():
     assert result.summary['final_attitude_error'] == pytest.approx(np.linalg.norm(p[-1]),
                                                                    rel=1e-12)
     assert abs(np.linalg.norm(x1[-1]) - np.linalg.norm(p[-1])) > 1e-3
-
-
-class LoopIO:
-    """A plant loop's io that answers each state at once with the law, as the controller."""
-
-    def __init__(self, sc):
-        self.sc, self.control = sc, ControlStep(sc.controller, sc.plant)
-        self.loop, self.p, self.applied = None, [], []
-
-    def send_state(self, k, ns, x, seen=None):
-        p, w = x if seen is None else seen
-        command = self.sc.reference.at(ns * 1e-9)
-        command = replace(command, p=via_quaternion(command.p))
-        self.p.append(x[0])
-        self.pending = (ns, self.control.answer(ns, via_quaternion(p), w, command).output.u)
-
-    def send_applied(self, k, ns, u):
-        self.applied.append(u)
-
-    def subscribers_ready(self):
-        return True
-
-    def say(self, level, text):
-        pass
-
-    def loop_finished(self):
-        pass
-
-
-def test_the_plant_loop_applies_the_perturbation_as_the_offline_simulator():
-    sc = scenario('gptsmc', 0.5, saturation=40.0, attitude_noise=1e-3, rate_noise=2e-3,
-                  delay_steps=1, mass_scale=1.1, noise_seed=9)
-    io = LoopIO(sc)
-    dt_ns = dt_nanoseconds(sc.dt)
-    steps = int(round(sc.duration / sc.dt))
-    now = [0.0]
-    loop = PlantLoop(sc.initial_state, sc.plant, sc.integrator, dt_ns, steps, Mode.LOCKSTEP, io,
-                     clock=lambda: now[0], perturbation=sc.perturbation)
-    loop.tick(5.0)
-    now[0] += MATCH_GRACE + 0.01
-    loop.tick(5.0)
-    while not loop.finished:
-        loop.torque(*io.pending)
-    a = arrays(simulate(sc))
-    assert np.array_equal(np.array(io.applied), a['u_applied'])
-    assert np.array_equal(np.array(io.p), a['p'])
 
 
 def test_set_sends_the_perturbation_to_the_plant_and_not_the_controller():

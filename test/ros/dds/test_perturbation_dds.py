@@ -4,7 +4,8 @@ One perturbed lockstep run over DDS equals the same perturbed offline run.
 Saturation below the peak torque, sensor noise, a one-step delay and a model error, as the
 plant node's ``perturbation.*`` parameters: the law's torque, x1 and s, the true attitude
 (attitude_mrp), the disturbance and the applied torque equal the offline simulator's series to
-1e-9, and the state the plant sends is the offline run's measurement of its true state.
+1e-9, the plant node's applied torque and true attitude bit for bit, and the state the plant
+sends is the offline run's measurement of its true state.
 """
 
 from helpers.runs import run_keeping_samples
@@ -39,6 +40,12 @@ def test_a_perturbed_lockstep_run_equals_the_perturbed_offline_run(domain_id, tm
         worst = max(np.abs(np.subtract(v, getattr(series, name)[ns // dt_ns])).max()
                     for ns, v in got.items())
         assert worst < 1e-9, (topic, worst)
+    # The plant node's loop applies the perturbation as the offline simulator, bit for bit (at
+    # every step these topics carry; an earlier difference would reach the later attitudes).
+    for topic, name in (('applied_torque', 'u_applied'), ('attitude_mrp', 'p')):
+        got = samples[topic]
+        assert all(tuple(v) == tuple(getattr(series, name)[ns // dt_ns])
+                   for ns, v in got.items()), topic
     # The saturation acted, and the delay: the applied torque is the law's of the step before.
     assert max(np.linalg.norm(u) for u in samples['applied_torque'].values()) <= 40.0
     assert max(np.linalg.norm(u) for u in samples['torque'].values()) > 40.0
