@@ -22,6 +22,7 @@ import subprocess
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from helpers.bags import rosbags_raw
 from helpers.foreign_bags import merge_into_split_bag, STRING, VECTOR, WRENCH, write_rosbags_bag
 from helpers.paths import FIXTURES
 from mcap.reader import make_reader
@@ -39,7 +40,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rosbags.rosbag2 import Reader as RosbagsReader
 from std_msgs.msg import String
 import yaml
 
@@ -65,9 +65,8 @@ def pendulum3d(*args) -> list:
 def rosbags_by_topic(bag_dir) -> dict:
     """Return {topic: [bytes]} in log-time order, as rosbags reads the bag."""
     out = {}
-    with RosbagsReader(bag_dir) as reader:
-        for connection, _, data in reader.messages():
-            out.setdefault(connection.topic, []).append(bytes(data))
+    for topic, _, data in rosbags_raw(bag_dir)[0]:
+        out.setdefault(topic, []).append(data)
     return out
 
 
