@@ -1,15 +1,17 @@
 """
 `pendulum3d param` against a real node in another process, over loopback DDS.
 
-Run as a script (`python test/test_param_cli.py NODE_NAME`) this file is the node: it declares
-a double `gain` with a FloatingPointRange [0, 10] and an on-set callback that refuses 7.5 with
-a reason, plus parameters of the other types, prints `ready` and spins.
+Run as a script (`python test/cli/dds/test_param_cli.py NODE_NAME`, test/ on PYTHONPATH) this
+file is the node: it declares a double `gain` with a FloatingPointRange [0, 10] and an on-set
+callback that refuses 7.5 with a reason, plus parameters of the other types, prints `ready`
+and spins.
 """
 
 import os
 import subprocess
 import sys
 
+from helpers.paths import REPO
 from helpers.processes import claim_domains
 from pendulum3d_ros.ros.environment import executable, ros_environment
 import pytest
@@ -64,7 +66,8 @@ def node_name():
     name = f'param_cli_test_{os.getpid()}'
     process = subprocess.Popen(
         [sys.executable, __file__, name], stdout=subprocess.PIPE, text=True,
-        env=_environment())
+        env={**_environment(), 'PYTHONPATH': os.pathsep.join(
+            filter(None, [str(REPO / 'test'), os.environ.get('PYTHONPATH')]))})
     try:
         assert process.stdout.readline().strip() == 'ready', 'test node did not start'
         yield name
