@@ -16,6 +16,7 @@
 What is compared comes from independent readers (rosbags, mcap), never from the player.
 """
 
+import contextlib
 from pathlib import Path
 import signal
 import subprocess
@@ -81,6 +82,32 @@ def mcap_by_topic(bag_dir) -> dict:
     return out
 
 
+@contextlib.contextmanager
+def listener(context, name: str, **options):
+    """Yield (node, executor): a node of this process in `context` and the executor it spins."""
+    node = rclpy.create_node(name, context=context, **options)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        yield node, executor
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+@contextlib.contextmanager
+def playing(domain_id: int, *args):
+    """Yield `pendulum3d bag play ARGS` running on the test's domain; killed if still running."""
+    player = subprocess.Popen(pendulum3d('bag', 'play', *args),
+                              env=environment.ros_environment(domain_id),
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        yield player
+    finally:
+        if player.poll() is None:
+            player.kill()
+
+
 def spin_until(executor, predicate, what: str, process=None, timeout=TIMEOUT) -> None:
     """Spin until `predicate`; once `process` has exited, for AFTER_EXIT s more at most."""
     deadline = time.monotonic() + timeout
@@ -142,25 +169,15 @@ def test_rosbag2s_split_bag_plays_completely(context, domain_id):
     source = fixture('wbag')
     expected = mcap_by_topic(source)
     assert sum(map(len, expected.values())) == 6074
-    node = rclpy.create_node('wbag_listener', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    received = {topic: [] for topic in expected}
-    for topic in expected:
-        node.create_subscription(String, topic, lambda msg, t=topic: received[t].append(msg),
-                                 KEEP_ALL, raw=True)
-    player = subprocess.Popen(pendulum3d('bag', 'play', source, '--wait-for-subscribers'),
-                              env=environment.ros_environment(domain_id),
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        spin_until(executor, lambda: sum(map(len, received.values())) >= 6074,
-                   'the 6074 messages of wbag', player)
-        out, err = player.communicate(timeout=TIMEOUT)
-    finally:
-        if player.poll() is None:
-            player.kill()
-        executor.shutdown()
-        node.destroy_node()
+    with listener(context, 'wbag_listener') as (node, executor):
+        received = {topic: [] for topic in expected}
+        for topic in expected:
+            node.create_subscription(String, topic, lambda msg, t=topic: received[t].append(msg),
+                                     KEEP_ALL, raw=True)
+        with playing(domain_id, source, '--wait-for-subscribers') as player:
+            spin_until(executor, lambda: sum(map(len, received.values())) >= 6074,
+                       'the 6074 messages of wbag', player)
+            out, err = player.communicate(timeout=TIMEOUT)
     assert player.returncode == 0, err
     assert 'played 6074 messages on 8 topics' in out
     assert {topic: len(got) for topic, got in received.items()} == {
@@ -216,27 +233,17 @@ def test_a_split_rosbags_bag_plays_as_one(context, domain_id, tmp_path):
     for topic, _, data in sorted(written, key=lambda entry: entry[1]):
         if topic != '/probe':
             expected.setdefault(topic, []).append(data)
-    node = rclpy.create_node('rosbags_listener', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    received = {topic: [] for topic in expected}
-    for topic in expected:
-        kind = message_class(TYPES[topic])
-        node.create_subscription(kind, topic, received[topic].append, KEEP_ALL, raw=True)
-    player = subprocess.Popen(pendulum3d('bag', 'play', source, '--wait-for-subscribers',
-                                         '--exclude-topics', '/probe'),
-                              env=environment.ros_environment(domain_id),
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    count = sum(map(len, expected.values()))
-    try:
-        spin_until(executor, lambda: sum(map(len, received.values())) >= count,
-                   f'the {count} messages of the split rosbags bag', player)
-        out, err = player.communicate(timeout=TIMEOUT)
-    finally:
-        if player.poll() is None:
-            player.kill()
-        executor.shutdown()
-        node.destroy_node()
+    with listener(context, 'rosbags_listener') as (node, executor):
+        received = {topic: [] for topic in expected}
+        for topic in expected:
+            kind = message_class(TYPES[topic])
+            node.create_subscription(kind, topic, received[topic].append, KEEP_ALL, raw=True)
+        count = sum(map(len, expected.values()))
+        with playing(domain_id, source, '--wait-for-subscribers',
+                     '--exclude-topics', '/probe') as player:
+            spin_until(executor, lambda: sum(map(len, received.values())) >= count,
+                       f'the {count} messages of the split rosbags bag', player)
+            out, err = player.communicate(timeout=TIMEOUT)
     assert player.returncode == 0, err
     assert f'played {count} messages on 4 topics' in out
     for topic, messages in expected.items():
@@ -259,28 +266,17 @@ def test_a_use_sim_time_node_follows_the_clock(context, domain_id):
     with open(source / 'talker.mcap', 'rb') as stream:
         stats = make_reader(stream).get_summary().statistics
     start, end = stats.message_start_time, stats.message_end_time
-    node = rclpy.create_node('sim_time_listener', context=context, parameter_overrides=[
-        Parameter('use_sim_time', Parameter.Type.BOOL, True)])
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    seen, renamed = [], []
-    node.create_timer(0.005, lambda: seen.append(node.get_clock().now().nanoseconds),
-                      clock=rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME))
-    node.create_subscription(String, '/renamed', renamed.append, KEEP_ALL)
-    player = subprocess.Popen(
-        pendulum3d('bag', 'play', source, '--clock', '100', '--rate', '4', '--topics', '/topic',
-                   '--remap', '/topic:=/renamed', '--wait-for-subscribers'),
-        env=environment.ros_environment(domain_id), stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True)
-    try:
-        spin_until(executor, lambda: player.poll() is not None, 'the playback to end')
-        spin_until(executor, lambda: len(renamed) == 10, 'the ten /topic messages as /renamed')
-        out, err = player.communicate()
-    finally:
-        if player.poll() is None:
-            player.kill()
-        executor.shutdown()
-        node.destroy_node()
+    with listener(context, 'sim_time_listener', parameter_overrides=[
+            Parameter('use_sim_time', Parameter.Type.BOOL, True)]) as (node, executor):
+        seen, renamed = [], []
+        node.create_timer(0.005, lambda: seen.append(node.get_clock().now().nanoseconds),
+                          clock=rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME))
+        node.create_subscription(String, '/renamed', renamed.append, KEEP_ALL)
+        with playing(domain_id, source, '--clock', '100', '--rate', '4', '--topics',
+                     '/topic', '--remap', '/topic:=/renamed', '--wait-for-subscribers') as player:
+            spin_until(executor, lambda: player.poll() is not None, 'the playback to end')
+            spin_until(executor, lambda: len(renamed) == 10, 'the ten /topic messages as /renamed')
+            out, err = player.communicate()
     assert player.returncode == 0, err
     followed = [ns for ns in seen if ns > 0]
     # Sim time: the bag's 2020 times, not the wall's; moving forward only, tick by tick.
@@ -291,25 +287,14 @@ def test_a_use_sim_time_node_follows_the_clock(context, domain_id):
 
 
 def test_sigint_ends_a_looping_playback_cleanly(context, domain_id):
-    node = rclpy.create_node('loop_listener', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    received = []
-    node.create_subscription(String, '/topic', received.append, KEEP_ALL)
-    player = subprocess.Popen(pendulum3d('bag', 'play', fixture('talker'), '--loop',
-                                         '--rate', '10', '--topics', '/topic',
-                                         '--wait-for-subscribers'),
-                              env=environment.ros_environment(domain_id),
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        spin_until(executor, lambda: len(received) > 12, 'the second loop', player)
-        player.send_signal(signal.SIGINT)
-        out, err = player.communicate(timeout=TIMEOUT)
-    finally:
-        if player.poll() is None:
-            player.kill()
-        executor.shutdown()
-        node.destroy_node()
+    with listener(context, 'loop_listener') as (node, executor):
+        received = []
+        node.create_subscription(String, '/topic', received.append, KEEP_ALL)
+        with playing(domain_id, fixture('talker'), '--loop', '--rate', '10',
+                     '--topics', '/topic', '--wait-for-subscribers') as player:
+            spin_until(executor, lambda: len(received) > 12, 'the second loop', player)
+            player.send_signal(signal.SIGINT)
+            out, err = player.communicate(timeout=TIMEOUT)
     assert player.returncode == 0, err
     lines = out.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('played ') and 'interrupted' in lines[0]
