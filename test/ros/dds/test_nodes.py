@@ -65,14 +65,20 @@ def param_set(domain_id, *args):
                           capture_output=True, text=True, timeout=120)
 
 
-def test_lockstep_matches_offline_simulator(domain_id, tmp_path):
+def run_matching_offline(domain_id, tmp_path, **fields):
+    """Run upright over DDS; check it ended clean on the offline states; return both."""
     outcome = run_keeping_samples('upright', duration=DURATION, domain=domain_id,
                                   logs=str(tmp_path), progress=False,
-                                  parameters=PATIENT, viz=False)
+                                  parameters=PATIENT, viz=False, **fields)
     assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
     assert outcome.messages == []
     offline = offline_states(load_scenario('upright', duration=DURATION))
     assert max_state_difference(outcome.samples, offline) < 1e-9
+    return outcome, offline
+
+
+def test_lockstep_matches_offline_simulator(domain_id, tmp_path):
+    outcome, offline = run_matching_offline(domain_id, tmp_path)
     scenario = load_scenario('upright', duration=DURATION)
     result = simulate(scenario)
     applied = outcome.samples['applied_torque']      # every plot_period = 10 steps
@@ -95,13 +101,7 @@ def test_lockstep_matches_offline_simulator(domain_id, tmp_path):
 
 def test_paced_lockstep_matches_offline_simulator_at_its_rate(domain_id, tmp_path):
     rate = 1.0
-    outcome = run_keeping_samples('upright', duration=DURATION, rate=rate, domain=domain_id,
-                                  logs=str(tmp_path), progress=False,
-                                  parameters=PATIENT, viz=False)
-    assert outcome.exit_codes == {'plant': 0, 'controller': 0, 'reference': 0}
-    assert outcome.messages == []
-    offline = offline_states(load_scenario('upright', duration=DURATION))
-    assert max_state_difference(outcome.samples, offline) < 1e-9
+    outcome, _ = run_matching_offline(domain_id, tmp_path, rate=rate)
     # Pacing can only slow the loop down: an upper bound on its speed, which no load breaks.
     # wall_time_s spans the first to the last answer of the controller, (steps - 1) dt of sim.
     summary = outcome.summary
