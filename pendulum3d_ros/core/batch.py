@@ -12,7 +12,7 @@ of a law is the batch's own.
 The results equal the scalar core's bit for bit where numpy's exp and power round as the C
 library's, and not always elsewhere: with AVX-512 numpy dispatches its own, which can be one
 ulp off, and the laws that are not Lipschitz (GFNTSMC's |xi'|^(1/2), the
-exact GPTSMC's |x1|^-p1 once converged) amplify that bit. `test/test_batch.py` checks every
+exact GPTSMC's |x1|^-p1 once converged) amplify that bit. `test/core/test_batch.py` checks every
 series of full runs of all three laws and both integrators against the scalar core, to 1e-10
 of its scale while the law is Lipschitz and within bounds measured for the other regimes, and
 the metrics; its docstring states the claim.
