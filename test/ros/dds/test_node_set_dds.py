@@ -4,7 +4,7 @@
 from pendulum3d_ros.ros.node_set import from_launch_arguments
 import pytest
 import rclpy
-from ros.test_node_set import ISSUE
+from ros.test_node_set import README_ARGS
 
 
 @pytest.mark.parametrize('node, name, value', [
@@ -17,7 +17,7 @@ from ros.test_node_set import ISSUE
 ])
 def test_rcl_gives_each_node_its_override_over_the_scenario_file(
         context, tmp_path, node, name, value):
-    nodes = from_launch_arguments({**ISSUE, 'record': str(tmp_path / 'B'), 'mode': 'realtime',
+    nodes = from_launch_arguments({**README_ARGS, 'record': str(tmp_path / 'B'), 'mode': 'realtime',
                                    'dt': '0.002'})
     files = nodes.params_files(nodes.write_overrides(tmp_path))
     arguments = ['--ros-args'] + [a for f in files for a in ('--params-file', f)]
