@@ -58,15 +58,17 @@ demo: $(STAMP) $(AMENT)
 # Parallel test workers (pytest-xdist): the DDS tests mostly wait on their nodes, and each
 # claims domains of its own (test/helpers/processes.py). TEST_WORKERS=0: one process.
 TEST_WORKERS ?= 2
+# Each worker takes the next two tests whenever it is free; the longest run first (test/conftest.py).
+XDIST = -n $(TEST_WORKERS) --dist load --maxschedchunk 2
 
 # Everything, as CI runs it; the slowest tests listed at the end.
 test: $(STAMP) $(AMENT)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal --durations=15 test
+	$(PY) -m pytest -q $(XDIST) --durations=15 test
 
 # The quick offline tier: everything but the dds/ folders and test/system (test/conftest.py
 # marks them): test/core, bag, analysis, cli, ros (no node started) and test/lint.
 check: $(STAMP) $(AMENT)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal -m 'not dds and not system' test
+	$(PY) -m pytest -q $(XDIST) -m 'not dds and not system' test
 
 # The linters alone: flake8 and pep257 as ament configures them, the import floors.
 lint: $(STAMP)

@@ -3,6 +3,8 @@ Shared fixtures (DDS domains of their own), and each test's tier set by its fold
 
 Every test under a `dds/` folder starts nodes over DDS (marker `dds`); every test under
 `system/` tries the package as a whole (marker `system`). `make check` leaves both out.
+The tiers run longest first (the system tests, the fault campaign leading, then the DDS tests),
+so that parallel workers, each taking the next test when free, end together.
 """
 
 import os
@@ -20,6 +22,8 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 HERE = Path(__file__).resolve().parent
 #: Folder name -> the marker every test below that folder gets.
 TIERS = {'dds': pytest.mark.dds, 'system': pytest.mark.system}
+#: The order the tiers run in; the fault campaign, the longest test, before all.
+FIRST = ('test_faults.py', 'system', 'dds')
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -30,6 +34,13 @@ def pytest_collection_modifyitems(items):
         for folder in folders:
             if folder in TIERS:
                 item.add_marker(TIERS[folder])
+    items.sort(key=_rank)
+
+
+def _rank(item) -> int:
+    """Return where `item` runs: its place in FIRST, else after them (the sort is stable)."""
+    parts = item.path.resolve().relative_to(HERE).parts
+    return next((i for i, name in enumerate(FIRST) if name in parts), len(FIRST))
 
 
 @pytest.fixture

@@ -17,8 +17,8 @@ from ros.test_node_set import README_ARGS
 ])
 def test_rcl_gives_each_node_its_override_over_the_scenario_file(
         context, tmp_path, node, name, value):
-    nodes = from_launch_arguments({**README_ARGS, 'record': str(tmp_path / 'B'), 'mode': 'realtime',
-                                   'dt': '0.002'})
+    nodes = from_launch_arguments({**README_ARGS, 'record': str(tmp_path / 'B'),
+                                   'mode': 'realtime', 'dt': '0.002'})
     files = nodes.params_files(nodes.write_overrides(tmp_path))
     arguments = ['--ros-args'] + [a for f in files for a in ('--params-file', f)]
     ros = rclpy.create_node(node, context=context, cli_args=arguments,
