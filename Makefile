@@ -57,7 +57,7 @@ demo: $(STAMP) $(AMENT)
 
 # Parallel test workers (pytest-xdist): the DDS tests mostly wait on their nodes, and each
 # claims domains of its own (test/helpers/processes.py). TEST_WORKERS=0: one process.
-TEST_WORKERS ?= 2
+TEST_WORKERS ?= 3
 # Each worker takes the next two tests whenever it is free; the longest run first (test/conftest.py).
 XDIST = -n $(TEST_WORKERS) --dist load --maxschedchunk 2
 

@@ -1,1 +1,1 @@
-"""Tests of pendulum3d_ros.core: the paper's model and the loop's plumbing, offline."""
+"""Tests of pendulum3d_ros.core: the paper's model, offline."""
